@@ -1,0 +1,57 @@
+"""The `graspnerf` command line. Thin: each command parses options and calls one library function."""
+
+from __future__ import annotations
+
+import typer
+
+from . import __version__
+from .commands import data as data_commands
+from .commands import grasp as grasp_commands
+from .commands import nerf as nerf_commands
+from .commands import optimize as optimize_commands
+from .commands import report as report_commands
+from .commands import schema as schema_commands
+
+app = typer.Typer(
+    name="graspnerf",
+    help=(
+        "Grasp pose optimization on a NeRF that approximates grasp success.\n\n"
+        "Pipeline: gen-scenes -> pretrain -> transfer -> optimize / evaluate -> report."
+    ),
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+    rich_markup_mode="rich",
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"graspnerf {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
+) -> None:
+    """Grasp pose optimization on a NeRF that approximates grasp success."""
+
+
+for module in (
+    data_commands,
+    nerf_commands,
+    grasp_commands,
+    optimize_commands,
+    report_commands,
+    schema_commands,
+):
+    module.register(app)
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

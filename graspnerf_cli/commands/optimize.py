@@ -1,0 +1,7 @@
+"""CLI commands (stub; filled in by the stage that owns it)."""
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    pass

@@ -1,0 +1,1 @@
+"""Pieces every stage shares: errors, atomic writes, fingerprints, run folders, progress."""

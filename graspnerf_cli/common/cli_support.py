@@ -1,0 +1,47 @@
+"""Helpers for the thin CLI layer: consoles, error handling, JSON output."""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import typer
+from rich.console import Console
+
+from .errors import GraspNerfError
+
+console = Console()
+err_console = Console(stderr=True)
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def handle_errors(func: F) -> F:
+    """Turn a GraspNerfError into a one-line message on stderr and its exit code."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except GraspNerfError as exc:
+            err_console.print(f"[bold red]error:[/] {exc.one_line()}", highlight=False, soft_wrap=True)
+            raise typer.Exit(code=exc.exit_code) from exc
+        except KeyboardInterrupt:
+            err_console.print("[bold red]interrupted[/]: nothing half-written was left; re-run to continue")
+            raise typer.Exit(code=130) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def print_json(obj: Any) -> None:
+    """Machine-readable output on stdout, one JSON document."""
+    sys.stdout.write(json.dumps(obj, indent=2, default=str) + "\n")
+    sys.stdout.flush()
+
+
+def interactive() -> bool:
+    """Whether to draw rich progress bars (a terminal) or plain log lines (pipes, CI, --json)."""
+    return sys.stdout.isatty()

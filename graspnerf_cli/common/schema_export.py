@@ -1,0 +1,52 @@
+"""Export the JSON Schema of every manifest model into ``schemas/``. Never write schemas by hand."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pydantic import BaseModel
+
+from .atomic import write_text_atomic
+
+
+def manifest_models() -> dict[str, type[BaseModel]]:
+    """Every pydantic model that is written to disk as a manifest or result, by schema file stem."""
+    models: dict[str, type[BaseModel]] = {}
+    # Each stage adds its models here (import inside, so the CLI stays fast to start).
+    return models
+
+
+def render_schemas() -> dict[str, str]:
+    return {
+        f"{name}.schema.json": json.dumps(model.model_json_schema(), indent=2, sort_keys=True) + "\n"
+        for name, model in sorted(manifest_models().items())
+    }
+
+
+def export_schemas(out_dir: Path) -> list[Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    wanted = render_schemas()
+    for stale in out_dir.glob("*.schema.json"):
+        if stale.name not in wanted:
+            stale.unlink()
+    for name, text in wanted.items():
+        path = out_dir / name
+        write_text_atomic(path, text)
+        written.append(path)
+    return written
+
+
+def stale_schemas(out_dir: Path) -> list[str]:
+    """Names of schema files that are missing, different from the code, or no longer produced."""
+    wanted = render_schemas()
+    problems = []
+    for name, text in wanted.items():
+        path = out_dir / name
+        if not path.exists() or path.read_text(encoding="utf-8") != text:
+            problems.append(name)
+    for existing in out_dir.glob("*.schema.json"):
+        if existing.name not in wanted:
+            problems.append(existing.name)
+    return sorted(problems)
