@@ -1,0 +1,63 @@
+"""The CLI as a user meets it: every command has --help, errors exit with the right code."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from graspnerf_cli.cli import app
+from graspnerf_cli.common.schema_export import export_schemas, manifest_models, stale_schemas
+
+runner = CliRunner()
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _command_paths() -> list[list[str]]:
+    root = typer.main.get_command(app)
+    paths: list[list[str]] = [[]]
+
+    def walk(cmd: click.Command, prefix: list[str]) -> None:
+        if isinstance(cmd, click.Group):
+            for name, sub in cmd.commands.items():
+                paths.append(prefix + [name])
+                walk(sub, prefix + [name])
+
+    walk(root, [])
+    return paths
+
+
+@pytest.mark.parametrize("path", _command_paths(), ids=lambda p: " ".join(p) or "graspnerf")
+def test_every_command_has_help(path: list[str]) -> None:
+    result = runner.invoke(app, [*path, "--help"])
+    assert result.exit_code == 0, result.output
+    assert "Usage" in result.output
+
+
+def test_version() -> None:
+    result = runner.invoke(app, ["--version"])
+    assert result.exit_code == 0
+    assert result.output.startswith("graspnerf ")
+
+
+def test_unknown_command_is_a_usage_error() -> None:
+    result = runner.invoke(app, ["no-such-command"])
+    assert result.exit_code == 2
+
+
+def test_committed_schemas_match_the_models() -> None:
+    assert stale_schemas(REPO / "schemas") == [], "run `graspnerf schema export` and commit schemas/"
+
+
+def test_schema_export_writes_every_model(tmp_path: Path) -> None:
+    written = export_schemas(tmp_path)
+    assert {p.name for p in written} == {f"{name}.schema.json" for name in manifest_models()}
+    assert stale_schemas(tmp_path) == []
+    (tmp_path / "orphan.schema.json").write_text("{}")
+    assert "orphan.schema.json" in stale_schemas(tmp_path)
+    result = runner.invoke(app, ["schema", "check", "--out", str(tmp_path)])
+    assert result.exit_code == 2
+    assert "out of date" in result.output
