@@ -1,0 +1,86 @@
+"""The optimisation config: every option of `optimize`/`evaluate`, with the paper's defaults."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import pydantic
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from ..common.errors import UsageError
+
+Method = Literal["gradient", "random", "cem"]
+
+
+class OptimizeConfig(BaseModel):
+    """Gradient ascent on Θ (paper §3.2) and the baselines that share its budget."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    method: Method = Field("gradient", description="gradient: Adam on x; random: best initial candidate; cem")
+    views: Literal[1, 3] = Field(3, description="objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i)")
+    candidates: int = Field(8192, ge=1, le=1 << 22, description="initial candidates, uniform in the workspace")
+    steps: int = Field(16, ge=0, le=1000, description="optimisation steps (CEM: iterations after the first)")
+    record: tuple[int, ...] = Field((8, 12, 16), description="steps after which the top-k are kept")
+    top_k: int = Field(5, ge=1, description="candidates kept per recorded step (lowest-from-5: 5)")
+    lr: float = Field(0.05, gt=0, description="Adam learning rate at step 0, metres")
+    decay: float = Field(0.8, gt=0, le=1, description="learning rate factor after each step")
+    direction: tuple[float, float, float] = Field((0.0, 0.0, -1.0), description="fixed approach direction d")
+    seed: int = Field(0, ge=0, description="seed of the initial candidates (per scene: seed + scene index)")
+    chunk: int = Field(4096, ge=1, description="candidates per forward/backward pass (bounds memory)")
+    cem_elite: float = Field(1 / 64, gt=0, lt=1, description="CEM: share of the population kept as elite")
+    cem_smoothing: float = Field(0.3, ge=0, lt=1, description="CEM: weight of the old mean/std in each update")
+
+    @field_validator("record")
+    @classmethod
+    def _sorted(cls, v: tuple[int, ...]) -> tuple[int, ...]:
+        if not v or any(s < 0 for s in v) or list(v) != sorted(set(v)):
+            raise ValueError("record must be increasing, non-negative step numbers, e.g. 8,12,16")
+        return v
+
+    @model_validator(mode="after")
+    def _fits(self) -> OptimizeConfig:
+        if self.record[-1] > self.steps:
+            raise ValueError(f"--record step {self.record[-1]} is beyond --steps {self.steps}")
+        if self.top_k > self.candidates:
+            raise ValueError(f"--candidates {self.candidates} is fewer than the top {self.top_k} kept")
+        if sum(c * c for c in self.direction) < 1e-12:
+            raise ValueError("direction must be non-zero")
+        return self
+
+    @property
+    def evaluations(self) -> int:
+        """Θ evaluations (candidate points) a run of gradient ascent or CEM spends: N (steps + 1)."""
+        return self.candidates * (self.steps + 1)
+
+
+_FLAGS = {"candidates": "--candidates", "steps": "--steps", "record": "--record", "lr": "--lr", "decay": "--decay"}
+
+
+def make_config(**kwargs: object) -> OptimizeConfig:
+    """Build an OptimizeConfig from CLI values; a bad value becomes a UsageError naming the flag."""
+    kwargs = {k: v for k, v in kwargs.items() if v is not None}
+    try:
+        return OptimizeConfig(**kwargs)
+    except pydantic.ValidationError as exc:
+        err = exc.errors()[0]
+        field = str(err["loc"][0]) if err["loc"] else ""
+        msg = err["msg"].removeprefix("Value error, ")
+        what = f"invalid {_FLAGS.get(field, '--' + field.replace('_', '-'))}: " if field else "invalid options: "
+        raise UsageError(what + msg, hint="see `graspnerf optimize --help`") from exc
+
+
+# Evaluation presets: the paper's numbers everywhere except `smoke`, which proves the wiring quickly.
+PRESETS: dict[str, dict[str, object]] = {
+    "smoke": {"candidates": 256, "chunk": 256},
+    "cpu": {},
+    "paper": {},
+}
+
+
+def parse_steps(text: str) -> tuple[int, ...]:
+    """'8,12,16' -> (8, 12, 16); a malformed list is a UsageError naming --record."""
+    try:
+        return tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError as exc:
+        raise UsageError(f"invalid --record {text!r}: expected comma-separated steps, e.g. 8,12,16") from exc

@@ -1,0 +1,61 @@
+"""The objective the optimiser and the baselines maximise: a score per candidate position.
+
+Everything in `optimize`, `baselines` and `evaluate` sees only ``objective(x (N, 3)) -> (N,)``, so it
+can be tested on analytic functions; `ThetaObjective` adapts a grasp-success model Θ to it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+
+Objective = Callable[[torch.Tensor], torch.Tensor]
+"""x (N, 3) world-frame positions -> (N,) scores (higher is better); differentiable in x."""
+
+
+class CountingObjective:
+    """Wraps an objective and counts the candidate points it was evaluated on (the Θ budget)."""
+
+    def __init__(self, objective: Objective):
+        self.objective = objective
+        self.evaluations = 0
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        self.evaluations += int(x.shape[0])
+        return self.objective(x)
+
+
+class ThetaObjective:
+    """Σ_{i in views} Θ(g = (x, d), o_i) of a GraspSuccessModel, with d fixed.
+
+    feats (V, C, h, w) from ``model.encode`` (computed once per observation), K (V, 3, 3),
+    E (V, 4, 4) world-to-camera. ``views`` picks the observations the sum runs over: (0,) is the
+    paper's 1-view objective, (0, 1, 2) its 3-views objective.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        feats: torch.Tensor,
+        intrinsics: np.ndarray | torch.Tensor,
+        extrinsics: np.ndarray | torch.Tensor,
+        views: Sequence[int],
+        direction: Sequence[float] = (0.0, 0.0, -1.0),
+    ):
+        idx = list(views)
+        device, dtype = feats.device, feats.dtype
+        self.model = model
+        self.feats = feats[idx]
+        self.K = torch.as_tensor(np.asarray(intrinsics)[idx], dtype=dtype, device=device)
+        self.E = torch.as_tensor(np.asarray(extrinsics)[idx], dtype=dtype, device=device)
+        self.d = torch.tensor(direction, dtype=dtype, device=device)
+        self.views = len(idx)
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        n = x.shape[0]
+        xb = x.to(device=self.feats.device, dtype=self.feats.dtype).unsqueeze(0).expand(self.views, n, 3)
+        db = self.d.view(1, 1, 3).expand(self.views, n, 3)
+        return self.model.theta(self.feats, self.K, self.E, xb, db).sum(dim=0).to(x.device)

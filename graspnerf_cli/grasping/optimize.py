@@ -1,0 +1,126 @@
+"""Gradient-based grasp optimisation (paper §3.2): Adam on x maximises the objective.
+
+2^13 candidates start uniformly in the workspace with d fixed; Adam minimises -Θ with a learning
+rate of 0.05 multiplied by 0.8 after each step, for 16 steps, clamping x to the workspace after
+each step. After each recorded step the top five by Θ are kept, and the trajectories of the final
+top five are kept for Fig. 4. Every option lives in `OptimizeConfig`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from .config import OptimizeConfig
+from .objective import CountingObjective, Objective
+from .result import OptimizationResult, rank, top_k
+
+
+class Box:
+    """An axis-aligned workspace as tensors: low, high (3,) on one device and dtype."""
+
+    def __init__(self, low: Any, high: Any, *, device: torch.device | str = "cpu", dtype=torch.float32):
+        self.low = torch.as_tensor(np.asarray(low, dtype=np.float64), dtype=dtype, device=device)
+        self.high = torch.as_tensor(np.asarray(high, dtype=np.float64), dtype=dtype, device=device)
+        if self.low.shape != (3,) or self.high.shape != (3,) or bool((self.high <= self.low).any()):
+            raise ValueError(f"workspace must have low < high in every axis, got {low} .. {high}")
+
+    @classmethod
+    def of(cls, workspace: Any, *, device: torch.device | str = "cpu", dtype=torch.float32) -> Box:
+        """From anything with ``low``/``high`` (a dataset's Workspace) or a (low, high) pair."""
+        if isinstance(workspace, Box):
+            return cls(workspace.low.cpu(), workspace.high.cpu(), device=device, dtype=dtype)
+        if hasattr(workspace, "low"):
+            return cls(workspace.low, workspace.high, device=device, dtype=dtype)
+        low, high = workspace
+        return cls(low, high, device=device, dtype=dtype)
+
+    def sample(self, n: int, generator: torch.Generator) -> torch.Tensor:
+        """(n, 3) uniform in the box."""
+        u = torch.rand(n, 3, generator=generator, dtype=self.low.dtype, device="cpu").to(self.low.device)
+        return self.low + u * (self.high - self.low)
+
+    def clamp_(self, x: torch.Tensor) -> torch.Tensor:
+        return x.clamp_(min=self.low, max=self.high)
+
+
+def initial_candidates(box: Box, cfg: OptimizeConfig, seed: int) -> torch.Tensor:
+    """The uniform initial candidates, (N, 3); the same seed gives the same candidates to every method."""
+    gen = torch.Generator().manual_seed(int(seed))
+    return box.sample(cfg.candidates, gen)
+
+
+def scores_and_grads(objective: Objective, x: torch.Tensor, chunk: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Scores (N,) and their gradients d score / d x (N, 3), computed ``chunk`` candidates at a time.
+
+    Candidates do not interact, so the gradient of a chunk's summed score is each candidate's own
+    gradient; chunking only bounds the memory of the backward pass.
+    """
+    scores = torch.empty(x.shape[0], dtype=x.dtype, device=x.device)
+    grads = torch.empty_like(x)
+    for start in range(0, x.shape[0], chunk):
+        xs = x[start : start + chunk].detach().requires_grad_(True)
+        with torch.enable_grad():
+            s = objective(xs)
+            (g,) = torch.autograd.grad(s.sum(), xs)
+        scores[start : start + chunk] = s.detach()
+        grads[start : start + chunk] = g
+    return scores, grads
+
+
+def scores_only(objective: Objective, x: torch.Tensor, chunk: int) -> torch.Tensor:
+    """Scores (N,) without a graph, ``chunk`` candidates at a time."""
+    with torch.no_grad():
+        return torch.cat([objective(x[s : s + chunk]).detach() for s in range(0, x.shape[0], chunk)])
+
+
+def gradient_ascent(
+    objective: Objective, workspace: Any, cfg: OptimizeConfig, *, seed: int | None = None
+) -> OptimizationResult:
+    """Maximise ``objective`` from ``cfg.candidates`` uniform starts; see the module docstring.
+
+    Θ is evaluated N times per step plus once more after the last step: N (steps + 1) in all.
+    """
+    counted = CountingObjective(objective)
+    box = Box.of(workspace)
+    x0 = initial_candidates(box, cfg, cfg.seed if seed is None else seed)
+    x = x0.clone().requires_grad_(True)
+    opt = torch.optim.Adam([x], lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=cfg.decay)
+    xs: list[torch.Tensor] = [x0.clone()]
+    ss: list[torch.Tensor] = []
+    lrs: list[float] = []
+    for _ in range(cfg.steps):
+        s, g = scores_and_grads(counted, x, cfg.chunk)
+        ss.append(s)
+        x.grad = -g  # Adam minimises -Θ
+        lrs.append(float(opt.param_groups[0]["lr"]))
+        opt.step()
+        sched.step()
+        with torch.no_grad():
+            box.clamp_(x)
+        xs.append(x.detach().clone())
+    ss.append(scores_only(counted, x.detach(), cfg.chunk))
+    records = {step: top_k(xs[step], ss[step], cfg.top_k) for step in cfg.record}
+    final = rank(ss[-1], cfg.top_k)
+    traj = torch.stack([p[final] for p in xs]).double().cpu().numpy()
+    traj_scores = torch.stack([s[final] for s in ss]).double().cpu().numpy()
+    return OptimizationResult(
+        method="gradient",
+        records=records,
+        evaluations=counted.evaluations,
+        lrs=lrs,
+        trajectory=traj,
+        trajectory_scores=traj_scores,
+        initial=x0.double().cpu().numpy(),
+    )
+
+
+def run_method(objective: Objective, workspace: Any, cfg: OptimizeConfig, *, seed: int | None = None):
+    """Dispatch on ``cfg.method``: gradient, random or cem."""
+    from .baselines import cross_entropy_method, random_best
+
+    fn = {"gradient": gradient_ascent, "random": random_best, "cem": cross_entropy_method}[cfg.method]
+    return fn(objective, workspace, cfg, seed=seed)
