@@ -1,0 +1,59 @@
+"""ModelConfig: every size of Ω (encoder) and Φ (NeRF MLP) and of the renderer. Stored in the run manifest."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class ModelConfig(BaseModel):
+    """Shapes of the VisionNeRF. Two runs with equal configs have weights of equal shapes."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    # Ω, global branch: a timm ViT at the dataset's image size.
+    vit_name: str = Field("vit_tiny_patch16_224", description="timm model name of the ViT (patch 16).")
+    image_size: tuple[int, int] = Field((128, 160), description="Input H, W in pixels; both divisible by 16.")
+    vit_blocks: tuple[int, int, int, int] | None = Field(
+        None, description="The four ViT blocks whose tokens are reassembled; None = evenly spaced, last included."
+    )
+    reassemble_dim: int = Field(64, gt=0, description="Channels of each DPT reassembled/fused map.")
+    global_dim: int = Field(64, gt=0, description="Channels of the global (ViT) feature at H/2.")
+    # Ω, local branch: a small CNN at H/2.
+    local_dim: int = Field(32, gt=0, description="Channels of the local (CNN) feature at H/2.")
+    local_layers: int = Field(2, ge=0, description="Residual 3x3 conv layers of the local CNN after its stem.")
+    # Φ
+    pe_freqs: int = Field(6, ge=0, description="M: frequencies of the positional encoding of x.")
+    pe_freqs_dir: int = Field(4, ge=0, description="Frequencies of the positional encoding of d.")
+    pe_scale: float = Field(2.0, gt=0, description="x (metres, camera frame) is multiplied by this before γ.")
+    mlp_width: int = Field(256, gt=0, description="Width of Φ's ResNet MLP blocks.")
+    mlp_blocks: int = Field(4, gt=0, description="Number of pre-activation ResNet MLP blocks in Φ.")
+    density_activation: Literal["softplus", "relu"] = Field("softplus", description="Activation of the density.")
+
+    @model_validator(mode="after")
+    def _check(self) -> ModelConfig:
+        h, w = self.image_size
+        if h % 16 or w % 16 or h <= 0 or w <= 0:
+            raise ValueError(f"image_size {self.image_size} must be positive and divisible by 16 (ViT patches)")
+        return self
+
+    @property
+    def feature_dim(self) -> int:
+        """C of encode(): global + local channels."""
+        return self.global_dim + self.local_dim
+
+
+class RenderConfig(BaseModel):
+    """How rays are sampled and composited. Not part of the weights' shapes, but stored with them."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    n_coarse: int = Field(32, gt=0, description="Stratified samples per ray between box entry and exit.")
+    n_fine: int = Field(32, ge=0, description="Importance samples per ray drawn from the coarse weights.")
+    box_margin: float = Field(
+        0.02, ge=0, description="Metres added around the workspace box so the table top (z=0) is inside it."
+    )
+    background: Literal["white", "black"] = Field(
+        "black", description="Colour composited behind the box; rays end on the table inside the box anyway."
+    )
