@@ -1,7 +1,257 @@
-"""CLI commands (stub; filled in by the stage that owns it)."""
+"""`graspnerf gen-scenes` and `graspnerf datasets list|show|verify`: options -> graspnerf_cli.data."""
+
+from __future__ import annotations
+
+import re
+from enum import Enum
+from pathlib import Path
 
 import typer
 
+from ..common.cli_support import console, err_console, handle_errors, interactive, print_json
+from ..common.errors import UsageError
+
+datasets_app = typer.Typer(help="List, inspect and verify the versioned scene datasets.", no_args_is_help=True)
+
+
+class SetChoice(str, Enum):
+    single = "single"
+    A = "A"
+    B = "B"
+    C = "C"
+
+
+class SplitChoice(str, Enum):
+    train = "train"
+    test = "test"
+
+
+class RendererChoice(str, Enum):
+    tiny = "tiny"
+    egl = "egl"
+
+
+_OUT_HELP = "Dataset store folder. Default: $GRASPNERF_DATASETS, else ./datasets."
+
+
+def _store(out: Path | None) -> Path:
+    from ..data.store import default_store
+
+    return out if out is not None else default_store()
+
+
+def parse_image_size(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    if not m:
+        raise UsageError(f"--image-size {text!r} is not HxW", hint="e.g. --image-size 128x160")
+    return int(m.group(1)), int(m.group(2))
+
+
+def default_name(object_set: str, split: str) -> str:
+    """single-train / single-test for the single set, multi-<set>-<split> for A, B, C."""
+    return f"single-{split}" if object_set == "single" else f"multi-{object_set}-{split}"
+
+
+def build_config(
+    object_set: str,
+    episodes: int,
+    split: str,
+    seed: int,
+    name: str | None,
+    shard_size: int,
+    image_size: str,
+    renderer: str,
+):
+    """The GenerationConfig of the gen-scenes options; bad values raise UsageError naming the option."""
+    import pydantic
+
+    from ..data.manifest import MAX_EPISODES, GenerationConfig
+    from ..data.store import check_name
+    from ..sim import SimConfig
+
+    if episodes <= 0:
+        raise UsageError(f"--episodes must be positive, got {episodes}", hint="e.g. --episodes 20")
+    if episodes > MAX_EPISODES:
+        raise UsageError(f"--episodes {episodes} exceeds the maximum {MAX_EPISODES}")
+    if shard_size <= 0:
+        raise UsageError(f"--shard-size must be positive, got {shard_size}")
+    if not 0 <= seed < 1 << 40:
+        raise UsageError(f"--seed must be in [0, 2^40), got {seed}")
+    task = "single" if object_set == "single" else "multi"
+    try:
+        sim = SimConfig(task=task, object_set=object_set, image_size=parse_image_size(image_size), renderer=renderer)
+    except pydantic.ValidationError as exc:
+        raise UsageError(f"--image-size/--renderer: {exc.errors()[0]['msg']}") from exc
+    return GenerationConfig(
+        name=check_name(name or default_name(object_set, split)),
+        task=task,
+        set=object_set,
+        split=split,
+        seed=seed,
+        episodes=episodes,
+        shard_size=shard_size,
+        sim=sim,
+    )
+
+
+@handle_errors
+def gen_scenes(
+    object_set: SetChoice = typer.Option(..., "--set", help="Object set (single -> single-object task)."),
+    episodes: int = typer.Option(..., "--episodes", help="Episodes to simulate (multi: 5 scenes each)."),
+    split: SplitChoice = typer.Option(SplitChoice.train, "--split", help="Split; it salts the episode seeds."),
+    seed: int = typer.Option(0, "--seed", help="Base seed; train and test episode seeds never overlap."),
+    name: str | None = typer.Option(
+        None, "--name", help="Dataset name. Default: single-<split> or multi-<set>-<split>, e.g. multi-B-train."
+    ),
+    out: Path | None = typer.Option(None, "--out", help=_OUT_HELP),
+    workers: int = typer.Option(1, "--workers", help="Worker processes (the shards are byte-identical for any K)."),
+    shard_size: int = typer.Option(50, "--shard-size", help="Scenes per shard."),
+    image_size: str = typer.Option("128x160", "--image-size", help="Image size HxW, multiples of 16."),
+    renderer: RendererChoice = typer.Option(
+        RendererChoice.tiny, "--renderer", help="pybullet renderer: tiny (CPU TinyRenderer) or egl."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary instead of the ref."),
+) -> None:
+    """Simulate scenes and write a new immutable dataset version OUT/NAME/vK (or reuse an identical one).
+
+    The last line on stdout is the ref, e.g. multi-B-train@v1."""
+    from ..data.writer import generate_dataset
+
+    if workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {workers}")
+    cfg = build_config(object_set.value, episodes, split.value, seed, name, shard_size, image_size, renderer.value)
+    store = _store(out)
+    if interactive() and not as_json:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+        with Progress(
+            "[progress.description]{task.description}",
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            console=err_console,
+        ) as bar:
+            task = bar.add_task(cfg.name, total=cfg.total_scenes)
+            result = generate_dataset(cfg, store, workers=workers, progress=lambda n: bar.advance(task, n))
+    else:
+        result = generate_dataset(cfg, store, workers=workers)
+    if as_json:
+        print_json(result.summary())
+        return
+    if result.reused:
+        err_console.print(f"identical config: reusing existing {result.ref} at {result.ref.path} (nothing generated)")
+    else:
+        resumed = f", {result.resumed_shards} shard(s) kept from an interrupted run" if result.resumed_shards else ""
+        err_console.print(
+            f"wrote {result.manifest.totals.scenes} scenes in {len(result.manifest.shards)} shard(s) to "
+            f"{result.ref.path} in {result.seconds:.1f} s{resumed}"
+        )
+    typer.echo(str(result.ref))
+
+
+@datasets_app.command("list")
+@handle_errors
+def list_cmd(
+    out: Path | None = typer.Option(None, "--out", help=_OUT_HELP),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON rows instead of a table."),
+) -> None:
+    """List every complete dataset version in the store."""
+    from rich.table import Table
+
+    from ..data.show import store_listing
+
+    store = _store(out)
+    rows = store_listing(store)
+    if as_json:
+        print_json(rows)
+        return
+    if not rows:
+        err_console.print(f"no datasets in {store} (create one with `graspnerf gen-scenes`)")
+        return
+    table = Table(title=f"datasets in {store}")
+    for col in ("ref", "task", "set", "split", "scenes", "size"):
+        table.add_column(col, justify="right" if col in ("scenes", "size") else "left")
+    for r in rows:
+        if "error" in r:
+            table.add_row(r["ref"], "[red]invalid manifest[/]", "", "", "", "")
+        else:
+            table.add_row(r["ref"], r["task"], r["set"], r["split"], str(r["scenes"]), f"{r['bytes'] / 1e6:.1f} MB")
+    console.print(table)
+
+
+@datasets_app.command("show")
+@handle_errors
+def show_cmd(
+    ref: str = typer.Argument(..., help="name@vK, name (latest version) or a version folder path."),
+    out: Path | None = typer.Option(None, "--out", help=_OUT_HELP),
+    scene: int | None = typer.Option(None, "--scene", help="Also summarise scene I (0-based)."),
+    png: Path | None = typer.Option(None, "--png", help="Write the three camera images of --scene (default 0) here."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of tables."),
+) -> None:
+    """Summarise a dataset version; with --png, draw one scene (mask tinted, grasp marked)."""
+    from rich.table import Table
+
+    from ..data.reader import open_dataset
+    from ..data.show import dataset_summary, scene_summary, write_scene_png
+
+    with open_dataset(ref, _store(out)) as ds:
+        info = dataset_summary(ds)
+        if scene is not None or png is not None:
+            info["scene_info"] = scene_summary(ds, scene or 0)
+        if png is not None:
+            h, w = write_scene_png(ds, scene or 0, png)
+            info["png"] = {"path": str(png), "height": h, "width": w}
+    if as_json:
+        print_json(info)
+        return
+    table = Table(title=info["ref"], show_header=False)
+    for key, value in info.items():
+        if key not in ("scene_info", "png"):
+            table.add_row(key, str(value))
+    console.print(table)
+    if "scene_info" in info:
+        s = info["scene_info"]
+        console.print(
+            f"scene {s['scene']}: episode {s['episode']} step {s['step']}, {s['obj_count']} object(s), "
+            f"grasp on slot {s['grasp_object']} at {s['grasp_x']}"
+        )
+        for o in s["objects"]:
+            console.print(f"  slot {o['slot']}: {o['name']} at {o['position']} yaw {o['yaw']}")
+    if png is not None:
+        console.print(f"wrote {png} ({info['png']['width']}x{info['png']['height']})")
+
+
+@datasets_app.command("verify")
+@handle_errors
+def verify_cmd(
+    ref: str = typer.Argument(..., help="name@vK, name (latest version) or a version folder path."),
+    out: Path | None = typer.Option(None, "--out", help=_OUT_HELP),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON report."),
+) -> None:
+    """Check every shard's size, sha256 and structure against the manifest (exit 3: corrupt, 2: invalid)."""
+    from ..data.verify import verify_dataset
+
+    report = verify_dataset(ref, _store(out))
+    if as_json:
+        print_json(
+            {
+                "ref": str(report.ref),
+                "ok": report.ok,
+                "shards": [{"file": s.file, "ok": s.ok, "problems": list(s.problems)} for s in report.shards],
+            }
+        )
+    else:
+        for s in report.shards:
+            if not s.ok:
+                err_console.print(f"[red]BAD[/] {s.file}: {'; '.join(s.problems)}", highlight=False)
+    report.raise_if_bad()
+    if not as_json:
+        console.print(
+            f"{report.ref}: {len(report.shards)} shard(s), {report.manifest.totals.scenes} scenes: all OK",
+            highlight=False,
+        )
+
 
 def register(app: typer.Typer) -> None:
-    pass
+    app.command("gen-scenes")(gen_scenes)
+    app.add_typer(datasets_app, name="datasets")

@@ -1,0 +1,110 @@
+"""Write one shard deterministically and check a shard's structure against the layout table."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from ..common.atomic import atomic_path
+from .layout import (
+    ATTR_COUNT,
+    ATTR_FINGERPRINT,
+    ATTR_IMAGE_SIZE,
+    ATTR_INDEX,
+    ATTR_SCHEMA,
+    ATTR_START,
+    FIELDS,
+    HDF5_LIBVER,
+    IMAGE_COMPRESSION,
+    SHARD_SCHEMA_VERSION,
+)
+
+
+def stack_scenes(scenes: Sequence[Mapping[str, Any]], height: int, width: int) -> dict[str, np.ndarray]:
+    """Stack scene dicts (the simulator's output) into one (n, *shape) array per field, checking shapes."""
+    out = {}
+    for f in FIELDS:
+        want = f.scene_shape(height, width)
+        arrays = []
+        for i, scene in enumerate(scenes):
+            if f.name not in scene:
+                raise ValueError(f"simulator scene {i} lacks field {f.name!r}")
+            a = np.asarray(scene[f.name])
+            if a.shape != want:
+                raise ValueError(f"simulator scene {i} field {f.name!r} has shape {a.shape}, expected {want}")
+            arrays.append(a.astype(f.dtype, copy=False))
+        out[f.name] = np.stack(arrays)
+    return out
+
+
+def write_shard(
+    path: Path,
+    arrays: Mapping[str, np.ndarray],
+    *,
+    config_fingerprint: str,
+    index: int,
+    start: int,
+    image_size: tuple[int, int],
+) -> None:
+    """Write the shard atomically. The bytes depend only on the arrays and these arguments:
+    no timestamps (track_times=False), a pinned libver, and attributes written in a fixed order."""
+    n = len(arrays["rgb"])
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w", libver=HDF5_LIBVER, track_order=False) as h5:
+            h5.attrs[ATTR_SCHEMA] = np.int64(SHARD_SCHEMA_VERSION)
+            h5.attrs[ATTR_FINGERPRINT] = config_fingerprint
+            h5.attrs[ATTR_INDEX] = np.int64(index)
+            h5.attrs[ATTR_START] = np.int64(start)
+            h5.attrs[ATTR_COUNT] = np.int64(n)
+            h5.attrs[ATTR_IMAGE_SIZE] = np.asarray(image_size, dtype=np.int64)
+            for f in FIELDS:
+                data = arrays[f.name]
+                if f.image:
+                    h5.create_dataset(
+                        f.name,
+                        data=data,
+                        chunks=(1, *data.shape[1:]),  # one scene per chunk: a scene read touches one chunk
+                        compression=IMAGE_COMPRESSION,
+                        shuffle=data.dtype.kind == "f",
+                        track_times=False,
+                    )
+                else:
+                    # Small per-scene metadata: contiguous, read whole on first access.
+                    h5.create_dataset(f.name, data=data, track_times=False)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; datasets are shared read-only files
+
+
+def structure_problems(h5: h5py.File, *, scenes: int, image_size: tuple[int, int]) -> list[str]:
+    """Everything wrong with an open shard's layout (empty list: fine). Reads metadata only."""
+    problems = []
+    schema = h5.attrs.get(ATTR_SCHEMA)
+    if schema is None:
+        problems.append(f"attribute {ATTR_SCHEMA} missing")
+    elif int(schema) != SHARD_SCHEMA_VERSION:
+        problems.append(f"schema version {int(schema)}, expected {SHARD_SCHEMA_VERSION}")
+    count = h5.attrs.get(ATTR_COUNT)
+    if count is None or int(count) != scenes:
+        problems.append(f"attribute {ATTR_COUNT} is {count}, manifest says {scenes}")
+    h, w = image_size
+    names = set(h5.keys())
+    wanted = {f.name for f in FIELDS}
+    for extra in sorted(names - wanted):
+        problems.append(f"unexpected dataset {extra!r}")
+    for f in FIELDS:
+        if f.name not in names:
+            problems.append(f"dataset {f.name!r} missing")
+            continue
+        ds = h5[f.name]
+        shape = (scenes, *f.scene_shape(h, w))
+        if not isinstance(ds, h5py.Dataset):
+            problems.append(f"{f.name!r} is not a dataset")
+        elif ds.shape != shape:
+            problems.append(f"dataset {f.name!r} has shape {ds.shape}, expected {shape}")
+        elif ds.dtype != f.dtype:
+            problems.append(f"dataset {f.name!r} has dtype {ds.dtype}, expected {f.dtype}")
+    return problems

@@ -1,0 +1,295 @@
+"""Generate a dataset version: episodes -> shards (in worker processes) -> manifest -> visible version.
+
+Crash safety: everything is written inside a hidden ``.v<k>.partial`` folder; each shard is written to a
+temporary name and renamed; the manifest is written last and only then is the folder renamed to
+``v<k>``. Re-running the same config resumes the partial folder and keeps the shards already finished.
+
+Determinism: a shard's bytes depend only on the config and its index (each shard re-derives its episode
+seeds, see seeds.py), so ``--workers`` changes the speed, never the bytes.
+"""
+
+from __future__ import annotations
+
+import atexit
+import concurrent.futures as cf
+import datetime as dt
+import multiprocessing as mp
+import os
+import queue
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+
+from .. import __version__
+from ..common.atomic import ensure_writable_dir, sha256_file, write_json_atomic
+from ..common.errors import ValidationError
+from .layout import ATTR_FINGERPRINT, SHARD_SCHEMA_VERSION, shard_name
+from .manifest import DatasetManifest, GenerationConfig, ShardEntry, Totals, current_catalog, load_manifest
+from .seeds import episode_seed
+from .shardio import stack_scenes, structure_problems, write_shard
+from .store import (
+    MANIFEST_NAME,
+    DatasetRef,
+    check_name,
+    complete_versions,
+    partial_dir,
+    partial_versions,
+    version_dir,
+)
+
+PENDING_CONFIG = "generation.json"  # inside a .partial folder: which config it is being written for
+
+
+@dataclass(frozen=True)
+class GenerationResult:
+    ref: DatasetRef
+    manifest: DatasetManifest
+    reused: bool  # an identical complete version existed; nothing was generated
+    resumed_shards: int  # shards kept from an interrupted run of the same config
+    seconds: float
+
+    def summary(self) -> dict[str, Any]:
+        """Machine-readable summary (printed by ``gen-scenes --json``)."""
+        m = self.manifest
+        return {
+            "ref": str(self.ref),
+            "path": str(self.ref.path),
+            "reused": self.reused,
+            "resumed_shards": self.resumed_shards,
+            "scenes": m.totals.scenes,
+            "episodes": m.totals.episodes,
+            "shards": len(m.shards),
+            "bytes": m.totals.bytes,
+            "fingerprint": m.dataset_fingerprint,
+            "config_fingerprint": m.config_fingerprint,
+            "seconds": round(self.seconds, 3),
+        }
+
+
+def shard_scene_range(cfg: GenerationConfig, index: int) -> tuple[int, int]:
+    start = index * cfg.shard_size
+    return start, min(start + cfg.shard_size, cfg.total_scenes)
+
+
+# -- worker side --------------------------------------------------------------------------------
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(sim_json: str, progress_queue: Any) -> None:
+    """Pool initializer: one Simulator per process, reused for all its shards."""
+    from ..sim import SimConfig, Simulator
+
+    sim = Simulator(SimConfig.model_validate_json(sim_json))
+    sim.__enter__()
+    atexit.register(sim.__exit__, None, None, None)
+    _WORKER["sim"] = sim
+    _WORKER["queue"] = progress_queue
+
+
+def _worker_shard(cfg_json: str, index: int, path: str) -> int:
+    cfg = GenerationConfig.model_validate_json(cfg_json)
+    q = _WORKER["queue"]
+    build_shard(_WORKER["sim"], cfg, index, Path(path), progress=q.put)
+    return index
+
+
+def build_shard(sim: Any, cfg: GenerationConfig, index: int, path: Path, progress: Callable[[int], Any]) -> None:
+    """Simulate the episodes that cover shard ``index`` and write it to ``path`` (atomically)."""
+    start, end = shard_scene_range(cfg, index)
+    spe = cfg.scenes_per_episode
+    scenes: list[dict[str, Any]] = []
+    for ep in range(start // spe, (end - 1) // spe + 1):
+        got = sim.generate_episode(episode_seed(cfg.split, cfg.seed, ep), ep)
+        if len(got) != spe:
+            raise RuntimeError(f"simulator returned {len(got)} scenes for episode {ep}, expected {spe}")
+        lo, hi = max(start, ep * spe), min(end, (ep + 1) * spe)
+        scenes.extend(got[lo - ep * spe : hi - ep * spe])
+        progress(hi - lo)
+    h, w = cfg.sim.image_size
+    arrays = stack_scenes(scenes, h, w)
+    write_shard(path, arrays, config_fingerprint=cfg.fingerprint(), index=index, start=start, image_size=(h, w))
+
+
+# -- parent side --------------------------------------------------------------------------------
+def find_identical(store: Path, cfg: GenerationConfig) -> DatasetRef | None:
+    """The newest complete version of cfg.name written with exactly this config, if any."""
+    fp = cfg.fingerprint()
+    for k in reversed(complete_versions(store, cfg.name)):
+        try:
+            man = load_manifest(version_dir(store, cfg.name, k) / MANIFEST_NAME)
+        except ValidationError:
+            continue  # a broken version is verify's business; it is never "identical"
+        if man.config_fingerprint == fp:
+            return DatasetRef(cfg.name, k, version_dir(store, cfg.name, k))
+    return None
+
+
+def _claim_partial(store: Path, cfg: GenerationConfig) -> tuple[int, Path]:
+    """Reuse the partial folder of an interrupted run of this config, or create the next version's."""
+    fp = cfg.fingerprint()
+    for k in partial_versions(store, cfg.name):
+        folder = partial_dir(store, cfg.name, k)
+        pending = _pending_config(folder)
+        if pending is not None and pending.fingerprint() == fp:
+            return k, folder
+    used = complete_versions(store, cfg.name) + partial_versions(store, cfg.name)
+    k = max(used, default=0) + 1
+    folder = partial_dir(store, cfg.name, k)
+    folder.mkdir(parents=True)
+    write_json_atomic(folder / PENDING_CONFIG, cfg.model_dump(mode="json"))
+    return k, folder
+
+
+def _pending_config(folder: Path) -> GenerationConfig | None:
+    """The config a partial folder is being written for (None if unreadable: then it is left alone)."""
+    try:
+        if (folder / PENDING_CONFIG).is_file():
+            return GenerationConfig.model_validate_json((folder / PENDING_CONFIG).read_text(encoding="utf-8"))
+        return load_manifest(folder / MANIFEST_NAME).config
+    except (OSError, ValueError, ValidationError):
+        return None
+
+
+def _shard_is_done(path: Path, cfg: GenerationConfig, index: int) -> bool:
+    """A shard left by an interrupted run: keep it if it is readable, for this config, and well formed.
+    (Shards are renamed into place only when complete, so a present file is never half-written.)"""
+    if not path.is_file():
+        return False
+    start, end = shard_scene_range(cfg, index)
+    try:
+        with h5py.File(path, "r") as h5:
+            if h5.attrs.get(ATTR_FINGERPRINT) != cfg.fingerprint():
+                return False
+            return not structure_problems(h5, scenes=end - start, image_size=tuple(cfg.sim.image_size))
+    except OSError:
+        return False
+
+
+def generate_dataset(
+    cfg: GenerationConfig,
+    store: Path,
+    *,
+    workers: int = 1,
+    progress: Callable[[int], Any] | None = None,
+    on_shard_written: Callable[[int], Any] | None = None,
+) -> GenerationResult:
+    """Write (or reuse) the version of ``cfg`` in ``store``; see the module docstring.
+
+    progress(n) is called with the number of scenes just finished; on_shard_written(index) after each
+    shard is in place (the tests use it to interrupt a run at a known point)."""
+    t0 = time.perf_counter()
+    check_name(cfg.name)
+    if workers < 1:
+        raise ValueError("workers must be >= 1")
+    store = ensure_writable_dir(Path(store))
+    progress = progress or (lambda n: None)
+
+    existing = find_identical(store, cfg)
+    if existing is not None:
+        man = load_manifest(existing.path / MANIFEST_NAME)
+        progress(man.totals.scenes)
+        return GenerationResult(existing, man, True, 0, time.perf_counter() - t0)
+
+    k, folder = _claim_partial(store, cfg)
+    todo = []
+    resumed = 0
+    for i in range(cfg.n_shards):
+        path = folder / shard_name(i)
+        if _shard_is_done(path, cfg, i):
+            resumed += 1
+            start, end = shard_scene_range(cfg, i)
+            progress(end - start)
+        else:
+            path.unlink(missing_ok=True)
+            todo.append(i)
+
+    if workers == 1 or len(todo) <= 1:
+        _run_inline(cfg, folder, todo, progress, on_shard_written)
+    else:
+        _run_pool(cfg, folder, todo, min(workers, len(todo)), progress, on_shard_written)
+
+    man = _finish(store, cfg, k, folder)
+    return GenerationResult(
+        DatasetRef(cfg.name, k, version_dir(store, cfg.name, k)), man, False, resumed, time.perf_counter() - t0
+    )
+
+
+def _run_inline(cfg, folder, todo, progress, on_shard_written) -> None:
+    if not todo:
+        return
+    from ..sim import Simulator
+
+    with Simulator(cfg.sim) as sim:
+        for i in todo:
+            build_shard(sim, cfg, i, folder / shard_name(i), progress)
+            if on_shard_written:
+                on_shard_written(i)
+
+
+def _run_pool(cfg, folder, todo, workers, progress, on_shard_written) -> None:
+    # spawn: a fresh interpreter per worker, so no pybullet client or h5py handle is inherited by fork.
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    cfg_json = cfg.model_dump_json()
+    with cf.ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_worker_init, initargs=(cfg.sim.model_dump_json(), q)
+    ) as pool:
+        pending = {pool.submit(_worker_shard, cfg_json, i, str(folder / shard_name(i))) for i in todo}
+        try:
+            while pending:
+                done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+                _drain(q, progress)
+                for fut in done:
+                    index = fut.result()  # re-raises a worker's exception here
+                    if on_shard_written:
+                        on_shard_written(index)
+        except BaseException:
+            for fut in pending:
+                fut.cancel()
+            raise
+        _drain(q, progress)
+
+
+def _drain(q: Any, progress: Callable[[int], Any]) -> None:
+    while True:
+        try:
+            progress(q.get_nowait())
+        except queue.Empty:
+            return
+
+
+def _finish(store: Path, cfg: GenerationConfig, k: int, folder: Path) -> DatasetManifest:
+    """Hash the shards, write the manifest, then make the version visible with one rename."""
+    shards = []
+    for i in range(cfg.n_shards):
+        path = folder / shard_name(i)
+        start, end = shard_scene_range(cfg, i)
+        shards.append(
+            ShardEntry(file=path.name, scenes=end - start, bytes=path.stat().st_size, sha256=sha256_file(path))
+        )
+    man = DatasetManifest(
+        schema_version=SHARD_SCHEMA_VERSION,
+        generator_version=__version__,
+        name=cfg.name,
+        version=k,
+        config_fingerprint=cfg.fingerprint(),
+        config=cfg,
+        catalog=current_catalog(),
+        shards=shards,
+        totals=Totals(scenes=cfg.total_scenes, episodes=cfg.episodes, bytes=sum(s.bytes for s in shards)),
+        created_at=dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+    )
+    write_json_atomic(folder / MANIFEST_NAME, man.model_dump(mode="json"))
+    os.chmod(folder / MANIFEST_NAME, 0o644)
+    (folder / PENDING_CONFIG).unlink(missing_ok=True)  # after the manifest: _pending_config reads either
+    final = version_dir(store, cfg.name, k)
+    if final.exists():  # another process finished the same version number first
+        shutil.rmtree(folder)
+        raise ValidationError(f"{final} appeared while writing it", hint="do not run two gen-scenes at once")
+    folder.rename(final)
+    return man
