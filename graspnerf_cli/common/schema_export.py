@@ -14,6 +14,9 @@ def manifest_models() -> dict[str, type[BaseModel]]:
     """Every pydantic model that is written to disk as a manifest or result, by schema file stem."""
     models: dict[str, type[BaseModel]] = {}
     # Each stage adds its models here (import inside, so the CLI stays fast to start).
+    from ..data.manifest import DatasetManifest
+
+    models["dataset_manifest"] = DatasetManifest
     return models
 
 
