@@ -1,0 +1,92 @@
+"""Grasp candidates for training Θ: positives on a demonstrated top face, negatives in the workspace.
+
+All functions are numpy and take an explicit ``np.random.Generator``, so that training, held-out
+evaluation and tests draw reproducible candidates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..common.errors import ValidationError
+
+DOWN = np.array([0.0, 0.0, -1.0])  # the paper's 3-DoF approach direction
+
+
+def face_triangles(quads: np.ndarray) -> np.ndarray:
+    """quads (F, 4, 3) convex, corners in order -> triangles (2F, 3, 3): fan (0,1,2), (0,2,3)."""
+    quads = np.asarray(quads, dtype=np.float64)
+    first = quads[:, [0, 1, 2]]
+    second = quads[:, [0, 2, 3]]
+    return np.concatenate([first, second], axis=0)
+
+
+def triangle_areas(tris: np.ndarray) -> np.ndarray:
+    """tris (T, 3, 3) -> (T,) areas."""
+    cross = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    return 0.5 * np.linalg.norm(cross, axis=-1)
+
+
+def sample_on_faces(quads: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n points uniform over the area of the union of disjoint convex quads (F, 4, 3) -> (n, 3)."""
+    tris = face_triangles(quads)
+    areas = triangle_areas(tris)
+    total = areas.sum()
+    if not np.isfinite(total) or total <= 0:
+        raise ValidationError("the demonstrated object's top face has zero area", hint="regenerate the dataset")
+    which = rng.choice(len(tris), size=n, p=areas / total)
+    # Uniform in a triangle: fold the unit square onto it.
+    u, v = rng.random(n), rng.random(n)
+    flip = u + v > 1.0
+    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+    t = tris[which]
+    return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+
+
+def demonstrated_faces(top_faces: np.ndarray, top_face_count: np.ndarray, grasp_object: int) -> np.ndarray:
+    """The quads (F, 4, 3) of the demonstrated object's top face, from a Scene's padded arrays."""
+    obj = int(grasp_object)
+    if obj < 0 or obj >= len(top_face_count) or int(top_face_count[obj]) <= 0:
+        raise ValidationError(
+            f"scene has no demonstrated grasp (grasp_object={obj})",
+            hint="use a dataset whose scenes record a demonstrated grasp",
+        )
+    return np.asarray(top_faces[obj, : int(top_face_count[obj])], dtype=np.float64)
+
+
+def sample_uniform_box(low: np.ndarray, high: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n points uniform in the axis-aligned box [low, high] -> (n, 3)."""
+    low = np.asarray(low, dtype=np.float64)
+    high = np.asarray(high, dtype=np.float64)
+    return low + rng.random((n, 3)) * (high - low)
+
+
+def sample_candidates(
+    faces: np.ndarray, low: np.ndarray, high: np.ndarray, n_candidates: int, rng: np.random.Generator
+) -> np.ndarray:
+    """(n_candidates, 3): index 0 one positive on ``faces`` (F, 4, 3), then negatives in the box."""
+    pos = sample_on_faces(faces, 1, rng)
+    neg = sample_uniform_box(low, high, n_candidates - 1, rng)
+    return np.concatenate([pos, neg], axis=0)
+
+
+def point_in_quads(points: np.ndarray, quads: np.ndarray, tol: float = 1e-6, check_height: bool = True) -> np.ndarray:
+    """Whether each of points (N, 3) lies on one of the convex quads (F, 4, 3) -> (N,) bool.
+
+    A point is inside when it is on the inner side of every edge in x-y and (if ``check_height``)
+    at the quad's height within ``tol``; ``check_height=False`` asks "seen from above".
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    inside_any = np.zeros(len(pts), dtype=bool)
+    for quad in np.asarray(quads, dtype=np.float64):
+        a = quad[:, :2]
+        b = np.roll(a, -1, axis=0)
+        edge = b - a  # (4, 2)
+        rel = pts[:, None, :2] - a[None]  # (N, 4, 2)
+        cross = edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0]
+        # Accept either winding, so a mislabelled order does not silently empty the set.
+        inside = np.all(cross >= -tol, axis=1) | np.all(cross <= tol, axis=1)
+        if check_height:
+            inside &= np.abs(pts[:, 2] - quad[:, 2].mean()) <= max(tol, 1e-5)
+        inside_any |= inside
+    return inside_any

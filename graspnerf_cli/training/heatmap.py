@@ -1,0 +1,183 @@
+"""The paper's Fig. 3: Σ_i Θ(g, o_i) over a grid of the workspace, seen from above.
+
+The grid is N cells along the longer x-y side of the workspace (square cells). For height:
+``z="auto"`` evaluates ``z_levels`` heights spread over the workspace's z range and shows, per x-y
+cell, the maximum over them (the height where a suction cup would best be placed); a number shows
+that single slice. d is fixed to (0, 0, -1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..common.atomic import atomic_path
+from ..common.errors import UsageError
+from ..model.grasp_head import GraspSuccessModel
+from .candidates import DOWN, point_in_quads
+
+
+@dataclass
+class HeatmapResult:
+    xs: np.ndarray  # (nx,) cell centres, m
+    ys: np.ndarray  # (ny,)
+    zs: np.ndarray  # (nz,) heights evaluated
+    values: np.ndarray  # (nz, ny, nx) Σ_i Θ
+    best: np.ndarray  # (ny, nx) max over z
+    best_z: np.ndarray  # (ny, nx) the height of that max
+    views: int
+
+    def top_cells(self, k: int) -> np.ndarray:
+        """(k, 4): x, y, z, value of the k highest cells of ``best``, highest first."""
+        flat = self.best.ravel()
+        k = min(k, flat.size)
+        idx = np.argsort(-flat)[:k]
+        iy, ix = np.unravel_index(idx, self.best.shape)
+        return np.stack([self.xs[ix], self.ys[iy], self.best_z[iy, ix], flat[idx]], axis=1)
+
+
+def grid_axes(low: np.ndarray, high: np.ndarray, resolution: int, z: str | float, z_levels: int):
+    """Cell centres along x, y (square cells, ``resolution`` along the longer side) and heights."""
+    ext = high[:2] - low[:2]
+    cell = float(ext.max()) / resolution
+    nx, ny = max(1, round(ext[0] / cell)), max(1, round(ext[1] / cell))
+    xs = low[0] + (np.arange(nx) + 0.5) * ext[0] / nx
+    ys = low[1] + (np.arange(ny) + 0.5) * ext[1] / ny
+    if z == "auto":
+        zs = np.linspace(low[2], high[2], z_levels)
+    else:
+        zv = float(z)
+        if not low[2] <= zv <= high[2]:
+            raise UsageError(f"--z {zv} is outside the workspace z range [{low[2]:.3f}, {high[2]:.3f}]")
+        zs = np.array([zv])
+    return xs, ys, zs
+
+
+@torch.no_grad()
+def evaluate_grid(
+    model: GraspSuccessModel,
+    feats: torch.Tensor,
+    K: torch.Tensor,
+    E: torch.Tensor,
+    low: np.ndarray,
+    high: np.ndarray,
+    *,
+    resolution: int = 64,
+    z: str | float = "auto",
+    z_levels: int = 16,
+    chunk: int = 8192,
+) -> HeatmapResult:
+    """Σ over the V views in feats (V, C, h, w) of Θ on the grid; K (V, 3, 3), E (V, 4, 4)."""
+    xs, ys, zs = grid_axes(np.asarray(low), np.asarray(high), resolution, z, z_levels)
+    gz, gy, gx = np.meshgrid(zs, ys, xs, indexing="ij")
+    pts = np.stack([gx, gy, gz], axis=-1).reshape(-1, 3)
+    dtype = feats.dtype
+    out = np.empty(len(pts), dtype=np.float64)
+    for start in range(0, len(pts), chunk):
+        x = torch.as_tensor(pts[start : start + chunk], dtype=dtype, device=feats.device)
+        d = torch.as_tensor(DOWN, dtype=dtype, device=feats.device).expand_as(x)
+        out[start : start + chunk] = model.objective(feats, K, E, x, d).double().cpu().numpy()
+    values = out.reshape(len(zs), len(ys), len(xs))
+    arg = values.argmax(0)
+    best = np.take_along_axis(values, arg[None], 0)[0]
+    return HeatmapResult(xs, ys, zs, values, best, zs[arg], views=int(feats.shape[0]))
+
+
+def max_on_object(result: HeatmapResult, faces: list[np.ndarray]) -> bool:
+    """Whether the highest cell lies, seen from above, on one of the top faces (each (4, 3))."""
+    if not faces:
+        return False
+    top = result.top_cells(1)[:, :3]
+    return bool(point_in_quads(top, np.stack(faces), check_height=False)[0])
+
+
+def _project(points: np.ndarray, K: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """World points (N, 3) -> pixels (N, 2) (u = column, v = row; OpenCV pinhole, no distortion)."""
+    cam = points @ E[:3, :3].T + E[:3, 3]
+    uvw = cam @ K.T
+    return uvw[:, :2] / uvw[:, 2:3]
+
+
+def draw_figure(
+    path: Path,
+    result: HeatmapResult,
+    rgb: np.ndarray,
+    K: np.ndarray,
+    E: np.ndarray,
+    faces: list[np.ndarray],
+    grasp_x: np.ndarray | None,
+    title: str,
+    top_k: int = 20,
+) -> None:
+    """One PNG, three panels: the scene (front camera, top faces outlined), the heat map seen from
+    above, and the ``top_k`` highest cells; the true top faces are outlined in every panel."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5.2), gridspec_kw={"width_ratios": [1.25, 1, 1]})
+    ax0, ax1, ax2 = axes
+    ax0.imshow(rgb)
+    for quad in faces:
+        uv = _project(np.asarray(quad, dtype=np.float64), K, E)
+        ax0.add_patch(Polygon(uv, closed=True, fill=False, edgecolor="cyan", linewidth=1.2))
+    ax0.set_title("scene (front camera), top faces outlined")
+    ax0.set_axis_off()
+
+    dx = (result.xs[1] - result.xs[0]) if len(result.xs) > 1 else 0.01
+    dy = (result.ys[1] - result.ys[0]) if len(result.ys) > 1 else 0.01
+    extent = (result.xs[0] - dx / 2, result.xs[-1] + dx / 2, result.ys[0] - dy / 2, result.ys[-1] + dy / 2)
+    im = ax1.imshow(result.best, origin="lower", extent=extent, cmap="viridis", aspect="equal")
+    fig.colorbar(im, ax=ax1, fraction=0.046, pad=0.04, label=f"Σ Θ over {result.views} view(s)")
+    zdesc = f"max over {len(result.zs)} heights" if len(result.zs) > 1 else f"z = {result.zs[0]:.3f} m"
+    ax1.set_title(f"objective seen from above ({zdesc})")
+
+    top = result.top_cells(top_k)
+    ax2.set_facecolor("#f2f2f2")
+    sc = ax2.scatter(top[:, 0], top[:, 1], c=top[:, 3], cmap="viridis", s=40, marker="s", edgecolors="none")
+    ax2.scatter(top[:1, 0], top[:1, 1], marker="*", s=260, c="red", edgecolors="black", label="max")
+    fig.colorbar(sc, ax=ax2, fraction=0.046, pad=0.04, label="Σ Θ")
+    ax2.set_xlim(extent[0], extent[1])
+    ax2.set_ylim(extent[2], extent[3])
+    ax2.set_aspect("equal")
+    hit = "on an object" if max_on_object(result, faces) else "NOT on an object"
+    ax2.set_title(f"top {len(top)} cells (max {hit})")
+
+    for ax in (ax1, ax2):
+        for quad in faces:
+            ax.add_patch(
+                Polygon(
+                    np.asarray(quad)[:, :2],
+                    closed=True,
+                    fill=False,
+                    edgecolor="white" if ax is ax1 else "black",
+                    linewidth=1.4,
+                )
+            )
+        if grasp_x is not None:
+            ax.scatter([grasp_x[0]], [grasp_x[1]], marker="x", s=60, c="orange", label="demonstrated grasp")
+        ax.set_xlabel("x (m, away from the robot)")
+        ax.set_ylabel("y (m)")
+    ax2.legend(loc="upper right", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    with atomic_path(Path(path)) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def heatmap_summary(result: HeatmapResult, faces: list[np.ndarray]) -> dict[str, Any]:
+    top = result.top_cells(1)[0]
+    return {
+        "views": result.views,
+        "grid": [len(result.xs), len(result.ys), len(result.zs)],
+        "max_x": top[:3].tolist(),
+        "max_value": float(top[3]),
+        "max_on_object": max_on_object(result, faces),
+    }

@@ -1,0 +1,453 @@
+"""`graspnerf transfer`: train the grasp-success head Ψ (paper section 3.1, "Training").
+
+With a backbone run, Ω and Φ are loaded and frozen; the features of every observation (scene ×
+camera) are computed once, cached, and reused every epoch, so a step costs Φ's forward pass and
+Ψ's forward and backward pass only. With ``backbone=None`` (``--backbone none``, the paper's
+no-NeRF baseline) Ω, Φ and Ψ start from the ViT initialisation only and train jointly.
+
+Loss: for each observation, 2048 candidates with the same d = (0, 0, -1): index 0 a point drawn
+afresh on the demonstrated object's top face, 2047 uniform in the workspace; cross-entropy with
+target 0. The held-out metric scores fixed candidates on held-out scenes: the rank of the positive
+(1 = best) and the share of observations where it ranks first.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .. import __version__
+from ..common.atomic import fingerprint as json_fingerprint
+from ..common.errors import TrainingDivergedError, UsageError, ValidationError
+from ..common.progress import TrainingProgress
+from ..common.runs import RunDir
+from ..common.torch_utils import pick_device, seed_everything
+from ..model.config import ModelConfig
+from ..model.grasp_head import GraspSuccessModel, images_to_tensor
+from ..model.visionnerf import VisionNeRF
+from .candidates import DOWN, demonstrated_faces, sample_candidates
+from .grasp_manifest import BackboneLink, DatasetLink, GraspModelManifest, HeldoutMetrics
+from .load import encode_observations, load_backbone, load_grasp_model
+from .transfer_config import TransferConfig
+
+__all__ = [
+    "ObservationSet",
+    "TransferRequest",
+    "encode_observations",
+    "load_grasp_model",
+    "run_transfer",
+]
+
+HELDOUT_SEED = 1_000_003  # held-out candidates use their own stream: the same for every run
+
+
+@dataclass
+class ObservationSet:
+    """All scenes of a split in memory: each scene gives three observations (its cameras).
+
+    rgb (S, 3, H, W, 3) uint8, K (S, 3, 3, 3), E (S, 3, 4, 4), faces[s] (F, 4, 3) of the demonstrated
+    object; scene_ids are indices into the dataset.
+    """
+
+    rgb: np.ndarray
+    K: np.ndarray
+    E: np.ndarray
+    faces: list[np.ndarray]
+    scene_ids: list[int]
+
+    @property
+    def scenes(self) -> int:
+        return len(self.scene_ids)
+
+    @property
+    def observations(self) -> int:
+        return self.scenes * self.rgb.shape[1]
+
+    def split(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Observation indices -> (scene, camera) index arrays."""
+        V = self.rgb.shape[1]
+        return obs // V, obs % V
+
+
+def load_observations(ds: Any, indices: list[int]) -> ObservationSet:
+    """Read the scenes ``indices`` of an open dataset; every one must record a demonstrated grasp."""
+    rgb, K, E, faces = [], [], [], []
+    for i in indices:
+        scene = ds[i]
+        try:
+            faces.append(demonstrated_faces(scene.top_faces, scene.top_face_count, scene.grasp_object))
+        except ValidationError as exc:
+            raise ValidationError(
+                f"dataset {ds.ref}: scene {i} has no demonstrated grasp (grasp_object={scene.grasp_object})",
+                hint="transfer needs scenes with demonstrated grasps (gen-scenes writes them for every task)",
+            ) from exc
+        rgb.append(scene.rgb)
+        K.append(scene.intrinsics)
+        E.append(scene.extrinsics)
+    return ObservationSet(np.stack(rgb), np.stack(K), np.stack(E), faces, list(indices))
+
+
+def heldout_split(episodes: list[int], fraction: float, max_scenes: int) -> tuple[list[int], list[int]]:
+    """(train, held-out) scene indices; whole episodes are held out (the last ones), so that no
+    held-out scene shares its objects and poses with a training scene."""
+    unique = sorted(set(episodes))
+    n_out = math.ceil(len(unique) * fraction) if fraction > 0 else 0
+    if n_out >= len(unique):
+        n_out = len(unique) - 1  # always keep something to train on
+    out_eps = set(unique[len(unique) - n_out :]) if n_out > 0 else set()
+    train = [i for i, e in enumerate(episodes) if e not in out_eps]
+    held = [i for i, e in enumerate(episodes) if e in out_eps][:max_scenes]
+    return train, held
+
+
+class FeatureCache:
+    """Ω's output for every observation of an ObservationSet, computed once (frozen backbone)."""
+
+    def __init__(self, model: GraspSuccessModel, obs: ObservationSet, dtype: torch.dtype, device: torch.device):
+        self.device = device
+        feats = []
+        for s in range(obs.scenes):  # one scene (3 views) per encoder call keeps memory bounded
+            f = encode_observations(model, obs.rgb[s], obs.K[s], obs.E[s])
+            feats.append(f.to(dtype))
+        self.feats = torch.stack(feats)  # (S, V, C, h, w)
+
+    def get(self, scene: np.ndarray, cam: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
+        return self.feats[torch.as_tensor(scene), torch.as_tensor(cam)].to(self.device, dtype)
+
+    @property
+    def nbytes(self) -> int:
+        return self.feats.element_size() * self.feats.nelement()
+
+
+@dataclass
+class TransferRequest:
+    """What `graspnerf transfer` was asked to do (the CLI fills it; usable from Python)."""
+
+    data: str
+    backbone: Path | None  # None = the no-NeRF baseline
+    config: TransferConfig
+    out: Path | None = None
+    val_data: str | None = None
+    vit_weights: Path | None = None
+    resume: bool = False
+    force: bool = False
+    device: str = "auto"
+    plain: bool | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def default_out(req: TransferRequest, data_ref: str) -> Path:
+    bb = req.backbone.name if req.backbone is not None else "none"
+    return Path("runs") / "grasp" / f"{data_ref.replace('@', '-')}--{bb}--{req.config.preset}"
+
+
+def joint_model_config(preset: str) -> ModelConfig:
+    """Ω, Φ shapes for the no-NeRF baseline: those the pretrain preset of the same name would use."""
+    from .presets import resolve_pretrain_config
+
+    return resolve_pretrain_config(preset).model
+
+
+class _Trainer:
+    """One transfer run's state: model, optimiser, data and caches."""
+
+    def __init__(self, req: TransferRequest):
+        from ..data import open_dataset
+        from ..model.vit_weights import init_vit
+
+        self.req = req
+        self.cfg = req.config
+        self.device = pick_device(req.device)
+        seed_everything(self.cfg.seed)
+        self.ds = open_dataset(req.data)
+        if len(self.ds) == 0:
+            raise ValidationError(f"dataset {self.ds.ref} is empty", hint="generate scenes with `graspnerf gen-scenes`")
+        self.val_ds = open_dataset(req.val_data) if req.val_data else None
+        if self.val_ds is not None and len(self.val_ds) == 0:
+            raise ValidationError(f"--val-data {self.val_ds.ref} is empty", hint="pass a dataset with scenes")
+
+        self.backbone_manifest = None
+        self.vit_init = None
+        if req.backbone is not None:
+            if req.vit_weights is not None:
+                raise UsageError("--vit-weights only applies to --backbone none", hint="Ω comes from the backbone run")
+            nerf, self.backbone_manifest = load_backbone(req.backbone, "cpu")
+            self.model = GraspSuccessModel(nerf, self.cfg.head).freeze_backbone()
+        else:
+            model_cfg = joint_model_config(self.cfg.preset)
+            nerf = VisionNeRF(model_cfg)
+            self.vit_init = init_vit(nerf.encoder, model_cfg, file=req.vit_weights)
+            self.model = GraspSuccessModel(nerf, self.cfg.head)
+        self.model.to(self.device)
+        self.frozen = req.backbone is not None
+        mcfg = self.model.nerf.cfg
+        for d in (self.ds, self.val_ds):
+            if d is not None and tuple(d.image_size) != tuple(mcfg.image_size):
+                raise ValidationError(
+                    f"dataset {d.ref} has {d.image_size[0]}x{d.image_size[1]} images but the model expects "
+                    f"{mcfg.image_size[0]}x{mcfg.image_size[1]}",
+                    hint="use a dataset generated at the backbone's image size",
+                )
+
+        self.low, self.high = (np.asarray(a, dtype=np.float64) for a in self.ds.workspace)
+        episodes = [int(self.ds[i].episode) for i in range(len(self.ds))]
+        if self.val_ds is None:
+            train_idx, held_idx = heldout_split(episodes, self.cfg.heldout_fraction, self.cfg.heldout_max_scenes)
+        else:
+            train_idx, held_idx = list(range(len(self.ds))), []
+        self.heldout_scenes = held_idx if self.val_ds is None else []
+        self.train = load_observations(self.ds, train_idx)
+        if self.val_ds is not None:
+            n = min(len(self.val_ds), self.cfg.heldout_max_scenes)
+            self.held = load_observations(self.val_ds, list(range(n)))
+        else:
+            self.held = load_observations(self.ds, held_idx) if held_idx else None
+
+        self.trainable = [p for p in self.model.parameters() if p.requires_grad]
+        self.optim = torch.optim.Adam(self.trainable, lr=self.cfg.lr)
+        self.steps_per_epoch = math.ceil(self.train.observations / self.cfg.obs_per_step)
+        self.total_steps = self.steps_per_epoch * self.cfg.epochs
+        self.dtype = next(self.model.parameters()).dtype
+        self.cache = self.held_cache = None
+        self.encoder_seconds = 0.0
+
+    # -- identity ------------------------------------------------------------------------------
+    def fingerprint(self) -> str:
+        return json_fingerprint(
+            {
+                "kind": "grasp_model",
+                "config": self.cfg.model_dump(mode="json"),
+                "backbone": self.backbone_manifest.fingerprint if self.backbone_manifest else None,
+                "vit_init": self.vit_init.model_dump(mode="json") if self.vit_init else None,
+                "model": self.model.nerf.cfg.model_dump(mode="json"),
+                "data": self.ds.fingerprint,
+                "val_data": self.val_ds.fingerprint if self.val_ds else None,
+            }
+        )
+
+    # -- data ----------------------------------------------------------------------------------
+    def build_caches(self) -> None:
+        if not self.frozen:
+            return
+        dtype = getattr(torch, self.cfg.feature_cache_dtype)
+        t0 = time.perf_counter()
+        self.cache = FeatureCache(self.model, self.train, dtype, self.device)
+        if self.held is not None:
+            self.held_cache = FeatureCache(self.model, self.held, dtype, self.device)
+        self.encoder_seconds = time.perf_counter() - t0
+
+    def batch(self, obs_set: ObservationSet, cache: FeatureCache | None, obs: np.ndarray, rng_of) -> tuple:
+        """feats (B, C, h, w), K (B, 3, 3), E (B, 4, 4), x (B, N, 3), d (B, N, 3) for observations obs."""
+        scene, cam = obs_set.split(obs)
+        x = np.stack(
+            [
+                sample_candidates(obs_set.faces[s], self.low, self.high, self.cfg.candidates, rng_of(k))
+                for k, s in enumerate(scene)
+            ]
+        )
+        dev, dt = self.device, self.dtype
+        K = torch.as_tensor(obs_set.K[scene, cam], device=dev, dtype=dt)
+        E = torch.as_tensor(obs_set.E[scene, cam], device=dev, dtype=dt)
+        if cache is not None:
+            feats = cache.get(scene, cam, dt)
+        else:
+            feats = self.model.encode(images_to_tensor(obs_set.rgb[scene, cam], dev, dt))
+        xt = torch.as_tensor(x, device=dev, dtype=dt)
+        d = torch.as_tensor(DOWN, device=dev, dtype=dt).expand_as(xt)
+        return feats, K, E, xt, d
+
+    # -- steps ---------------------------------------------------------------------------------
+    def train_step(self, epoch: int, b: int, perm: np.ndarray) -> float:
+        B = self.cfg.obs_per_step
+        obs = perm[b * B : (b + 1) * B]
+        self.model.train()
+
+        def rng_of(k: int) -> np.random.Generator:
+            return np.random.default_rng([self.cfg.seed, epoch, b, k])
+
+        feats, K, E, x, d = self.batch(self.train, self.cache, obs, rng_of)
+        logits = self.model.theta(feats, K, E, x, d)  # (B, N)
+        target = torch.zeros(len(obs), dtype=torch.long, device=self.device)
+        loss = F.cross_entropy(logits.float(), target)
+        if not torch.isfinite(loss):
+            raise TrainingDivergedError(
+                f"transfer loss became {loss.item()} at epoch {epoch} batch {b}",
+                hint="the last good checkpoint is kept; lower --set lr=... and --resume",
+            )
+        self.optim.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optim.step()
+        return float(loss.item())
+
+    @torch.no_grad()
+    def heldout(self) -> HeldoutMetrics | None:
+        if self.held is None:
+            return None
+        self.model.eval()
+        ranks = []
+        n = self.held.observations
+        for start in range(0, n, self.cfg.obs_per_step):
+            obs = np.arange(start, min(n, start + self.cfg.obs_per_step))
+
+            def rng_of(k: int, obs=obs) -> np.random.Generator:
+                return np.random.default_rng([HELDOUT_SEED, int(obs[k])])
+
+            feats, K, E, x, d = self.batch(self.held, self.held_cache, obs, rng_of)
+            logits = self.model.theta(feats, K, E, x, d)
+            ranks.append((1 + (logits[:, 1:] > logits[:, :1]).sum(1)).cpu().numpy())
+        r = np.concatenate(ranks).astype(np.float64)
+        return HeldoutMetrics(
+            observations=len(r),
+            top1=float((r == 1).mean()),
+            mean_rank=float(r.mean()),
+            median_rank=float(np.median(r)),
+            random_top1=1.0 / self.cfg.candidates,
+        )
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def trainable_state(self) -> dict[str, torch.Tensor]:
+        return self.model.head.state_dict() if self.frozen else self.model.state_dict()
+
+    def load_trainable_state(self, state: dict[str, torch.Tensor]) -> None:
+        (self.model.head if self.frozen else self.model).load_state_dict(state)
+
+
+def _link(ds: Any) -> DatasetLink:
+    return DatasetLink(ref=ds.ref, path=str(ds.path), fingerprint=ds.fingerprint, scenes=len(ds))
+
+
+def run_transfer(req: TransferRequest) -> dict[str, Any]:
+    """Train (or skip, or resume) a grasp-model run; returns a JSON-able summary."""
+    tr = _Trainer(req)
+    fp = tr.fingerprint()
+    out = Path(req.out) if req.out is not None else default_out(req, tr.ds.ref)
+    run = RunDir(out)
+    action = run.prepare(fp, force=req.force, resume=req.resume)
+    if action == "skip":
+        manifest = run.load_manifest(GraspModelManifest)
+        return {"status": "skipped", "reason": "identical run exists", "run": str(run.path), **_summary(manifest)}
+
+    step = 0
+    if action == "resume":
+        ckpt = run.load_checkpoint()
+        if ckpt.get("fingerprint") != fp:
+            raise UsageError(
+                f"the checkpoint in {run.path} belongs to another config or other inputs",
+                hint="resume with the same options, or pass --force to start over",
+            )
+        tr.load_trainable_state(ckpt["trainable"])
+        tr.optim.load_state_dict(ckpt["optim"])
+        step = int(ckpt["step"])
+        run.truncate_metrics(step)
+
+    t0 = time.perf_counter()
+    tr.build_caches()
+    held: HeldoutMetrics | None = None
+    loss = float("nan")
+    desc = "transfer" if tr.frozen else "transfer (joint, no-NeRF)"
+    with TrainingProgress(tr.total_steps, desc, plain=req.plain) as progress:
+        if tr.cache is not None:
+            progress.log(
+                f"cached Ω features of {tr.train.observations} training observations "
+                f"({tr.cache.nbytes / 2**20:.0f} MiB, {tr.encoder_seconds:.1f} s)"
+            )
+        if action == "resume":
+            progress.log(f"resuming from step {step}")
+        while step < tr.total_steps:
+            epoch, b = divmod(step, tr.steps_per_epoch)
+            perm = np.random.default_rng([tr.cfg.seed, epoch]).permutation(tr.train.observations)
+            loss = tr.train_step(epoch, b, perm)
+            step += 1
+            record: dict[str, Any] = {"step": step, "epoch": epoch + 1, "loss": loss}
+            epoch_done = step % tr.steps_per_epoch == 0
+            if epoch_done and ((epoch + 1) % tr.cfg.eval_every_epochs == 0 or step == tr.total_steps):
+                held = tr.heldout()
+                if held is not None:
+                    record.update(heldout_top1=held.top1, heldout_mean_rank=held.mean_rank)
+            run.log_metrics(record)
+            progress.update(step, epoch=epoch + 1, loss=loss, **({"top1": held.top1} if held else {}))
+            if step % tr.cfg.checkpoint_every_steps == 0 or step == tr.total_steps:
+                state = {
+                    "step": step,
+                    "trainable": tr.trainable_state(),
+                    "optim": tr.optim.state_dict(),
+                    "fingerprint": fp,
+                }
+                run.save_checkpoint(step, state)
+    if held is None:
+        held = tr.heldout()
+    if not math.isfinite(loss):
+        loss = _last_loss(run)
+
+    weights = (
+        tr.model.state_dict() if not tr.frozen else {f"head.{k}": v for k, v in tr.model.head.state_dict().items()}
+    )
+    contents = "head" if tr.frozen else "full"
+    meta = {"contents": contents, "fingerprint": fp}
+    if tr.backbone_manifest is not None:
+        meta["backbone_fingerprint"] = tr.backbone_manifest.fingerprint
+    run.write_weights(weights, metadata=meta)
+    bm = tr.backbone_manifest
+    manifest = GraspModelManifest(
+        graspnerf_version=__version__,
+        fingerprint=fp,
+        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        backbone_mode="frozen" if tr.frozen else "joint",
+        backbone=BackboneLink(
+            path=str(Path(req.backbone).resolve()),
+            fingerprint=bm.fingerprint,
+            datasets=_backbone_datasets(bm),
+        )
+        if bm is not None
+        else None,
+        vit_init=tr.vit_init,
+        model=tr.model.nerf.cfg,
+        dataset=_link(tr.ds),
+        val_dataset=_link(tr.val_ds) if tr.val_ds is not None else None,
+        heldout_scenes=tr.heldout_scenes,
+        config=tr.cfg,
+        weights_contents=contents,
+        steps=step,
+        epochs=tr.cfg.epochs,
+        train_observations=tr.train.observations,
+        wall_time_s=time.perf_counter() - t0,
+        final_loss=loss,
+        heldout=held,
+        extra={"encoder_cache_seconds": tr.encoder_seconds, "device": str(tr.device)},
+    )
+    run.write_manifest(manifest)
+    return {"status": "trained", "run": str(run.path), **_summary(manifest)}
+
+
+def _backbone_datasets(bm: Any) -> list[str]:
+    """Refs of the datasets a backbone was pretrained on (for the lineage entry)."""
+    for name in ("datasets", "data"):
+        value = getattr(bm, name, None)
+        if value:
+            return [getattr(v, "ref", str(v)) for v in value]
+    return []
+
+
+def _last_loss(run: RunDir) -> float:
+    for rec in reversed(run.read_metrics()):
+        if "loss" in rec:
+            return float(rec["loss"])
+    return float("nan")
+
+
+def _summary(m: GraspModelManifest) -> dict[str, Any]:
+    return {
+        "fingerprint": m.fingerprint,
+        "backbone_mode": m.backbone_mode,
+        "steps": m.steps,
+        "final_loss": m.final_loss,
+        "heldout": m.heldout.model_dump() if m.heldout else None,
+    }

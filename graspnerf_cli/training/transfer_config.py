@@ -1,0 +1,79 @@
+"""TransferConfig: how the grasp-success head Ψ is trained (paper section 3.1, "Training").
+
+Presets: ``smoke`` proves the wiring in seconds; ``cpu`` (default) trains on a 2-core CPU in
+minutes to an hour; ``paper`` is the paper's schedule (250 epochs). Every field can be overridden
+with ``--set key=value``; the resolved config is stored in the run's manifest.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ValidationError as PydanticValidationError
+
+from ..common.errors import UsageError
+from ..model.grasp_head import GraspHeadConfig
+
+PresetName = Literal["smoke", "cpu", "paper"]
+
+
+class TransferConfig(BaseModel):
+    """Everything that decides a transfer run's result (it is part of the run's fingerprint)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    preset: PresetName = "cpu"
+    candidates: int = Field(2048, ge=2, description="candidates per observation: 1 positive + negatives")
+    lr: float = Field(1e-4, gt=0, description="Adam learning rate (Ψ; and Ω, Φ with --backbone none)")
+    epochs: int = Field(40, ge=1, description="passes over all training observations (3 per scene)")
+    obs_per_step: int = Field(3, ge=1, description="observations per optimiser step (the batch)")
+    head: GraspHeadConfig = Field(default_factory=GraspHeadConfig)
+    heldout_fraction: float = Field(
+        0.1, ge=0, lt=1, description="share of episodes held out for the test metric when no --val-data"
+    )
+    heldout_max_scenes: int = Field(50, ge=1, description="held-out scenes evaluated at most")
+    eval_every_epochs: int = Field(5, ge=1, description="held-out metric every this many epochs (and at the end)")
+    checkpoint_every_steps: int = Field(200, ge=1, description="checkpoint every this many steps (and at the end)")
+    feature_cache_dtype: Literal["float32", "bfloat16"] = Field(
+        "float32", description="dtype of the cached frozen-encoder features"
+    )
+    seed: int = 0
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "smoke": {"epochs": 2, "obs_per_step": 3, "eval_every_epochs": 1, "checkpoint_every_steps": 2},
+    "cpu": {"epochs": 40, "obs_per_step": 3, "eval_every_epochs": 5, "checkpoint_every_steps": 200},
+    "paper": {"epochs": 250, "obs_per_step": 3, "eval_every_epochs": 10, "checkpoint_every_steps": 1000},
+}
+
+
+def _coerce(value: str) -> Any:
+    import json
+
+    try:
+        return json.loads(value)
+    except json.JSONDecodeError:
+        return value
+
+
+def resolve_transfer_config(preset: str = "cpu", overrides: list[str] | None = None) -> TransferConfig:
+    """The preset's config with ``key=value`` overrides (dotted keys reach into ``head``)."""
+    if preset not in PRESETS:
+        raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
+    data: dict[str, Any] = {"preset": preset, **PRESETS[preset]}
+    for item in overrides or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"override '{item}' is not key=value", hint="e.g. --set epochs=10")
+        target = data
+        parts = key.split(".")
+        for part in parts[:-1]:
+            target = target.setdefault(part, {})
+        target[parts[-1]] = _coerce(value)
+    try:
+        return TransferConfig.model_validate(data)
+    except PydanticValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise UsageError(f"transfer config field '{where}': {first['msg']}", hint="fix the --set value") from exc
