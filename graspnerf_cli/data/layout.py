@@ -17,9 +17,11 @@ SHARD_SCHEMA_VERSION = 1
 
 N_CAMERAS = 3
 
-# Images are the bulk of the bytes: chunked one scene per chunk and compressed. lzf is fast enough to
-# stay far below the render time; byte-shuffle first makes float depth compress too.
-IMAGE_COMPRESSION = "lzf"
+# Images are the bulk of the bytes: chunked one scene per chunk and compressed. deflate (gzip) level 1
+# after byte-shuffle is as fast as lzf here and smaller; lzf is NOT used because h5py's liblzf leaves its
+# hash table uninitialised, so the same data can compress to different bytes (breaks determinism).
+IMAGE_COMPRESSION = "gzip"
+IMAGE_COMPRESSION_LEVEL = 1
 HDF5_LIBVER = ("v110", "v110")  # pinned so the file layout does not depend on h5py's default
 
 

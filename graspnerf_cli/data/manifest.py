@@ -12,7 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from ..common.atomic import fingerprint
 from ..common.errors import ValidationError
 from ..sim import SimConfig
-from .layout import SHARD_SCHEMA_VERSION
+from .layout import IMAGE_COMPRESSION, IMAGE_COMPRESSION_LEVEL, SHARD_SCHEMA_VERSION
 
 Task = Literal["single", "multi"]
 ObjectSet = Literal["single", "A", "B", "C"]
@@ -66,6 +66,7 @@ class GenerationConfig(BaseModel):
             {
                 "schema_version": SHARD_SCHEMA_VERSION,
                 "sim_version": SIM_VERSION,
+                "compression": [IMAGE_COMPRESSION, IMAGE_COMPRESSION_LEVEL],
                 "config": self.model_dump(mode="json"),
                 "catalog": [c.model_dump(mode="json") for c in catalog],
             }

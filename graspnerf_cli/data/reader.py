@@ -15,7 +15,7 @@ import numpy as np
 from ..common.errors import DataCorruptionError, ValidationError
 from .layout import ATTR_SCHEMA, FIELDS, SCALAR_FIELDS, SHARD_SCHEMA_VERSION
 from .manifest import DatasetManifest, load_manifest
-from .shardio import structure_problems
+from .shardio import H5_READ_ERRORS, structure_problems
 from .store import MANIFEST_NAME, DatasetRef, resolve_ref
 
 
@@ -167,7 +167,7 @@ class Dataset:
             for f in FIELDS:
                 v = h5[f.name][local] if f.image else small[f.name][local]
                 values[f.name] = int(v) if f.name in SCALAR_FIELDS else v
-        except OSError as exc:
+        except H5_READ_ERRORS as exc:
             raise DataCorruptionError(
                 f"{self.path / name}: cannot read scene {local}: {exc}",
                 hint=f"run `graspnerf datasets verify {self.ref}`",
@@ -185,7 +185,10 @@ def _open_shard(path: Path, scenes: int, image_size: tuple[int, int]) -> h5py.Fi
             f"shard {path} is unreadable (truncated or corrupt: {exc})", hint="run `graspnerf datasets verify`"
         ) from exc
     try:
-        schema = h5.attrs.get(ATTR_SCHEMA)
+        try:
+            schema = h5.attrs.get(ATTR_SCHEMA)
+        except H5_READ_ERRORS as exc:
+            raise DataCorruptionError(f"shard {path}: attributes unreadable ({exc})") from exc
         if schema is None or int(schema) != SHARD_SCHEMA_VERSION:
             raise ValidationError(
                 f"shard {path} has schema version {schema} but this graspnerf reads {SHARD_SCHEMA_VERSION}",

@@ -21,6 +21,7 @@ from .layout import (
     FIELDS,
     HDF5_LIBVER,
     IMAGE_COMPRESSION,
+    IMAGE_COMPRESSION_LEVEL,
     SHARD_SCHEMA_VERSION,
 )
 
@@ -70,7 +71,8 @@ def write_shard(
                         data=data,
                         chunks=(1, *data.shape[1:]),  # one scene per chunk: a scene read touches one chunk
                         compression=IMAGE_COMPRESSION,
-                        shuffle=data.dtype.kind == "f",
+                        compression_opts=IMAGE_COMPRESSION_LEVEL,
+                        shuffle=data.dtype.itemsize > 1,
                         track_times=False,
                     )
                 else:
@@ -79,8 +81,19 @@ def write_shard(
         os.chmod(tmp, 0o644)  # mkstemp makes 0600; datasets are shared read-only files
 
 
+# What h5py raises on damaged bytes: OSError for unreadable data, RuntimeError for bad metadata checksums.
+H5_READ_ERRORS = (OSError, RuntimeError, KeyError, ValueError)
+
+
 def structure_problems(h5: h5py.File, *, scenes: int, image_size: tuple[int, int]) -> list[str]:
     """Everything wrong with an open shard's layout (empty list: fine). Reads metadata only."""
+    try:
+        return _structure_problems(h5, scenes, image_size)
+    except H5_READ_ERRORS as exc:
+        return [f"HDF5 metadata is unreadable ({exc})"]
+
+
+def _structure_problems(h5: h5py.File, scenes: int, image_size: tuple[int, int]) -> list[str]:
     problems = []
     schema = h5.attrs.get(ATTR_SCHEMA)
     if schema is None:

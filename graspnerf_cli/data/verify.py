@@ -13,7 +13,7 @@ from ..common.errors import DataCorruptionError, ValidationError
 from .layout import ATTR_SCHEMA, SHARD_SCHEMA_VERSION
 from .manifest import DatasetManifest, ShardEntry, load_manifest
 from .reader import check_matches_folder
-from .shardio import structure_problems
+from .shardio import H5_READ_ERRORS, structure_problems
 from .store import MANIFEST_NAME, DatasetRef, resolve_ref
 
 
@@ -68,7 +68,7 @@ def check_shard(folder: Path, entry: ShardEntry, image_size: tuple[int, int]) ->
             schema = h5.attrs.get(ATTR_SCHEMA)
             wrong_schema = schema is not None and int(schema) != SHARD_SCHEMA_VERSION
             problems.extend(structure_problems(h5, scenes=entry.scenes, image_size=image_size))
-    except OSError as exc:
+    except H5_READ_ERRORS as exc:
         problems.append(f"not a readable HDF5 file ({exc})")
     if wrong_schema:  # name the schema first: it says what to do
         problems.sort(key=lambda p: not p.startswith("schema version"))

@@ -31,7 +31,7 @@ from ..common.errors import ValidationError
 from .layout import ATTR_FINGERPRINT, SHARD_SCHEMA_VERSION, shard_name
 from .manifest import DatasetManifest, GenerationConfig, ShardEntry, Totals, current_catalog, load_manifest
 from .seeds import episode_seed
-from .shardio import stack_scenes, structure_problems, write_shard
+from .shardio import H5_READ_ERRORS, stack_scenes, structure_problems, write_shard
 from .store import (
     MANIFEST_NAME,
     DatasetRef,
@@ -166,7 +166,7 @@ def _shard_is_done(path: Path, cfg: GenerationConfig, index: int) -> bool:
             if h5.attrs.get(ATTR_FINGERPRINT) != cfg.fingerprint():
                 return False
             return not structure_problems(h5, scenes=end - start, image_size=tuple(cfg.sim.image_size))
-    except OSError:
+    except H5_READ_ERRORS:
         return False
 
 

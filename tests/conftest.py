@@ -1,0 +1,83 @@
+"""Shared fixtures: small real datasets, generated once per test session with the real simulator.
+
+Use them in any test that needs scenes::
+
+    def test_something(multi_dataset):
+        scene = multi_dataset[0]              # graspnerf_cli.data.Scene
+        ref, path = multi_dataset.ref, multi_dataset.path
+
+Both fixtures are opened ``graspnerf_cli.data.Dataset`` objects (read-only: copy the folder
+``ds.path`` before modifying anything). The store folder is ``dataset_store`` (``ds.path.parent.parent``),
+so ``open_dataset(ds.ref, store=dataset_store)`` and the CLI's ``--out dataset_store`` find them too.
+Images are 64x80 (H x W, divisible by 16) to keep generation to about a second.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+FIXTURE_IMAGE_SIZE = (64, 80)
+
+
+def small_generation_config(
+    object_set: str,
+    episodes: int,
+    *,
+    name: str | None = None,
+    split: str = "train",
+    seed: int = 0,
+    shard_size: int = 4,
+    image_size: tuple[int, int] = FIXTURE_IMAGE_SIZE,
+):
+    """A GenerationConfig like `gen-scenes` builds, small enough for tests."""
+    from graspnerf_cli.data.manifest import GenerationConfig
+    from graspnerf_cli.sim import SimConfig
+
+    task = "single" if object_set == "single" else "multi"
+    default = f"single-{split}" if task == "single" else f"multi-{object_set}-{split}"
+    return GenerationConfig(
+        name=name or default,
+        task=task,
+        set=object_set,
+        split=split,
+        seed=seed,
+        episodes=episodes,
+        shard_size=shard_size,
+        sim=SimConfig(task=task, object_set=object_set, image_size=image_size),
+    )
+
+
+@pytest.fixture(scope="session")
+def dataset_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A session-wide dataset store folder holding `single-train@v1` and `multi-B-train@v1`."""
+    return tmp_path_factory.mktemp("dataset_store")
+
+
+@pytest.fixture(scope="session")
+def single_dataset(dataset_store: Path) -> Iterator:
+    """`single-train@v1`: set single, 4 episodes = 4 scenes, 64x80, shard size 4 (one shard)."""
+    from graspnerf_cli.data import generate_dataset, open_dataset
+
+    result = generate_dataset(small_generation_config("single", 4), dataset_store)
+    with open_dataset(str(result.ref), store=dataset_store) as ds:
+        yield ds
+
+
+@pytest.fixture(scope="session")
+def multi_dataset(dataset_store: Path) -> Iterator:
+    """`multi-B-train@v1`: set B, 2 episodes = 10 scenes (5, 4, 3, 2, 1 objects), 64x80, shards of 4
+    scenes (so an episode spans shards: 4 + 4 + 2)."""
+    from graspnerf_cli.data import generate_dataset, open_dataset
+
+    result = generate_dataset(small_generation_config("B", 2), dataset_store)
+    with open_dataset(str(result.ref), store=dataset_store) as ds:
+        yield ds
+
+
+@pytest.fixture(scope="session")
+def make_generation_config():
+    """Factory: ``make_generation_config("B", 2, name=..., seed=..., shard_size=...)`` -> GenerationConfig."""
+    return small_generation_config
