@@ -88,11 +88,15 @@ def test_scene_quads_skips_padding_and_absent_objects() -> None:
     faces = np.zeros((5, 4, 4, 3), np.float32)
     faces[0, :2] = [SQUARE, SQUARE + [0.1, 0, 0]]
     faces[1, 0] = SQUARE + [0, 0.1, 0]
-    faces[2, 0] = SQUARE + [0, 0.2, 0]  # slot beyond obj_count: not present any more
-    scene = SimpleNamespace(top_faces=faces, top_face_count=np.array([2, 1, 1, 0, 0]), obj_count=2)
+    faces[2, 0] = SQUARE + [0, 0.2, 0]  # a removed object keeps its slot, marked -1
+    faces[3, 0] = SQUARE + [0, 0.3, 0]
+    scene = SimpleNamespace(
+        top_faces=faces, top_face_count=np.array([2, 1, 1, 1, 0]), obj_shape=np.array([3, 0, -1, 2, -1]), obj_count=3
+    )
     quads = scene_quads(scene)
-    assert quads.shape == (3, 4, 3)
+    assert quads.shape == (4, 4, 3)
     np.testing.assert_allclose(quads[2], SQUARE + [0, 0.1, 0], atol=1e-6)
+    np.testing.assert_allclose(quads[3], SQUARE + [0, 0.3, 0], atol=1e-6)
 
 
 def test_no_top_faces_is_a_validation_error() -> None:

@@ -1,7 +1,151 @@
-"""CLI commands (stub; filled in by the stage that owns it)."""
+"""`graspnerf optimize` and `graspnerf evaluate`: options -> graspnerf_cli.grasping."""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
 
 import typer
 
+from ..common.cli_support import console, err_console, handle_errors, print_json
+from ..common.errors import UsageError
+
+
+class MethodChoice(str, Enum):
+    gradient = "gradient"
+    random = "random"
+    cem = "cem"
+
+
+class PresetChoice(str, Enum):
+    smoke = "smoke"
+    cpu = "cpu"
+    paper = "paper"
+
+
+def _views(views: int) -> int:
+    if views not in (1, 3):
+        raise UsageError(f"--views {views} is not 1 or 3", hint="1: Θ(g, o_1); 3: Σ_i Θ(g, o_i)")
+    return views
+
+
+def _scenes(text: str | None) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError as exc:
+        raise UsageError(
+            f"--scenes {text!r} is not a comma-separated list of indices", hint="e.g. --scenes 0,3,5"
+        ) from exc
+
+
+def _config(preset: str, **kw):
+    from ..grasping.config import PRESETS, make_config, parse_steps
+
+    record = kw.pop("record")
+    values = {**PRESETS[preset], **{k: v for k, v in kw.items() if v is not None}}
+    if record is not None:
+        values["record"] = parse_steps(record)
+    return make_config(**values)
+
+
+def _log(quiet: bool):
+    return (lambda msg: None) if quiet else (lambda msg: err_console.print(msg, highlight=False))
+
+
+@handle_errors
+def optimize(
+    model: Path = typer.Option(..., "--model", help="Grasp model run folder (from `graspnerf transfer`)."),
+    data: str | None = typer.Option(None, "--data", help="Dataset REF whose scenes to optimise on."),
+    scenes: str | None = typer.Option(None, "--scenes", help="Scene indices, e.g. 0,3,5 (default: all)."),
+    observation: list[Path] = typer.Option(
+        [], "--observation", help="Image files (PNG/JPG) plus one camera file (.json/.npz with K, extrinsics)."
+    ),
+    views: int = typer.Option(3, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i)."),
+    method: MethodChoice = typer.Option(MethodChoice.gradient, "--method", help="gradient, random or cem."),
+    candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
+    steps: int | None = typer.Option(None, "--steps", help="Optimisation steps (paper: 16)."),
+    record: str | None = typer.Option(None, "--record", help="Steps after which the top five are kept (8,12,16)."),
+    lr: float | None = typer.Option(None, "--lr", help="Adam learning rate at step 0 (paper: 0.05)."),
+    decay: float | None = typer.Option(None, "--decay", help="Learning-rate factor per step (paper: 0.8)."),
+    seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates."),
+    preset: PresetChoice = typer.Option(PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu/paper: 8192."),
+    out: Path | None = typer.Option(None, "--out", help="Write the grasps: FILE.json, or FILE.h5 for many scenes."),
+    force: bool = typer.Option(False, "--force", help="Redo even if --out holds this exact result."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
+    json_out: bool = typer.Option(False, "--json", help="Print the grasps as JSON on stdout."),
+) -> None:
+    """Optimise grasp poses (world frame) by gradient ascent on Θ, for dataset scenes or an observation."""
+    from ..grasping.grasps import optimize_grasps
+
+    cfg = _config(
+        preset.value, views=_views(views), method=method.value, candidates=candidates, steps=steps,
+        record=record, lr=lr, decay=decay, seed=seed,
+    )  # fmt: skip
+    output, status = optimize_grasps(
+        model, cfg, data_ref=data, scenes=_scenes(scenes), observation=observation or None, out=out,
+        force=force, device=device, log=_log(json_out),
+    )  # fmt: skip
+    if json_out:
+        print_json(output.model_dump(mode="json"))
+        return
+    for sc in output.scenes:
+        b = sc.best
+        where = "observation" if sc.scene is None else f"scene {sc.scene}"
+        console.print(
+            f"{where}: best grasp x = ({b.x[0]:.4f}, {b.x[1]:.4f}, {b.x[2]:.4f}) m, "
+            f"d = ({b.d[0]:.0f}, {b.d[1]:.0f}, {b.d[2]:.0f}), Θ = {b.score:.3f}",
+            highlight=False,
+        )
+    if out is not None and status == "fresh":
+        console.print(f"wrote {out}")
+
+
+@handle_errors
+def evaluate(
+    model: Path = typer.Option(..., "--model", help="Grasp model run folder (from `graspnerf transfer`)."),
+    data: str = typer.Option(..., "--data", help="Labelled test dataset REF (with ground-truth top faces)."),
+    views: int = typer.Option(3, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i)."),
+    method: MethodChoice = typer.Option(
+        MethodChoice.gradient, "--method", help="gradient (paper), random (best initial candidate), cem."
+    ),
+    scenes: str | None = typer.Option(None, "--scenes", help="Scene indices, e.g. 0,3,5 (default: all)."),
+    candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
+    steps: int | None = typer.Option(None, "--steps", help="Optimisation steps (paper: 16)."),
+    record: str | None = typer.Option(None, "--record", help="Recorded steps (paper: 8,12,16)."),
+    lr: float | None = typer.Option(None, "--lr", help="Adam learning rate at step 0 (paper: 0.05)."),
+    decay: float | None = typer.Option(None, "--decay", help="Learning-rate factor per step (paper: 0.8)."),
+    seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates (scene i: seed + i)."),
+    preset: PresetChoice = typer.Option(PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu/paper: 8192."),
+    out: Path | None = typer.Option(
+        None, "--out", help="Eval run folder. Default: runs/eval/<model>--<data>--<method>-<views>v."
+    ),
+    force: bool = typer.Option(False, "--force", help="Redo even if an identical eval run exists."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
+    json_out: bool = typer.Option(False, "--json", help="Print the eval manifest as JSON on stdout."),
+) -> None:
+    """Optimise on every scene of a test dataset; record best-success and lowest-from-5 errors (mm)."""
+    from ..grasping.evaluate import evaluate as run_evaluate
+    from ..grasping.evaluate import summary_lines
+
+    cfg = _config(
+        preset.value, views=_views(views), method=method.value, candidates=candidates, steps=steps,
+        record=record, lr=lr, decay=decay, seed=seed,
+    )  # fmt: skip
+    manifest, status = run_evaluate(
+        model, data, out, cfg, preset=preset.value, scenes=_scenes(scenes), force=force, device=device,
+        log=_log(json_out),
+    )  # fmt: skip
+    if json_out:
+        print_json({"status": "skipped" if status == "skip" else "evaluated", **manifest.model_dump(mode="json")})
+        return
+    if status == "skip":
+        console.print("[yellow]skipped[/]: identical eval run exists (pass --force to redo it)")
+    for line in summary_lines(manifest):
+        console.print(line, highlight=False)
+
 
 def register(app: typer.Typer) -> None:
-    pass
+    app.command("optimize")(optimize)
+    app.command("evaluate")(evaluate)

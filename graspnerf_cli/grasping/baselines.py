@@ -49,7 +49,7 @@ def cross_entropy_method(
     counted = CountingObjective(objective)
     box = Box.of(workspace)
     gen = torch.Generator().manual_seed(int(seed) + 1)
-    x = initial_candidates(box, cfg, seed)
+    x = x0 = initial_candidates(box, cfg, seed)
     s = scores_only(counted, x, cfg.chunk)
     n_elite = max(cfg.top_k, int(round(cfg.cem_elite * cfg.candidates)))
     pool_x, pool_s = x, s
@@ -73,4 +73,6 @@ def cross_entropy_method(
         pool_x, pool_s = torch.cat([elite, x]), torch.cat([elite_s, s])
         if step in cfg.record:
             records[step] = top_k(pool_x, pool_s, cfg.top_k)
-    return OptimizationResult(method="cem", records=records, evaluations=counted.evaluations)
+    return OptimizationResult(
+        method="cem", records=records, evaluations=counted.evaluations, initial=x0.double().cpu().numpy()
+    )

@@ -21,17 +21,18 @@ MM = 1000.0
 def scene_quads(scene: Any) -> np.ndarray:
     """The top-face quads of the objects present in a scene: (Q, 4, 3) float64, world frame.
 
-    Reads ``obj_count``, ``top_faces`` (5, MAX_FACES, 4, 3) and ``top_face_count`` (5,).
+    Present objects are the slots with ``obj_shape >= 0`` (removed objects keep their slot, marked
+    -1); each uses ``top_face_count[slot]`` of its padded ``top_faces[slot]`` (MAX_FACES, 4, 3).
     """
     try:
         faces = np.asarray(scene.top_faces, dtype=np.float64)
-        counts = np.asarray(scene.top_face_count)
-        n_obj = int(scene.obj_count)
+        counts = np.asarray(scene.top_face_count).tolist()
+        present = (np.asarray(scene.obj_shape) >= 0).tolist()
     except AttributeError as exc:
         raise ValidationError(
             f"scene has no ground-truth top faces ({exc})", hint="evaluate needs a labelled test dataset"
         ) from exc
-    quads = [faces[i, :c] for i, c in enumerate(counts[:n_obj].tolist()) if c > 0]
+    quads = [faces[j, :c] for j, (c, p) in enumerate(zip(counts, present, strict=True)) if p and c > 0]
     if not quads:
         return np.zeros((0, 4, 3))
     return np.concatenate(quads, axis=0)

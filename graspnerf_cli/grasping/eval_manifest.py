@@ -1,0 +1,97 @@
+"""EvalManifest: what an eval run folder holds (`graspnerf evaluate`), and its per-scene records."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from .config import OptimizeConfig
+from .lineage import DatasetInfo, ModelLineage
+
+EVAL_SCHEMA = 1
+RESULTS_FILE = "results.jsonl"
+
+
+class ErrorStats(BaseModel):
+    """Translation errors over the evaluated scenes, millimetres."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    n: int = Field(ge=0)
+    mean_mm: float
+    median_mm: float
+    under_5mm: float = Field(ge=0, le=1, description="share of scenes with an error below 5 mm")
+    under_10mm: float = Field(ge=0, le=1, description="share of scenes with an error below 10 mm")
+
+
+class StepSummary(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    step: int
+    best_success: ErrorStats = Field(description="error of the top-1 candidate by Θ")
+    lowest_from_5: ErrorStats = Field(description="lowest error among the top-k (k = 5) candidates")
+
+
+class EvalSummary(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    steps: list[StepSummary]
+    random_candidate: ErrorStats = Field(description="mean error of a uniformly random candidate, per scene")
+    theta_evaluations_per_scene: int
+    seconds_per_scene: float
+
+
+class EvalManifest(BaseModel):
+    """manifest.json of an eval run: the model and dataset by reference and fingerprint, the
+    method and objective, the resolved config, and the summary. Per-scene results: results.jsonl."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["eval"] = "eval"
+    schema_version: int = EVAL_SCHEMA
+    graspnerf_version: str
+    fingerprint: str = Field(description="sha256 over model, dataset, scenes and config: skip-if-identical")
+    created_utc: str
+    model: ModelLineage
+    dataset: DatasetInfo
+    task_label: str = Field(description="Table 1 row: so, mo-A, mo-B, mo-C")
+    method: Literal["gradient", "random", "cem"]
+    views: Literal[1, 3]
+    preset: str
+    config: OptimizeConfig
+    scenes: list[int]
+    results_file: str = RESULTS_FILE
+    summary: EvalSummary
+    device: str
+    wall_time_s: float = Field(ge=0)
+
+
+class RecordResult(BaseModel):
+    """One recorded step of one scene, best first."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    positions: list[list[float]] = Field(description="(k, 3) world-frame x of the top-k by Θ")
+    scores: list[float]
+    errors_mm: list[float]
+    best_success_mm: float
+    lowest_from_5_mm: float
+
+
+class SceneResult(BaseModel):
+    """One line of results.jsonl."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    scene: int
+    episode: int
+    step: int = Field(description="removal step in the episode")
+    objects: int
+    records: dict[str, RecordResult] = Field(description="by optimisation step ('8', '12', '16')")
+    random_candidate_mm: float
+    evaluations: int
+    seconds: float
+    quads: list[list[list[float]]] = Field(description="(Q, 4, 3) ground-truth top-face quads, for figures")
+    trajectory: list[list[list[float]]] | None = Field(None, description="(S+1, k, 3) of the final top-k")
+    trajectory_scores: list[list[float]] | None = None

@@ -1,0 +1,243 @@
+"""`graspnerf evaluate`: optimise on every scene of a labelled test dataset and measure the errors.
+
+For every scene and recorded step: best-success (error of the top-1 by Θ) and lowest-from-5 (the
+lowest error of the top five), in mm, plus the mean error of a uniformly random candidate. The eval
+run folder holds manifest.json (EvalManifest, written last) and results.jsonl (SceneResult lines).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..common.atomic import fingerprint, write_text_atomic
+from ..common.errors import UsageError, ValidationError
+from ..common.runs import RunDir
+from .config import OptimizeConfig
+from .eval_manifest import (
+    EVAL_SCHEMA,
+    RESULTS_FILE,
+    ErrorStats,
+    EvalManifest,
+    EvalSummary,
+    RecordResult,
+    SceneResult,
+    StepSummary,
+)
+from .lineage import DatasetInfo, read_lineage
+from .metrics import MM, best_and_lowest, scene_quads, translation_error
+from .predict import check_views, optimize_observation
+from .result import OptimizationResult
+
+
+def error_stats(errors_mm: Sequence[float]) -> ErrorStats:
+    e = np.asarray(errors_mm, dtype=np.float64)
+    if e.size == 0:
+        return ErrorStats(n=0, mean_mm=float("nan"), median_mm=float("nan"), under_5mm=0.0, under_10mm=0.0)
+    return ErrorStats(
+        n=int(e.size),
+        mean_mm=float(e.mean()),
+        median_mm=float(np.median(e)),
+        under_5mm=float((e < 5.0).mean()),
+        under_10mm=float((e < 10.0).mean()),
+    )
+
+
+def scene_result(index: int, scene, quads: np.ndarray, res: OptimizationResult, seconds: float) -> SceneResult:
+    """Translation errors of one scene's records, through the same metric code for every method."""
+    records = {}
+    for step, rec in sorted(res.records.items()):
+        err = translation_error(rec.positions, quads) * MM
+        best, low = best_and_lowest(err)
+        records[str(step)] = RecordResult(
+            positions=rec.positions.tolist(),
+            scores=rec.scores.tolist(),
+            errors_mm=err.tolist(),
+            best_success_mm=best,
+            lowest_from_5_mm=low,
+        )
+    uniform = float(translation_error(res.initial, quads).mean() * MM) if res.initial is not None else float("nan")
+    return SceneResult(
+        scene=index,
+        episode=int(scene.episode),
+        step=int(scene.step),
+        objects=int(scene.obj_count),
+        records=records,
+        random_candidate_mm=uniform,
+        evaluations=res.evaluations,
+        seconds=seconds,
+        quads=quads.tolist(),
+        trajectory=None if res.trajectory is None else res.trajectory.tolist(),
+        trajectory_scores=None if res.trajectory_scores is None else res.trajectory_scores.tolist(),
+    )
+
+
+def summarise(results: list[SceneResult], cfg: OptimizeConfig) -> EvalSummary:
+    steps = [
+        StepSummary(
+            step=s,
+            best_success=error_stats([r.records[str(s)].best_success_mm for r in results]),
+            lowest_from_5=error_stats([r.records[str(s)].lowest_from_5_mm for r in results]),
+        )
+        for s in cfg.record
+    ]
+    return EvalSummary(
+        steps=steps,
+        random_candidate=error_stats([r.random_candidate_mm for r in results]),
+        theta_evaluations_per_scene=max((r.evaluations for r in results), default=0),
+        seconds_per_scene=float(np.mean([r.seconds for r in results])) if results else 0.0,
+    )
+
+
+def read_results(run_dir: Path) -> list[SceneResult]:
+    path = Path(run_dir) / RESULTS_FILE
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError as exc:
+        raise ValidationError(f"eval run {run_dir} has no {RESULTS_FILE}", hint="re-run `graspnerf evaluate`") from exc
+    return [SceneResult.model_validate_json(line) for line in lines if line.strip()]
+
+
+def _select_scenes(n: int, scenes: Sequence[int] | None) -> list[int]:
+    if scenes is None:
+        return list(range(n))
+    bad = [s for s in scenes if not 0 <= s < n]
+    if bad:
+        raise UsageError(f"--scenes {bad[0]} is outside the dataset's 0..{n - 1}")
+    return list(scenes)
+
+
+def evaluate(
+    model_dir: Path,
+    data_ref: str,
+    out: Path | None,
+    cfg: OptimizeConfig,
+    *,
+    preset: str = "cpu",
+    scenes: Sequence[int] | None = None,
+    force: bool = False,
+    device: str = "auto",
+    store: Path | None = None,
+    log: Callable[[str], None] = print,
+) -> tuple[EvalManifest, str]:
+    """Evaluate ``cfg.method`` with grasp model ``model_dir`` on dataset ``data_ref``.
+
+    Returns (manifest, 'skip' | 'fresh'). An eval run with the same fingerprint is reused.
+    """
+    import torch
+
+    from ..common.torch_utils import pick_device
+    from ..data import open_dataset
+    from ..training.load import load_grasp_model
+
+    lineage = read_lineage(model_dir)  # broken lineage fails here, before any work
+    with open_dataset(data_ref, store=store) as ds:
+        c = ds.manifest.config
+        info = DatasetInfo(
+            ref=str(ds.ref),
+            path=str(ds.path),
+            fingerprint=ds.fingerprint,
+            task=c.task,
+            set=c.set,
+            split=c.split,
+            scenes=len(ds),
+        )
+        chosen = _select_scenes(len(ds), scenes)
+        out = Path(out) if out is not None else default_eval_dir(model_dir, info, cfg)
+        fp = fingerprint(
+            {
+                "schema": EVAL_SCHEMA,
+                "model": lineage.fingerprint,
+                "dataset": info.fingerprint,
+                "scenes": chosen,
+                "config": cfg.model_dump(mode="json"),
+            }
+        )
+        run = RunDir(out)
+        if run.prepare(fp, force=force, resume=False) == "skip":
+            log(f"evaluate: {out} is up to date (same model, dataset and config); skipped (--force redoes it)")
+            return run.load_manifest(EvalManifest), "skip"  # type: ignore[return-value]
+        # Ground truth first: a dataset without top faces fails before any optimisation.
+        quads = {}
+        for i in chosen:
+            q = scene_quads(ds[i])
+            if q.shape[0] == 0:
+                raise ValidationError(
+                    f"dataset {info.ref} scene {i} has no ground-truth top faces",
+                    hint="evaluate needs a labelled test dataset written by gen-scenes",
+                )
+            quads[i] = q
+        if info.split != "test":
+            log(f"evaluate: note: {info.ref} is a '{info.split}' split; the paper evaluates on test splits")
+        dev = pick_device(device)
+        model, _ = load_grasp_model(Path(model_dir), dev)
+        check_views(cfg, ds[chosen[0]].rgb.shape[0], f"dataset {info.ref}")
+        t0 = time.perf_counter()
+        results: list[SceneResult] = []
+        last = cfg.record[-1]
+        for n, i in enumerate(chosen, 1):
+            scene = ds[i]
+            t = time.perf_counter()
+            res = optimize_observation(
+                model, scene.rgb, scene.intrinsics, scene.extrinsics, ds.workspace, cfg, seed=cfg.seed + i
+            )
+            if dev.type == "cuda":
+                torch.cuda.synchronize()
+            r = scene_result(i, scene, quads[i], res, time.perf_counter() - t)
+            results.append(r)
+            rec = r.records[str(last)]
+            log(
+                f"evaluate: scene {n}/{len(chosen)} (#{i}): step {last} best-success {rec.best_success_mm:.1f} mm, "
+                f"lowest-from-5 {rec.lowest_from_5_mm:.1f} mm ({r.seconds:.1f} s)"
+            )
+    write_text_atomic(out / RESULTS_FILE, "".join(r.model_dump_json() + "\n" for r in results))
+    manifest = EvalManifest(
+        graspnerf_version=__version__,
+        fingerprint=fp,
+        created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        model=lineage,
+        dataset=info,
+        task_label=info.label,
+        method=cfg.method,
+        views=cfg.views,
+        preset=preset,
+        config=cfg,
+        scenes=chosen,
+        summary=summarise(results, cfg),
+        device=str(dev),
+        wall_time_s=time.perf_counter() - t0,
+    )
+    run.write_manifest(manifest)
+    return manifest, "fresh"
+
+
+def default_eval_dir(model_dir: Path, info: DatasetInfo, cfg: OptimizeConfig) -> Path:
+    """runs/eval/<model folder>--<dataset ref>--<method>-<views>v (for people; labels come from manifests)."""
+    name = f"{Path(model_dir).resolve().name}--{info.ref.replace('@', '-')}--{cfg.method}-{cfg.views}v"
+    return Path("runs") / "eval" / name
+
+
+def summary_lines(m: EvalManifest) -> list[str]:
+    """A few human lines about an eval run, for the CLI."""
+    lines = [
+        f"{m.task_label} | {m.model.head} / {m.model.backbone} | {m.method} | {m.views}-view(s) | "
+        f"{len(m.scenes)} scenes of {m.dataset.ref}"
+    ]
+    for s in m.summary.steps:
+        lines.append(
+            f"  step {s.step:>3}: best-success mean {s.best_success.mean_mm:7.2f} mm "
+            f"(median {s.best_success.median_mm:.2f}, <5mm {s.best_success.under_5mm:.0%}) | "
+            f"lowest-from-5 mean {s.lowest_from_5.mean_mm:7.2f} mm"
+        )
+    lines.append(f"  uniformly random candidate: mean {m.summary.random_candidate.mean_mm:.2f} mm")
+    return lines
+
+
+def manifest_json(m: EvalManifest) -> dict:
+    return json.loads(m.model_dump_json())

@@ -1,0 +1,119 @@
+"""`graspnerf optimize`: best grasps for dataset scenes or for an observation from a real robot."""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from ..common.atomic import fingerprint
+from ..common.errors import UsageError
+from .config import OptimizeConfig
+from .lineage import read_lineage
+from .observation import load_observation
+from .output import GraspsOutput, existing_fingerprint, scene_grasps, write_output
+from .predict import check_views, optimize_observation
+
+
+def optimize_grasps(
+    model_dir: Path,
+    cfg: OptimizeConfig,
+    *,
+    data_ref: str | None = None,
+    scenes: Sequence[int] | None = None,
+    observation: Sequence[Path] | None = None,
+    out: Path | None = None,
+    force: bool = False,
+    device: str = "auto",
+    store: Path | None = None,
+    log: Callable[[str], None] = print,
+) -> tuple[GraspsOutput, str]:
+    """Returns (output, 'skip' | 'fresh'); writes ``out`` (JSON, or HDF5 for *.h5) if given."""
+    from ..common.torch_utils import pick_device
+    from ..data import open_dataset
+    from ..training.load import load_grasp_model
+
+    if (data_ref is None) == (not observation):
+        raise UsageError("give either --data or --observation", hint="see `graspnerf optimize --help`")
+    lineage = read_lineage(model_dir)
+    model_link = {"path": lineage.path, "fingerprint": lineage.fingerprint}
+    if observation:
+        obs = load_observation(list(observation))
+        check_views(cfg, obs.views, "--observation")
+        if obs.workspace is None:
+            raise UsageError(
+                "the camera file gives no workspace", hint='add "workspace": {"low": [...], "high": [...]} to it'
+            )
+        source: dict = {"observation": list(obs.sources)}
+        # The images' bytes and the calibration decide the result, not the file names.
+        key = {
+            "rgb": hashlib.sha256(obs.rgb.tobytes()).hexdigest(),
+            "intrinsics": obs.intrinsics.tolist(),
+            "extrinsics": obs.extrinsics.tolist(),
+            "workspace": [w.tolist() for w in obs.workspace],
+        }
+    else:
+        obs = None
+    ds = open_dataset(data_ref, store=store) if data_ref is not None else None
+    try:
+        if ds is not None:
+            chosen = list(range(len(ds))) if scenes is None else list(scenes)
+            bad = [s for s in chosen if not 0 <= s < len(ds)]
+            if bad:
+                raise UsageError(f"--scenes {bad[0]} is outside the dataset's 0..{len(ds) - 1}")
+            source = {"dataset": str(ds.ref), "fingerprint": ds.fingerprint}
+            key = {"dataset": ds.fingerprint, "scenes": chosen}
+            check_views(cfg, ds[chosen[0]].rgb.shape[0], f"dataset {ds.ref}")
+        fp = fingerprint({"model": lineage.fingerprint, "source": key, "config": cfg.model_dump(mode="json")})
+        if out is not None and not force and existing_fingerprint(out) == fp:
+            log(f"optimize: {out} is up to date (same model, input and config); skipped (--force redoes it)")
+            return _read(out), "skip"
+        model, _ = load_grasp_model(Path(model_dir), pick_device(device))
+        results = []
+        if obs is not None:
+            res = optimize_observation(
+                model, obs.rgb, obs.intrinsics, obs.extrinsics, obs.workspace, cfg, seed=cfg.seed
+            )
+            results.append(scene_grasps(None, res, cfg))
+        else:
+            for n, i in enumerate(chosen, 1):
+                sc = ds[i]
+                res = optimize_observation(
+                    model, sc.rgb, sc.intrinsics, sc.extrinsics, ds.workspace, cfg, seed=cfg.seed + i
+                )
+                results.append(scene_grasps(i, res, cfg))
+                log(f"optimize: scene {n}/{len(chosen)} (#{i}) best x = {results[-1].best.x}")
+    finally:
+        if ds is not None:
+            ds.close()
+    output = GraspsOutput(fingerprint=fp, model=model_link, source=source, config=cfg, scenes=results)
+    if out is not None:
+        write_output(out, output)
+    return output, "fresh"
+
+
+def _read(path: Path) -> GraspsOutput:
+    from .output import is_hdf5
+
+    if not is_hdf5(path):
+        return GraspsOutput.model_validate_json(Path(path).read_text(encoding="utf-8"))
+    import json
+
+    import h5py
+
+    from .output import Grasp, SceneGrasps
+
+    with h5py.File(path, "r") as f:
+        header = json.loads(f.attrs["header"])
+        pos, score, scene, d = f["positions"][()], f["scores"][()], f["scene"][()], f["direction"][()].tolist()
+    steps = [str(s) for s in header["config"]["record"]]
+    scenes = []
+    for si in range(pos.shape[0]):
+        recs = {
+            s: [Grasp(x=pos[si, r, k].tolist(), d=d, score=float(score[si, r, k])) for k in range(pos.shape[2])]
+            for r, s in enumerate(steps)
+        }
+        scenes.append(
+            SceneGrasps(scene=None if scene[si] < 0 else int(scene[si]), records=recs, best=recs[steps[-1]][0])
+        )
+    return GraspsOutput(**header, scenes=scenes)

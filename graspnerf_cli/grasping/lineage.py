@@ -1,0 +1,160 @@
+"""Where a grasp model came from, read from the manifests (never from folder names).
+
+Table 1's columns are (grasp head × backbone): the head is single- or multi-grasp by the task of
+the dataset it was transferred on; the backbone is no-NeRF (trained jointly, `--backbone none`),
+or single-/multi-NeRF by the task of the datasets the backbone run was pretrained on.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..common.errors import UsageError, ValidationError
+from ..common.runs import RunDir
+
+TASK_LABELS = {"single": "so", "A": "mo-A", "B": "mo-B", "C": "mo-C"}
+"""Table 1's row label of a test dataset, by object set."""
+
+
+class DatasetInfo(BaseModel):
+    """A dataset by reference and content fingerprint, with its task and object set."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    ref: str
+    path: str
+    fingerprint: str
+    task: Literal["single", "multi"]
+    set: Literal["single", "A", "B", "C"]
+    split: Literal["train", "test"]
+    scenes: int = Field(ge=0)
+
+    @property
+    def label(self) -> str:
+        return TASK_LABELS[self.set]
+
+
+class ModelLineage(BaseModel):
+    """A grasp-model run by path and fingerprint, and the lineage that labels its Table 1 column."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    path: str
+    fingerprint: str
+    backbone: str = Field(description="no-NeRF, single-NeRF, multi-NeRF (mixed-NeRF: both kinds of data)")
+    head: str = Field(description="single-grasp or multi-grasp: the task the head was transferred on")
+    backbone_run: dict[str, str] | None = Field(None, description="path and fingerprint of the pretrain run")
+    backbone_datasets: list[DatasetInfo] = Field(default_factory=list)
+    grasp_dataset: DatasetInfo
+
+
+def dataset_info(path_or_ref: str, *, expected_fingerprint: str | None = None) -> DatasetInfo:
+    """Read a dataset version's manifest (by folder path, or by REF through the store)."""
+    from ..data.manifest import load_manifest
+    from ..data.store import resolve_ref
+
+    p = Path(path_or_ref)
+    if (p / "manifest.json").is_file():
+        folder = p
+    else:
+        try:
+            folder = Path(resolve_ref(path_or_ref).path)
+        except Exception as exc:  # the store's own error names the problem
+            raise ValidationError(
+                f"dataset {path_or_ref} named in a model's lineage cannot be found ({exc})",
+                hint="keep the training datasets next to the runs made from them",
+            ) from exc
+    m = load_manifest(folder / "manifest.json")
+    fp = m.dataset_fingerprint
+    if expected_fingerprint is not None and fp != expected_fingerprint:
+        raise ValidationError(
+            f"dataset {folder} changed since the model was trained (fingerprint {fp[:12]} != {expected_fingerprint[:12]})"
+        )
+    c = m.config
+    return DatasetInfo(
+        ref=f"{m.name}@v{m.version}",
+        path=str(folder),
+        fingerprint=fp,
+        task=c.task,
+        set=c.set,
+        split=c.split,
+        scenes=m.totals.scenes,
+    )
+
+
+def _backbone_datasets(manifest: dict[str, Any], refs: list[str]) -> list[DatasetInfo]:
+    """The datasets a backbone run names: dict links (with path/fingerprint) or plain REFs."""
+    entries = manifest.get("datasets") or manifest.get("dataset") or refs
+    if isinstance(entries, dict):
+        entries = [entries]
+    infos = []
+    for e in entries:
+        if isinstance(e, dict):
+            infos.append(dataset_info(e.get("path") or e["ref"], expected_fingerprint=e.get("fingerprint")))
+        else:
+            infos.append(dataset_info(str(e)))
+    return infos
+
+
+def _nerf_label(datasets: list[DatasetInfo]) -> str:
+    tasks = {d.task for d in datasets}
+    if tasks == {"single"}:
+        return "single-NeRF"
+    if tasks == {"multi"}:
+        return "multi-NeRF"
+    return "mixed-NeRF"
+
+
+def read_lineage(run_dir: Path) -> ModelLineage:
+    """Check a grasp-model run's lineage (backbone present, fingerprint unchanged) and label it."""
+    run = RunDir(Path(run_dir))
+    if not run.path.is_dir():
+        raise UsageError(
+            f"grasp model run {run.path} does not exist", hint="pass a folder written by `graspnerf transfer`"
+        )
+    m = run.read_manifest_json()
+    if m.get("kind") != "grasp_model":
+        raise ValidationError(
+            f"{run.manifest_path} is a '{m.get('kind')}' manifest, not a 'grasp_model' one",
+            hint="pass a transfer run folder to --model",
+        )
+    try:
+        ds = m["dataset"]
+        grasp_ds = dataset_info(ds.get("path") or ds["ref"], expected_fingerprint=ds.get("fingerprint"))
+        link = m.get("backbone")
+        mode = m.get("backbone_mode")
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ValidationError(
+            f"{run.manifest_path}: field {exc} is missing", hint="re-run `graspnerf transfer`"
+        ) from exc
+    head = "single-grasp" if grasp_ds.task == "single" else "multi-grasp"
+    if mode == "joint" or link is None:
+        return ModelLineage(
+            path=str(run.path), fingerprint=m["fingerprint"], backbone="no-NeRF", head=head, grasp_dataset=grasp_ds
+        )
+    bb = RunDir(Path(link["path"]))
+    if not bb.is_complete():
+        raise ValidationError(
+            f"backbone run {bb.path} named by {run.manifest_path} is missing",
+            hint="restore it, or re-run `graspnerf transfer` on an existing backbone",
+        )
+    bm = bb.read_manifest_json()
+    if bm.get("fingerprint") != link["fingerprint"]:
+        raise ValidationError(
+            f"backbone run {bb.path} changed since grasp model {run.path} was trained "
+            f"(fingerprint {str(bm.get('fingerprint'))[:12]} != {link['fingerprint'][:12]})",
+            hint="re-run `graspnerf transfer` on the current backbone",
+        )
+    bds = _backbone_datasets(bm, list(link.get("datasets") or []))
+    return ModelLineage(
+        path=str(run.path),
+        fingerprint=m["fingerprint"],
+        backbone=_nerf_label(bds),
+        head=head,
+        backbone_run={"path": str(bb.path), "fingerprint": link["fingerprint"]},
+        backbone_datasets=bds,
+        grasp_dataset=grasp_ds,
+    )

@@ -1,0 +1,44 @@
+"""Optimise grasps on one observation with a trained grasp model (shared by optimize and evaluate)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..common.errors import UsageError
+from .config import OptimizeConfig
+from .objective import ThetaObjective
+from .optimize import run_method
+from .result import OptimizationResult
+
+
+def check_views(cfg: OptimizeConfig, available: int, where: str) -> None:
+    if cfg.views > available:
+        raise UsageError(
+            f"--views {cfg.views} needs {cfg.views} cameras but {where} gives {available}",
+            hint="pass --views 1, or give every camera's image and calibration",
+        )
+
+
+def optimize_observation(
+    model: Any,
+    rgb: np.ndarray,
+    intrinsics: np.ndarray,
+    extrinsics: np.ndarray,
+    workspace: Any,
+    cfg: OptimizeConfig,
+    *,
+    seed: int,
+) -> OptimizationResult:
+    """rgb (V, H, W, 3) uint8, K (V, 3, 3), E (V, 4, 4) world-to-camera -> the method's result.
+
+    Ω encodes the views once; the objective sums Θ over the first ``cfg.views`` of them (o_1 is the
+    front camera, index 0).
+    """
+    from ..training.load import encode_observations
+
+    check_views(cfg, int(rgb.shape[0]), "the observation")
+    feats = encode_observations(model, rgb, intrinsics, extrinsics)
+    objective = ThetaObjective(model, feats, intrinsics, extrinsics, views=range(cfg.views), direction=cfg.direction)
+    return run_method(objective, workspace, cfg, seed=seed)

@@ -1,0 +1,181 @@
+"""The paper's Table 1 from eval runs: mean translation error (mm) per task × (grasp head × backbone).
+
+Rows are the tasks so, mo-A, mo-B, mo-C; the column groups are single-grasp and multi-grasp, each
+split into no-NeRF, single-NeRF and multi-NeRF; a best-success block and a lowest-from-5 block; the
+best (lowest) of each row is bold; cells without a run are blank. Labels come from the manifests.
+One table is built per (method, objective); the cells are at the last recorded step.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import dataclass, field
+
+from ..common.errors import UsageError
+from .runs import EvalRun
+
+ROWS = ("so", "mo-A", "mo-B", "mo-C")
+HEADS = ("single-grasp", "multi-grasp")
+BACKBONES = ("no-NeRF", "single-NeRF", "multi-NeRF")
+COLUMNS = tuple((h, b) for h in HEADS for b in BACKBONES)
+BLOCKS = ("best-success", "lowest-from-5")
+
+
+@dataclass
+class Table1:
+    """``cells[(block, row, column)]`` = mean mm; ``uniform[row]`` = mean mm of a random candidate."""
+
+    method: str
+    views: int
+    step: int
+    cells: dict[tuple[str, str, tuple[str, str]], float] = field(default_factory=dict)
+    stats: dict[tuple[str, str, tuple[str, str]], dict] = field(default_factory=dict)
+    sources: dict[tuple[str, tuple[str, str]], str] = field(default_factory=dict)
+    uniform: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def title(self) -> str:
+        view = "1-view" if self.views == 1 else "3-views"
+        return f"Table 1: mean translation error (mm), {self.method}, {view} objective, after step {self.step}"
+
+    def best_column(self, block: str, row: str) -> tuple[str, str] | None:
+        vals = {c: self.cells[(block, row, c)] for c in COLUMNS if (block, row, c) in self.cells}
+        return min(vals, key=vals.get) if vals else None
+
+
+def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
+    """Group runs by (method, views); fill each table's cells; two runs for one cell is an error."""
+    groups: dict[tuple[str, int], list[EvalRun]] = {}
+    for r in runs:
+        groups.setdefault((r.manifest.method, r.manifest.views), []).append(r)
+    order = {"gradient": 0, "cem": 1, "random": 2}
+    tables = []
+    for (method, views), members in sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), -kv[0][1])):
+        at = step if step is not None else min(r.manifest.config.record[-1] for r in members)
+        t = Table1(method=method, views=views, step=at)
+        uniform: dict[str, list[float]] = {}
+        for r in members:
+            m = r.manifest
+            row, col = m.task_label, r.column
+            if col not in COLUMNS or row not in ROWS:
+                continue  # e.g. a mixed-NeRF backbone: not a Table 1 column (the json output keeps it)
+            if (row, col) in t.sources:
+                raise UsageError(
+                    f"two eval runs fill the same cell ({row}, {col[0]}/{col[1]}, {method}, {views}-view): "
+                    f"{t.sources[(row, col)]} and {r.path}",
+                    hint="pass only one of them",
+                )
+            by_step = {s.step: s for s in m.summary.steps}
+            if at not in by_step:
+                raise UsageError(
+                    f"eval run {r.path} has no record at step {at}", hint="choose --step among its records"
+                )
+            s = by_step[at]
+            for block, stats in (("best-success", s.best_success), ("lowest-from-5", s.lowest_from_5)):
+                t.cells[(block, row, col)] = stats.mean_mm
+                t.stats[(block, row, col)] = stats.model_dump()
+            t.sources[(row, col)] = str(r.path)
+            uniform.setdefault(row, []).append(m.summary.random_candidate.mean_mm)
+        t.uniform = {row: sum(v) / len(v) for row, v in uniform.items()}
+        tables.append(t)
+    return tables
+
+
+def _fmt(v: float | None) -> str:
+    return "" if v is None else f"{v:.2f}"
+
+
+def _rows(t: Table1, block: str):
+    for row in ROWS:
+        best = t.best_column(block, row)
+        yield row, [(t.cells.get((block, row, c)), c == best) for c in COLUMNS]
+
+
+def to_markdown(tables: list[Table1]) -> str:
+    out = []
+    header = "| task | " + " | ".join(f"{h} {b}" for h, b in COLUMNS) + " | random candidate |"
+    sep = "|---|" + "---:|" * (len(COLUMNS) + 1)
+    for t in tables:
+        out.append(f"### {t.title}\n")
+        for block in BLOCKS:
+            out += [f"**{block}**\n", header, sep]
+            for row, cells in _rows(t, block):
+                vals = [f"**{_fmt(v)}**" if best and v is not None else _fmt(v) for v, best in cells]
+                out.append(f"| {row} | " + " | ".join(vals) + f" | {_fmt(t.uniform.get(row))} |")
+            out.append("")
+    return "\n".join(out).rstrip() + "\n"
+
+
+def to_csv(tables: list[Table1]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["method", "views", "step", "block", "task", *[f"{h}/{b}" for h, b in COLUMNS], "random_candidate"])
+    for t in tables:
+        for block in BLOCKS:
+            for row, cells in _rows(t, block):
+                w.writerow(
+                    [t.method, t.views, t.step, block, row, *[_fmt(v) for v, _ in cells], _fmt(t.uniform.get(row))]
+                )
+    return buf.getvalue()
+
+
+def to_json(tables: list[Table1]) -> str:
+    doc = []
+    for t in tables:
+        blocks = {}
+        for block in BLOCKS:
+            blocks[block] = {
+                row: {
+                    f"{h}/{b}": {
+                        "mean_mm": t.cells.get((block, row, (h, b))),
+                        "best": (h, b) == t.best_column(block, row),
+                        "stats": t.stats.get((block, row, (h, b))),
+                        "run": t.sources.get((row, (h, b))),
+                    }
+                    for h, b in COLUMNS
+                }
+                for row in ROWS
+            }
+        doc.append(
+            {
+                "method": t.method,
+                "views": t.views,
+                "step": t.step,
+                "blocks": blocks,
+                "random_candidate_mm": {row: t.uniform.get(row) for row in ROWS},
+            }
+        )
+    return json.dumps(doc, indent=2) + "\n"
+
+
+def to_rich(tables: list[Table1]):
+    """rich renderables, one Table per (method, objective) and block."""
+    from rich.table import Table
+
+    rendered = []
+    for t in tables:
+        for block in BLOCKS:
+            rt = Table(title=f"{t.title}: {block}", title_justify="left")
+            rt.add_column("task")
+            for h, b in COLUMNS:
+                rt.add_column(f"{h}\n{b}", justify="right")
+            rt.add_column("random\ncandidate", justify="right", style="dim")
+            for row, cells in _rows(t, block):
+                vals = [f"[bold]{_fmt(v)}[/bold]" if best and v is not None else _fmt(v) for v, best in cells]
+                rt.add_row(row, *vals, _fmt(t.uniform.get(row)))
+            rendered.append(rt)
+    return rendered
+
+
+def render(tables: list[Table1], fmt: str) -> str | list:
+    if fmt == "markdown":
+        return to_markdown(tables)
+    if fmt == "csv":
+        return to_csv(tables)
+    if fmt == "json":
+        return to_json(tables)
+    if fmt == "table":
+        return to_rich(tables)
+    raise UsageError(f"unknown --format {fmt!r}", hint="use table, markdown, csv or json")

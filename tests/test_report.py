@@ -1,0 +1,154 @@
+"""`graspnerf report`: Table 1 and figures from hand-made eval runs (labels come from manifests)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from graspnerf_cli.cli import app
+from graspnerf_cli.common.errors import UsageError
+from graspnerf_cli.common.runs import RunDir
+from graspnerf_cli.grasping.config import OptimizeConfig
+from graspnerf_cli.grasping.eval_manifest import RESULTS_FILE, EvalManifest, RecordResult, SceneResult
+from graspnerf_cli.grasping.evaluate import summarise
+from graspnerf_cli.grasping.lineage import DatasetInfo, ModelLineage
+from graspnerf_cli.reporting import build_tables, load_eval_runs
+from graspnerf_cli.reporting.table import to_csv, to_json, to_markdown
+
+runner = CliRunner()
+SET_OF = {"so": "single", "mo-A": "A", "mo-B": "B", "mo-C": "C"}
+
+
+def _ds(object_set: str, split: str) -> DatasetInfo:
+    task = "single" if object_set == "single" else "multi"
+    return DatasetInfo(ref=f"x-{object_set}-{split}@v1", path="/nowhere", fingerprint="f" * 64, task=task,
+                       set=object_set, split=split, scenes=3)  # fmt: skip
+
+
+def make_eval_run(root: Path, name: str, *, task: str, head: str, backbone: str, errors: list[float],
+                  method: str = "gradient", views: int = 3, trajectories: bool = True) -> Path:  # fmt: skip
+    """An eval run folder whose per-scene best-success errors are ``errors`` (mm) at every step;
+    lowest-from-5 is half of that. The folder name says nothing about the configuration."""
+    cfg = OptimizeConfig(method=method, views=views, candidates=16)
+    quads = [[[0.5, 0.0, 0.05], [0.54, 0.0, 0.05], [0.54, 0.04, 0.05], [0.5, 0.04, 0.05]]]
+    results = []
+    rng = np.random.default_rng(len(name))
+    for i, e in enumerate(errors):
+        recs = {
+            str(s): RecordResult(positions=[[0.5, 0.0, 0.05]] * 5, scores=[5.0, 4, 3, 2, 1],
+                                 errors_mm=[e, e / 2, e, e, e], best_success_mm=e, lowest_from_5_mm=e / 2)
+            for s in cfg.record
+        }  # fmt: skip
+        traj = np.cumsum(rng.normal(0, 0.01, size=(17, 5, 3)), axis=0) + [0.52, 0.02, 0.05]
+        results.append(
+            SceneResult(scene=i, episode=i, step=0, objects=1, records=recs, random_candidate_mm=100.0 + i,
+                        evaluations=16 * 17, seconds=0.5, quads=quads,
+                        trajectory=traj.tolist() if trajectories else None,
+                        trajectory_scores=np.linspace(0, 5, 17)[:, None].repeat(5, 1).tolist() if trajectories else None)
+        )  # fmt: skip
+    grasp_set = "single" if head == "single-grasp" else "B"
+    lineage = ModelLineage(path=f"/runs/{name}-model", fingerprint="a" * 64, backbone=backbone, head=head,
+                           grasp_dataset=_ds(grasp_set, "train"))  # fmt: skip
+    m = EvalManifest(graspnerf_version="0", fingerprint=name, created_utc="2024-01-01T00:00:00+00:00", model=lineage,
+                     dataset=_ds(SET_OF[task], "test"), task_label=task, method=method, views=views, preset="smoke",
+                     config=cfg, scenes=list(range(len(errors))), summary=summarise(results, cfg), device="cpu",
+                     wall_time_s=1.0)  # fmt: skip
+    run = RunDir(root / name)
+    run.path.mkdir(parents=True)
+    (run.path / RESULTS_FILE).write_text("".join(r.model_dump_json() + "\n" for r in results))
+    run.write_manifest(m)
+    return run.path
+
+
+@pytest.fixture()
+def runs(tmp_path: Path) -> list[Path]:
+    return [
+        make_eval_run(tmp_path, "r1", task="so", head="single-grasp", backbone="no-NeRF", errors=[9.0, 11.0]),
+        make_eval_run(tmp_path, "r2", task="so", head="single-grasp", backbone="multi-NeRF", errors=[2.0, 4.0]),
+        make_eval_run(tmp_path, "r3", task="so", head="multi-grasp", backbone="multi-NeRF", errors=[5.0, 5.0]),
+        make_eval_run(tmp_path, "r4", task="mo-B", head="multi-grasp", backbone="single-NeRF", errors=[30.0, 50.0]),
+        make_eval_run(tmp_path, "r5", task="mo-B", head="multi-grasp", backbone="multi-NeRF", errors=[20.0, 20.0]),
+        make_eval_run(
+            tmp_path, "r6", task="mo-B", head="multi-grasp", backbone="multi-NeRF", errors=[70.0], method="random"
+        ),  # fmt: skip
+    ]
+
+
+def test_cells_labels_bold_and_blanks(runs) -> None:
+    tables = build_tables(load_eval_runs(runs))
+    assert [(t.method, t.views, t.step) for t in tables] == [("gradient", 3, 16), ("random", 3, 16)]
+    t = tables[0]
+    assert t.cells[("best-success", "so", ("single-grasp", "no-NeRF"))] == pytest.approx(10.0)
+    assert t.cells[("lowest-from-5", "so", ("single-grasp", "multi-NeRF"))] == pytest.approx(1.5)
+    assert t.best_column("best-success", "so") == ("single-grasp", "multi-NeRF")
+    assert t.best_column("best-success", "mo-B") == ("multi-grasp", "multi-NeRF")
+    assert t.best_column("best-success", "mo-A") is None
+    md = to_markdown(tables)
+    so_line = next(line for line in md.splitlines() if line.startswith("| so |"))
+    cells = [c.strip() for c in so_line.strip("|").split("|")]
+    # task, 6 configurations, random candidate
+    assert cells == ["so", "10.00", "", "**3.00**", "", "", "5.00", "100.50"]
+    assert "| mo-A |" + "  |" * 7 in md  # a row with no runs is all blank
+    assert "best-success" in md and "lowest-from-5" in md
+
+
+def test_csv_and_json_are_well_formed(runs) -> None:
+    tables = build_tables(load_eval_runs(runs))
+    rows = list(csv.reader(io.StringIO(to_csv(tables))))
+    assert rows[0][:5] == ["method", "views", "step", "block", "task"] and len(rows[0]) == 12
+    assert len(rows) == 1 + 2 * 2 * 4  # 2 tables x 2 blocks x 4 tasks
+    assert all(len(r) == 12 for r in rows)
+    mob = next(r for r in rows if r[:5] == ["gradient", "3", "16", "best-success", "mo-B"])
+    assert mob[5:11] == ["", "", "", "", "40.00", "20.00"]
+    doc = json.loads(to_json(tables))
+    cell = doc[0]["blocks"]["best-success"]["mo-B"]["multi-grasp/multi-NeRF"]
+    assert cell["mean_mm"] == pytest.approx(20.0) and cell["best"] is True and cell["stats"]["n"] == 2
+    assert doc[0]["blocks"]["best-success"]["mo-A"]["single-grasp/no-NeRF"]["mean_mm"] is None
+
+
+def test_two_runs_for_one_cell_is_an_error(tmp_path: Path) -> None:
+    a = make_eval_run(tmp_path, "a", task="so", head="single-grasp", backbone="no-NeRF", errors=[1.0])
+    b = make_eval_run(tmp_path, "b", task="so", head="single-grasp", backbone="no-NeRF", errors=[2.0])
+    with pytest.raises(UsageError, match="same cell"):
+        build_tables(load_eval_runs([a, b]))
+
+
+def test_cli_formats_and_figures(runs, tmp_path: Path) -> None:
+    for fmt in ("table", "markdown", "csv", "json"):
+        res = runner.invoke(app, ["report", *map(str, runs), "--format", fmt])
+        assert res.exit_code == 0, res.output
+        assert "so" in res.output
+    res = runner.invoke(app, ["report", str(runs[0].parent), "--format", "json"])  # a folder of runs
+    assert res.exit_code == 0 and json.loads(res.stdout)[0]["blocks"]["best-success"]["so"]
+    figs = tmp_path / "figs"
+    out_md = tmp_path / "report.md"
+    res = runner.invoke(
+        app, ["report", *map(str, runs), "--format", "markdown", "--out", str(out_md), "--figures", str(figs)]
+    )
+    assert res.exit_code == 0, res.output
+    assert out_md.read_text().startswith("### Table 1")
+    names = sorted(p.name for p in figs.iterdir())
+    assert "errors-so-gradient.png" in names and "errors-mo-B-random.png" in names
+    assert any(n.startswith("trajectories-so-") for n in names)
+    assert not any(n.startswith(".") for n in names)  # no temporary files left
+    for p in figs.iterdir():
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_bad_inputs(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["report", str(tmp_path / "missing")])
+    assert res.exit_code == 2 and "does not exist" in res.output
+    (tmp_path / "empty").mkdir()
+    res = runner.invoke(app, ["report", str(tmp_path / "empty")])
+    assert res.exit_code == 2 and "no eval runs" in res.output
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "manifest.json").write_text(json.dumps({"kind": "eval"}))
+    res = runner.invoke(app, ["report", str(bad)])
+    assert res.exit_code == 2 and "manifest.json" in res.output
