@@ -1,7 +1,118 @@
-"""CLI commands (stub; filled in by the stage that owns it)."""
+"""`graspnerf pretrain` and `graspnerf render`: options -> graspnerf_cli.training."""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
 
 import typer
 
+from ..common.cli_support import err_console, handle_errors, print_json
+
+
+class PresetChoice(str, Enum):
+    smoke = "smoke"
+    cpu = "cpu"
+    paper = "paper"
+
+
+class DeviceChoice(str, Enum):
+    auto = "auto"
+    cpu = "cpu"
+    cuda = "cuda"
+
+
+class AmpChoice(str, Enum):
+    none = "none"
+    bf16 = "bf16"
+
+
+@handle_errors
+def pretrain(
+    data: list[str] = typer.Option(..., "--data", help="Training dataset REF (repeatable): name@vK, name or a folder."),
+    val_data: list[str] = typer.Option(
+        [], "--val-data", help="Held-out dataset REF (repeatable). Default: hold out the last episodes of --data."
+    ),
+    preset: PresetChoice = typer.Option(PresetChoice.cpu, "--preset", help="smoke (seconds), cpu (default), paper."),
+    config: Path | None = typer.Option(None, "--config", help="JSON file of PretrainConfig fields over the preset."),
+    out: Path | None = typer.Option(None, "--out", help="Run folder. Default: runs/nerf/<datasets>--<preset>."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from the run's last checkpoint."),
+    force: bool = typer.Option(False, "--force", help="Redo the run even if an identical one exists."),
+    vit_weights: Path | None = typer.Option(None, "--vit-weights", help="Local ViT .safetensors/.pth (timm path)."),
+    vit_pretrained: bool = typer.Option(False, "--vit-pretrained", help="Download ViT weights from the timm hub."),
+    device: DeviceChoice = typer.Option(DeviceChoice.auto, "--device", help="auto, cpu or cuda."),
+    steps: int | None = typer.Option(None, "--steps", min=1, help="Override: optimiser steps."),
+    rays: int | None = typer.Option(None, "--rays", min=1, help="Override: rays per step."),
+    lr_omega: float | None = typer.Option(None, "--lr-omega", help="Override: Adam learning rate of Ω."),
+    lr_phi: float | None = typer.Option(None, "--lr-phi", help="Override: Adam learning rate of Φ."),
+    warmup: int | None = typer.Option(None, "--warmup", min=0, help="Override: warm-up steps."),
+    amp: AmpChoice | None = typer.Option(None, "--amp", help="Override: bf16 autocast or none."),
+    seed: int | None = typer.Option(None, "--seed", min=0, help="Override: seed."),
+    as_json: bool = typer.Option(False, "--json", help="Print the final summary as JSON on stdout."),
+) -> None:
+    """Train the VisionNeRF (Ω encoder + Φ MLP) for novel-view synthesis on the three cameras.
+
+    An identical finished run (same inputs, config and code version) is reused; --force redoes it."""
+    from ..training.presets import resolve_config
+    from ..training.pretrain import PretrainRequest
+    from ..training.pretrain import pretrain as run_pretrain
+
+    overrides = {
+        "steps": steps,
+        "rays_per_step": rays,
+        "lr_omega": lr_omega,
+        "lr_phi": lr_phi,
+        "warmup_steps": warmup,
+        "amp": amp.value if amp else None,
+        "seed": seed,
+    }
+    cfg = resolve_config(preset.value, config, overrides)
+    req = PretrainRequest(
+        data=list(data),
+        config=cfg,
+        out=out,
+        val_data=list(val_data),
+        resume=resume,
+        force=force,
+        vit_weights=vit_weights,
+        vit_pretrained=vit_pretrained,
+        device=device.value,
+        plain=True if as_json else None,
+    )
+    result = run_pretrain(req)
+    if result.status == "skipped":
+        err_console.print(f"{result.run} already holds an identical finished run; skipping (pass --force to redo it)")
+    m = result.manifest.metrics
+    if as_json:
+        print_json(result.summary())
+    else:
+        held = f"{m.heldout_psnr:.2f} dB" if m.heldout_psnr is not None else "n/a"
+        base = f"{m.baseline_psnr:.2f} dB" if m.baseline_psnr is not None else "n/a"
+        err_console.print(f"held-out PSNR {held}, mean-image baseline {base}, train PSNR {m.train_psnr:.2f} dB")
+        typer.echo(str(result.run))
+
+
+@handle_errors
+def render(
+    model: Path = typer.Option(..., "--model", help="A backbone run folder written by `graspnerf pretrain`."),
+    data: str = typer.Option(..., "--data", help="Dataset REF to take the scene from."),
+    scene: int = typer.Option(..., "--scene", min=0, help="Scene index in the dataset."),
+    png: Path | None = typer.Option(None, "--png", help="Write the ground truth vs render grid here."),
+    device: DeviceChoice = typer.Option(DeviceChoice.cpu, "--device", help="auto, cpu or cuda."),
+    as_json: bool = typer.Option(False, "--json", help="Print the PSNRs as JSON on stdout."),
+) -> None:
+    """From each camera as the source, render the other two views; print the PSNR of each pair."""
+    from ..training.render_views import render_scene
+
+    out = render_scene(model, data, scene, png, device.value)
+    if as_json:
+        print_json(out)
+        return
+    for p in out["pairs"]:
+        typer.echo(f"{p['source']:>5} -> {p['target']:<5} PSNR {p['psnr']:.2f} dB")
+    typer.echo(f"mean PSNR {out['mean_psnr']:.2f} dB" + (f"; grid written to {out['png']}" if png else ""))
+
 
 def register(app: typer.Typer) -> None:
-    pass
+    app.command("pretrain")(pretrain)
+    app.command("render")(render)

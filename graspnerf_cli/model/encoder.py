@@ -20,6 +20,8 @@ def block_indices(cfg: ModelConfig, depth: int) -> list[int]:
         bad = [i for i in cfg.vit_blocks if not 0 <= i < depth]
         if bad:
             raise ValueError(f"vit_blocks {cfg.vit_blocks}: {bad} outside the {depth} blocks of {cfg.vit_name}")
+        if list(cfg.vit_blocks) != sorted(set(cfg.vit_blocks)):
+            raise ValueError(f"vit_blocks {cfg.vit_blocks} must be 4 distinct blocks in increasing order")
         return list(cfg.vit_blocks)
     return [depth // 4 - 1, depth // 2 - 1, 3 * depth // 4 - 1, depth - 1]
 
@@ -43,6 +45,11 @@ class GlobalBranch(nn.Module):
         super().__init__()
         self.vit = create_vit(cfg, pretrained=False)
         self.indices = block_indices(cfg, len(self.vit.blocks))
+        # Intermediates are taken before the final norm, and blocks after the last one used are skipped:
+        # freeze both so that DDP sees no unused trainable parameters (their weights still load).
+        self.vit.norm.requires_grad_(False)
+        for block in self.vit.blocks[max(self.indices) + 1 :]:
+            block.requires_grad_(False)
         d, r = self.vit.embed_dim, cfg.reassemble_dim
         # Reassemble: project tokens, then resample each block to its own scale (coarser blocks go deeper).
         self.project = nn.ModuleList(nn.Conv2d(d, r, 1) for _ in range(4))
@@ -66,7 +73,11 @@ class GlobalBranch(nn.Module):
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         h, w = images.shape[-2:]
         tokens = self.vit.forward_intermediates(
-            (images - self.mean) / self.std, indices=self.indices, intermediates_only=True, output_fmt="NCHW"
+            (images - self.mean) / self.std,
+            indices=self.indices,
+            intermediates_only=True,
+            output_fmt="NCHW",
+            stop_early=True,
         )
         maps = [rs(pr(t)) for t, pr, rs in zip(tokens, self.project, self.resample, strict=True)]
         # Fuse coarse to fine: each level adds the upsampled coarser path to its own refined map.

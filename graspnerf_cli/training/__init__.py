@@ -1,0 +1,1 @@
+"""Training stages: VisionNeRF pretraining (``pretrain``) and the grasp head (``transfer``)."""

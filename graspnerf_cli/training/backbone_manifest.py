@@ -1,0 +1,69 @@
+"""BackboneManifest: what `graspnerf pretrain` writes last into its run folder (its presence = complete)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..model.config import ModelConfig
+from ..model.vit_weights import VitInit
+from .presets import PretrainConfig
+
+BACKBONE_SCHEMA_VERSION = 1
+
+
+class DatasetInput(BaseModel):
+    """One input dataset, by reference and content fingerprint (lineage)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    ref: str = Field(description="Resolved REF, e.g. multi-A-train@v1.")
+    path: str = Field(description="The version folder it was read from.")
+    fingerprint: str = Field(description="The dataset's content fingerprint (sha256 over shard hashes).")
+    scenes: int = Field(description="Scenes in the dataset.")
+
+
+class BackboneMetrics(BaseModel):
+    """Final numbers of the run. PSNRs are over workspace-box pixels of novel target views (dB)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    steps: int
+    final_loss: float = Field(description="Mean of coarse + fine MSE over the last logged steps.")
+    train_psnr: float = Field(description="Fine-render PSNR on the training rays of the last logged steps.")
+    heldout_psnr: float | None = Field(description="Mean PSNR over held-out (scene, source != target) pairs.")
+    heldout_same_view_psnr: float | None = Field(description="The same with source == target (reconstruction).")
+    baseline_psnr: float | None = Field(
+        description="PSNR on the same pixels of predicting the mean training image of the target camera."
+    )
+    heldout_scenes: int = Field(description="Held-out scenes evaluated.")
+    train_scenes: int
+    seconds: float = Field(description="Wall time of the training loop in this (last) invocation.")
+    rays_per_s: float = Field(description="Training rays per second over all processes.")
+
+
+class BackboneManifest(BaseModel):
+    """A trained VisionNeRF (Ω + Φ): config, lineage and final metrics."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["backbone"] = "backbone"
+    schema_version: int = BACKBONE_SCHEMA_VERSION
+    fingerprint: str = Field(description="sha256 of (inputs, config, code version, ViT init): the skip key.")
+    datasets: list[DatasetInput] = Field(description="Training datasets.")
+    val_datasets: list[DatasetInput] = Field(description="--val-data datasets; empty: held out from training.")
+    heldout: str = Field(description="How the held-out scenes were chosen.")
+    workspace_low: tuple[float, float, float]
+    workspace_high: tuple[float, float, float]
+    config: PretrainConfig
+    code_version: str
+    vit_init: VitInit
+    world_size: int = Field(description="DDP processes.")
+    device: str
+    metrics: BackboneMetrics
+
+    @property
+    def model(self) -> ModelConfig:
+        """Shapes of Ω and Φ (what VisionNeRF(cfg) needs to load weights.safetensors)."""
+        return self.config.model

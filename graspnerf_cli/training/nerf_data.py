@@ -1,0 +1,77 @@
+"""Scenes held in memory for NeRF training: the three views of each scene, held-out split, box rays."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..model.rays import pixel_grid, pixel_rays, ray_box
+
+
+@dataclass
+class Views:
+    """All scenes of the input datasets, concatenated. N scenes, V = 3 cameras."""
+
+    rgb: np.ndarray  # (N, V, H, W, 3) uint8
+    K: np.ndarray  # (N, V, 3, 3) float64
+    E: np.ndarray  # (N, V, 4, 4) float64 world-to-camera
+    episode: np.ndarray  # (N,) int: episode id
+    dataset: np.ndarray  # (N,) int: index of the dataset the scene came from
+
+    def __len__(self) -> int:
+        return len(self.rgb)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return int(self.rgb.shape[2]), int(self.rgb.shape[3])
+
+
+def load_views(datasets) -> Views:
+    """Read every scene's images and cameras (500 scenes at 128x160 are ~90 MB)."""
+    rgb, K, E, ep, src = [], [], [], [], []
+    for d, ds in enumerate(datasets):
+        for scene in ds:
+            rgb.append(scene.rgb)
+            K.append(scene.intrinsics)
+            E.append(scene.extrinsics)
+            ep.append(int(scene.episode))
+            src.append(d)
+    return Views(np.stack(rgb), np.stack(K), np.stack(E), np.asarray(ep), np.asarray(src))
+
+
+def heldout_split(views: Views, n_val: int) -> tuple[np.ndarray, np.ndarray]:
+    """(train indices, held-out indices): the last whole episodes (in dataset, episode order) until at
+    least ``n_val`` scenes are held out, so no held-out scene shares objects with a training scene.
+    At least one episode is always left for training."""
+    keys = sorted({(int(d), int(e)) for d, e in zip(views.dataset, views.episode, strict=True)})
+    held: set[tuple[int, int]] = set()
+    count = 0
+    for key in reversed(keys[1:]):
+        if count >= n_val:
+            break
+        held.add(key)
+        count += int(((views.dataset == key[0]) & (views.episode == key[1])).sum())
+    mask = np.array([(int(d), int(e)) in held for d, e in zip(views.dataset, views.episode, strict=True)], bool)
+    return np.flatnonzero(~mask), np.flatnonzero(mask)
+
+
+def box_rays(K: np.ndarray, E: np.ndarray, low: np.ndarray, high: np.ndarray, image_size: tuple[int, int]):
+    """Every pixel's ray of one camera, in float64, and where it enters and leaves the box.
+
+    -> origins (H*W, 3), dirs (H*W, 3), near (H*W,), far (H*W,), hit (H*W,) bool (torch, float64)."""
+    h, w = image_size
+    uv = pixel_grid(h, w).double()[None]
+    o, d = pixel_rays(torch.from_numpy(K)[None], torch.from_numpy(E)[None], uv)
+    near, far, hit = ray_box(o[0], d[0], torch.from_numpy(low), torch.from_numpy(high))
+    return o[0], d[0], near, far, hit
+
+
+def image_tensor(rgb: np.ndarray, device: torch.device) -> torch.Tensor:
+    """(H, W, 3) uint8 -> (1, 3, H, W) float in [0, 1]."""
+    return torch.from_numpy(rgb).to(device).permute(2, 0, 1)[None].float() / 255.0
+
+
+def psnr(mse: float) -> float:
+    return float(-10.0 * np.log10(max(mse, 1e-12)))

@@ -1,0 +1,140 @@
+"""PretrainConfig and its presets (smoke | cpu | paper); any field can be overridden by a JSON file or flags."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+import pydantic
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..common.errors import UsageError
+from ..model.config import ModelConfig, RenderConfig
+
+PresetName = Literal["smoke", "cpu", "paper"]
+
+
+class PretrainConfig(BaseModel):
+    """Everything that determines a pretraining run (with the inputs and the code version)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    preset: PresetName = Field("cpu", description="The preset these values started from.")
+    model: ModelConfig = Field(default_factory=ModelConfig)
+    render: RenderConfig = Field(default_factory=RenderConfig)
+    steps: int = Field(gt=0, description="Optimiser steps; each step is one scene per process.")
+    rays_per_step: int = Field(gt=0, description="Target-image rays per step (inside the workspace box).")
+    lr_omega: float = Field(1e-4, gt=0, description="Adam learning rate of Ω (the paper: 1e-4).")
+    lr_phi: float = Field(1e-5, gt=0, description="Adam learning rate of Φ (the paper: 1e-5).")
+    warmup_steps: int = Field(10000, ge=0, description="Linear warm-up from 0 to the learning rates.")
+    amp: Literal["none", "bf16"] = Field("none", description="bf16 autocast for Ω and Φ (CPU AMX, GPU).")
+    seed: int = Field(0, ge=0, description="Seed of the initialisation and of every step's sampling.")
+    val_scenes: int = Field(
+        50, ge=0, description="Held-out scenes (whole episodes, the last ones) when no --val-data is given."
+    )
+    eval_scenes: int = Field(25, ge=0, description="Held-out scenes used per evaluation (0: no evaluation).")
+    eval_pixels: int = Field(512, gt=0, description="Box pixels per held-out target image in an evaluation.")
+    eval_every: int = Field(500, gt=0, description="Steps between held-out evaluations (and at the end).")
+    checkpoint_every: int = Field(250, gt=0, description="Steps between atomic checkpoints.")
+    log_every: int = Field(10, gt=0, description="Steps between metrics.jsonl lines.")
+
+
+_PRESETS: dict[str, dict[str, Any]] = {
+    # Proves the wiring in seconds: the first 4 ViT blocks only, a narrow Φ, few rays.
+    "smoke": dict(
+        model=dict(vit_blocks=(0, 1, 2, 3), reassemble_dim=16, global_dim=16, local_dim=8, mlp_width=32, mlp_blocks=2),
+        render=dict(n_coarse=8, n_fine=8),
+        steps=6,
+        rays_per_step=64,
+        warmup_steps=2,
+        val_scenes=5,
+        eval_scenes=2,
+        eval_pixels=64,
+        eval_every=3,
+        checkpoint_every=2,
+        log_every=1,
+    ),
+    # 2-core CPU, ~30 min on 500 scenes. Measured in docs/MODEL.md. The paper's 10 000-step warm-up is
+    # longer than the whole CPU run, so it is scaled down, and Φ gets Ω's rate (1e-5 barely moves Φ here).
+    "cpu": dict(
+        model=dict(reassemble_dim=64, global_dim=64, local_dim=32, mlp_width=256, mlp_blocks=4),
+        render=dict(n_coarse=32, n_fine=32),
+        steps=2000,
+        rays_per_step=512,
+        lr_omega=1e-4,
+        lr_phi=1e-4,
+        warmup_steps=200,
+        val_scenes=50,
+        eval_scenes=20,
+        eval_pixels=512,
+        eval_every=500,
+        checkpoint_every=250,
+    ),
+    # The paper: ViT-B/16, VisionNeRF widths, 8000 epochs of 500 scenes at batch size 1, 10 000 warm-up.
+    "paper": dict(
+        model=dict(
+            vit_name="vit_base_patch16_224",
+            reassemble_dim=256,
+            global_dim=256,
+            local_dim=64,
+            mlp_width=512,
+            mlp_blocks=6,
+        ),
+        render=dict(n_coarse=64, n_fine=64),
+        steps=8000 * 500,
+        rays_per_step=1024,
+        lr_omega=1e-4,
+        lr_phi=1e-5,
+        warmup_steps=10000,
+        val_scenes=50,
+        eval_scenes=50,
+        eval_pixels=2048,
+        eval_every=20000,
+        checkpoint_every=5000,
+        log_every=100,
+    ),
+}
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def resolve_config(
+    preset: str = "cpu", config_file: Path | None = None, overrides: dict[str, Any] | None = None
+) -> PretrainConfig:
+    """preset < --config JSON file < flags. Nested keys in flags use dots: {"model.mlp_width": 512}."""
+    if preset not in _PRESETS:
+        raise UsageError(f"unknown preset {preset!r}", hint=f"use one of {', '.join(_PRESETS)}")
+    data = _merge(_PRESETS[preset], {"preset": preset})
+    if config_file is not None:
+        try:
+            file_data = json.loads(Path(config_file).read_text(encoding="utf-8"))
+        except FileNotFoundError as exc:
+            raise UsageError(f"--config {config_file} does not exist") from exc
+        except json.JSONDecodeError as exc:
+            raise UsageError(f"--config {config_file} is not valid JSON: {exc.msg} at line {exc.lineno}") from exc
+        if not isinstance(file_data, dict):
+            raise UsageError(f"--config {config_file} must hold a JSON object of PretrainConfig fields")
+        data = _merge(data, file_data)
+    for key, value in (overrides or {}).items():
+        if value is None:
+            continue
+        *parents, leaf = key.split(".")
+        node = data
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    try:
+        return PretrainConfig.model_validate(data)
+    except pydantic.ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "(root)"
+        raise UsageError(f"pretrain config field '{where}': {first['msg']}", hint="fix the flag or --config") from exc
+
+
+resolve_pretrain_config = resolve_config  # the name the transfer stage imports

@@ -1,0 +1,364 @@
+"""`graspnerf pretrain`: VisionNeRF novel-view training on the three fixed cameras.
+
+Each step takes one scene (per process), a source and a target camera drawn from the three, and a
+batch of rays from the target image inside the workspace box. The loss is the MSE of the coarse and of
+the fine render. Every step's randomness derives from (seed, step, rank), so a resumed run repeats the
+uninterrupted one exactly.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .. import __version__
+from ..common.atomic import fingerprint as json_fingerprint
+from ..common.errors import TrainingDivergedError, UsageError, ValidationError
+from ..common.progress import TrainingProgress
+from ..common.runs import RunDir
+from ..common.torch_utils import pick_device, seed_everything
+from ..model.config import RenderConfig
+from ..model.render import RenderOutput, render_rays
+from ..model.visionnerf import VisionNeRF
+from ..model.vit_weights import VitInit, init_vit
+from . import ddp
+from .backbone_manifest import BackboneManifest, BackboneMetrics, DatasetInput
+from .nerf_data import Views, box_rays, heldout_split, image_tensor, load_views, psnr
+from .presets import PretrainConfig
+
+
+class RenderStep(nn.Module):
+    """One source image -> rendered target rays. A module so DDP sees the whole step as forward()."""
+
+    def __init__(self, model: VisionNeRF, render: RenderConfig):
+        super().__init__()
+        self.model = model
+        self.render = render
+
+    def forward(self, image, K, E, origins, dirs, near, far, perturb: bool, generator=None) -> RenderOutput:
+        feats = self.model.encode(image)
+        return render_rays(self.model.field(feats, K, E), origins, dirs, near, far, self.render, perturb, generator)
+
+
+@dataclass
+class PretrainRequest:
+    data: list[str]
+    config: PretrainConfig
+    out: Path | None = None
+    val_data: list[str] = field(default_factory=list)
+    resume: bool = False
+    force: bool = False
+    vit_weights: Path | None = None
+    vit_pretrained: bool = False
+    device: str = "auto"
+    plain: bool | None = None  # progress as plain lines (None: when stderr is not a terminal)
+
+
+@dataclass
+class PretrainResult:
+    status: str  # "trained", "resumed" or "skipped"
+    run: Path
+    manifest: BackboneManifest
+
+    def summary(self) -> dict[str, Any]:
+        return {"status": self.status, "run": str(self.run), **self.manifest.metrics.model_dump()}
+
+
+def default_out(refs: list[str], preset: str) -> Path:
+    names = "+".join(r.split("@")[0].replace("/", "_") for r in refs)
+    return Path("runs") / "nerf" / f"{names}--{preset}"
+
+
+def _open(refs: list[str], flag: str):
+    from ..data import open_dataset
+
+    if not refs and flag == "--data":
+        raise UsageError("no training data", hint="pass --data REF (e.g. multi-A-train)")
+    out = []
+    for ref in refs:
+        ds = open_dataset(ref)
+        if len(ds) == 0:
+            raise ValidationError(f"{flag} {ds.ref} has no scenes", hint="generate scenes with `graspnerf gen-scenes`")
+        out.append(ds)
+    return out
+
+
+def _inputs(datasets) -> list[DatasetInput]:
+    return [DatasetInput(ref=d.ref, path=str(d.path), fingerprint=d.fingerprint, scenes=len(d)) for d in datasets]
+
+
+def _check_compatible(datasets, cfg: PretrainConfig) -> tuple[PretrainConfig, np.ndarray, np.ndarray]:
+    """One image size and one workspace for all inputs; the model takes the data's image size."""
+    sizes = {tuple(d.image_size) for d in datasets}
+    spaces = {(tuple(d.workspace.low), tuple(d.workspace.high)) for d in datasets}
+    if len(sizes) > 1:
+        raise UsageError(f"datasets have different image sizes {sorted(sizes)}", hint="pretrain on one image size")
+    if len(spaces) > 1:
+        raise UsageError("datasets have different workspaces", hint="pretrain on datasets of one workspace")
+    size = sizes.pop()
+    if tuple(cfg.model.image_size) != size:
+        cfg = cfg.model_copy(update={"model": cfg.model.model_copy(update={"image_size": size})})
+        cfg = PretrainConfig.model_validate(cfg.model_dump())  # re-validate (divisible by 16)
+    low, high = spaces.pop()
+    return cfg, np.asarray(low, np.float64), np.asarray(high, np.float64)
+
+
+class _EvalSet:
+    """Fixed held-out (scene, source, target, pixels): the same pixels every evaluation, and for the baseline."""
+
+    def __init__(self, views: Views, idx: np.ndarray, cfg: PretrainConfig, low, high, mean_image: np.ndarray):
+        self.items = []
+        for i in idx[: cfg.eval_scenes]:
+            for t in range(views.rgb.shape[1]):
+                o, d, near, far, hit = box_rays(views.K[i, t], views.E[i, t], low, high, views.image_size)
+                pix = np.flatnonzero(hit.numpy())
+                rng = np.random.default_rng([cfg.seed, 7, int(i), t])
+                pix = np.sort(rng.choice(pix, size=min(cfg.eval_pixels, len(pix)), replace=False))
+                gt = views.rgb[i, t].reshape(-1, 3)[pix].astype(np.float32) / 255.0
+                base = mean_image[t].reshape(-1, 3)[pix]
+                rays = (o[pix].float(), d[pix].float(), near[pix].float(), far[pix].float())
+                self.items.append((int(i), t, rays, torch.from_numpy(gt), float(((base - gt) ** 2).mean())))
+        self.baseline_psnr = float(np.mean([psnr(m) for *_, m in self.items])) if self.items else None
+
+    @torch.no_grad()
+    def evaluate(self, step_module: RenderStep, views: Views, device, amp: bool) -> tuple[float | None, float | None]:
+        """(novel-view PSNR: source != target, same-view PSNR), each the mean over images."""
+        if not self.items:
+            return None, None
+        was_training = step_module.training
+        step_module.eval()
+        novel, same = [], []
+        for i, t, rays, gt, _ in self.items:
+            for s in range(views.rgb.shape[1]):
+                img = image_tensor(views.rgb[i, s], device)
+                K = torch.from_numpy(views.K[i, s]).float()[None].to(device)
+                E = torch.from_numpy(views.E[i, s]).float()[None].to(device)
+                o, d, near, far = (r[None].to(device) for r in rays)
+                with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
+                    out = step_module(img, K, E, o, d, near, far, perturb=False)
+                mse = float(((out.rgb_fine[0].float().cpu() - gt) ** 2).mean())
+                (same if s == t else novel).append(psnr(mse))
+        step_module.train(was_training)
+        return float(np.mean(novel)), float(np.mean(same))
+
+
+def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, rank: int, low, high, device):
+    """The batch of one step for one process: a scene, source and target cameras, target rays."""
+    rng = np.random.default_rng([cfg.seed, step, rank])
+    i = int(train_idx[rng.integers(len(train_idx))])
+    s, t = (int(c) for c in rng.integers(views.rgb.shape[1], size=2))
+    o, d, near, far, hit = box_rays(views.K[i, t], views.E[i, t], low, high, views.image_size)
+    pix = np.flatnonzero(hit.numpy())
+    pix = rng.choice(pix, size=cfg.rays_per_step, replace=len(pix) < cfg.rays_per_step)
+    gt = torch.from_numpy(views.rgb[i, t].reshape(-1, 3)[pix].astype(np.float32) / 255.0)[None].to(device)
+    gen = torch.Generator(device=device).manual_seed(int(rng.integers(1 << 62)))
+    batch = dict(
+        image=image_tensor(views.rgb[i, s], device),
+        K=torch.from_numpy(views.K[i, s]).float()[None].to(device),
+        E=torch.from_numpy(views.E[i, s]).float()[None].to(device),
+        origins=o[pix].float()[None].to(device),
+        dirs=d[pix].float()[None].to(device),
+        near=near[pix].float()[None].to(device),
+        far=far[pix].float()[None].to(device),
+    )
+    return batch, gt, gen
+
+
+def _set_lr(opt: torch.optim.Optimizer, cfg: PretrainConfig, step: int) -> float:
+    """Linear warm-up from 0 over warmup_steps, then constant. Returns the warm-up factor."""
+    factor = min(1.0, (step + 1) / cfg.warmup_steps) if cfg.warmup_steps > 0 else 1.0
+    opt.param_groups[0]["lr"] = cfg.lr_omega * factor
+    opt.param_groups[1]["lr"] = cfg.lr_phi * factor
+    return factor
+
+
+def run_fingerprint(inputs, val_inputs, cfg: PretrainConfig, vit: VitInit) -> str:
+    return json_fingerprint(
+        {
+            "kind": "backbone",
+            "inputs": [(i.ref, i.fingerprint) for i in inputs],
+            "val_inputs": [(i.ref, i.fingerprint) for i in val_inputs],
+            "config": cfg.model_dump(mode="json"),
+            "code_version": __version__,
+            "vit": [vit.source, vit.vit_name, vit.file_sha256],
+        }
+    )
+
+
+def pretrain(req: PretrainRequest) -> PretrainResult:
+    """Train (or skip, or resume) a VisionNeRF run; returns its manifest. Library entry of the CLI."""
+    device = pick_device(req.device)
+    info = ddp.init_distributed(device)
+    device = ddp.local_device(device, info)
+    try:
+        return _pretrain(req, device, info)
+    finally:
+        ddp.shutdown(info)
+
+
+def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) -> PretrainResult:
+    datasets = _open(req.data, "--data")
+    val_datasets = _open(req.val_data, "--val-data")
+    cfg, low, high = _check_compatible(datasets + val_datasets, req.config)
+    box_low = low - cfg.render.box_margin
+    box_high = high + cfg.render.box_margin
+    inputs, val_inputs = _inputs(datasets), _inputs(val_datasets)
+    run = RunDir(req.out or default_out([d.ref for d in datasets], cfg.preset))
+
+    seed_everything(cfg.seed)
+    model = VisionNeRF(cfg.model)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        vit = init_vit(model.encoder, cfg.model, file=req.vit_weights, pretrained=req.vit_pretrained)
+    fp = run_fingerprint(inputs, val_inputs, cfg, vit)
+    status = run.prepare(fp, force=req.force, resume=req.resume) if info.is_main else ""
+    ddp.barrier(info)  # the other processes follow the main one's decision, read from the folder
+    if not info.is_main:
+        if run.is_complete() and run.read_manifest_json().get("fingerprint") == fp:
+            status = "skip"
+        else:
+            status = "resume" if req.resume and run.latest_checkpoint_path() is not None else "fresh"
+    if status == "skip":
+        manifest = run.load_manifest(BackboneManifest)
+        return PretrainResult("skipped", run.path, manifest)  # type: ignore[arg-type]
+
+    views = load_views(datasets)
+    if val_datasets:
+        train_idx = np.arange(len(views))
+        val_views = load_views(val_datasets)
+        val_idx, heldout = np.arange(len(val_views)), "all scenes of --val-data"
+    else:
+        train_idx, val_idx = heldout_split(views, cfg.val_scenes)
+        val_views, heldout = views, f"the last whole episodes of the training data ({len(val_idx)} scenes)"
+    mean_image = views.rgb[train_idx].astype(np.float32).mean(axis=0) / 255.0  # (V, H, W, 3) per camera
+    evalset = _EvalSet(val_views, val_idx, cfg, box_low, box_high, mean_image) if info.is_main else None
+
+    model.to(device).train()
+    step_module = RenderStep(model, cfg.render)
+    trained = ddp.wrap(step_module, info, device)
+    enc_params = [p for p in model.encoder.parameters() if p.requires_grad]
+    opt = torch.optim.Adam([{"params": enc_params, "lr": 0.0}, {"params": list(model.mlp.parameters()), "lr": 0.0}])
+    start = 0
+    if status == "resume":
+        ckpt = run.load_checkpoint()
+        if ckpt.get("fingerprint") != fp:
+            raise ValidationError(
+                f"checkpoint {run.latest_checkpoint_path()} belongs to another config or inputs",
+                hint="resume with the same options, or pass --force to start over",
+            )
+        try:
+            model.load_state_dict(ckpt["model"])
+            opt.load_state_dict(ckpt["optimizer"])
+        except (KeyError, RuntimeError, ValueError) as exc:
+            raise ValidationError(f"checkpoint {run.latest_checkpoint_path()} does not fit the model: {exc}") from exc
+        start = int(ckpt["step"])
+        if info.is_main:
+            run.truncate_metrics(start)
+
+    amp = cfg.amp == "bf16"
+    window: list[tuple[float, float]] = []
+    last_eval: tuple[float | None, float | None] = (None, None)
+    rays_per_s = 0.0
+    t_loop = time.perf_counter()
+    t_last = t_loop
+    with TrainingProgress(cfg.steps, "pretrain", plain=req.plain) as progress:
+        if info.is_main:
+            for w in caught:
+                progress.log(f"warning: {w.message}")
+            progress.log(f"{status} run in {run.path}: {len(train_idx)} train scenes, held out: {heldout}")
+        for step in range(start, cfg.steps):
+            _set_lr(opt, cfg, step)
+            batch, gt, gen = _draw(views, train_idx, cfg, step, info.rank, box_low, box_high, device)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
+                out = trained(**batch, perturb=True, generator=gen)
+            mse_c = F.mse_loss(out.rgb_coarse.float(), gt)
+            mse_f = F.mse_loss(out.rgb_fine.float(), gt)
+            loss = mse_c + mse_f
+            mean_loss = ddp.mean_over_ranks(loss.detach(), info)
+            if not torch.isfinite(mean_loss):
+                last = run.latest_checkpoint_path()
+                raise TrainingDivergedError(
+                    f"pretrain loss became {mean_loss.item()} at step {step}",
+                    hint=f"last good checkpoint: {last or 'none'}; lower --lr-omega/--lr-phi, then --resume",
+                )
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            window.append((float(mean_loss), psnr(float(ddp.mean_over_ranks(mse_f.detach(), info)))))
+            window = window[-cfg.log_every :]
+            done = step + 1
+            if done % cfg.log_every == 0 or done == cfg.steps:
+                now = time.perf_counter()
+                n_steps = len(window)
+                rays_per_s = n_steps * cfg.rays_per_step * info.world_size / max(now - t_last, 1e-9)
+                t_last = now
+                rec = dict(
+                    step=done,
+                    loss=float(np.mean([w[0] for w in window])),
+                    psnr=float(np.mean([w[1] for w in window])),
+                    lr_omega=opt.param_groups[0]["lr"],
+                    lr_phi=opt.param_groups[1]["lr"],
+                    rays_per_s=rays_per_s,
+                )
+                if info.is_main:
+                    run.log_metrics(rec)
+                progress.update(done, loss=rec["loss"], psnr=rec["psnr"], rays_s=round(rays_per_s))
+            if evalset is not None and (done % cfg.eval_every == 0 or done == cfg.steps):
+                last_eval = evalset.evaluate(step_module, val_views, device, amp)
+                if last_eval[0] is not None:
+                    run.log_metrics(
+                        dict(
+                            step=done,
+                            heldout_psnr=last_eval[0],
+                            heldout_same_view_psnr=last_eval[1],
+                            baseline_psnr=evalset.baseline_psnr,
+                        )
+                    )
+                    progress.log(
+                        f"step {done}: held-out PSNR {last_eval[0]:.2f} dB (same view {last_eval[1]:.2f}), "
+                        f"mean-image baseline {evalset.baseline_psnr:.2f} dB"
+                    )
+            if info.is_main and (done % cfg.checkpoint_every == 0 or done == cfg.steps):
+                run.save_checkpoint(
+                    done, {"step": done, "model": model.state_dict(), "optimizer": opt.state_dict(), "fingerprint": fp}
+                )
+    seconds = time.perf_counter() - t_loop
+    metrics = BackboneMetrics(
+        steps=cfg.steps,
+        final_loss=float(np.mean([w[0] for w in window])) if window else float("nan"),
+        train_psnr=float(np.mean([w[1] for w in window])) if window else float("nan"),
+        heldout_psnr=last_eval[0],
+        heldout_same_view_psnr=last_eval[1],
+        baseline_psnr=evalset.baseline_psnr if evalset is not None else None,
+        heldout_scenes=min(len(val_idx), cfg.eval_scenes),
+        train_scenes=len(train_idx),
+        seconds=seconds,
+        rays_per_s=rays_per_s,
+    )
+    manifest = BackboneManifest(
+        fingerprint=fp,
+        datasets=inputs,
+        val_datasets=val_inputs,
+        heldout=heldout,
+        workspace_low=tuple(float(v) for v in low),
+        workspace_high=tuple(float(v) for v in high),
+        config=cfg,
+        code_version=__version__,
+        vit_init=vit,
+        world_size=info.world_size,
+        device=str(device),
+        metrics=metrics,
+    )
+    if info.is_main:
+        run.write_weights(model.state_dict(), metadata={"fingerprint": fp, "kind": "backbone"})
+        run.write_manifest(manifest)
+    ddp.barrier(info)
+    return PretrainResult("resumed" if status == "resume" else "trained", run.path, manifest)

@@ -1,0 +1,110 @@
+"""`graspnerf render`: from each camera as the source, render the other two views (the paper's Fig. 2)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from ..common.atomic import atomic_path
+from ..common.errors import UsageError, ValidationError
+from ..model.render import render_rays
+from ..model.visionnerf import VisionNeRF
+from .nerf_data import box_rays, image_tensor, psnr
+
+
+@torch.no_grad()
+def render_view(
+    model: VisionNeRF, render_cfg, src_rgb, K_src, E_src, K_tgt, E_tgt, low, high, chunk: int = 4096
+) -> tuple[np.ndarray, np.ndarray]:
+    """Render the target camera's full image from one source image.
+
+    src_rgb (H, W, 3) uint8; K (3, 3), E (4, 4) float64; low/high the (margined) box ->
+    image (H, W, 3) float in [0, 1] (background outside the box) and the box mask (H, W) bool."""
+    device = next(model.parameters()).device
+    h, w = model.cfg.image_size
+    o, d, near, far, hit = box_rays(K_tgt, E_tgt, low, high, (h, w))
+    feats = model.encode(image_tensor(src_rgb, device))
+    K = torch.from_numpy(K_src).float()[None].to(device)
+    E = torch.from_numpy(E_src).float()[None].to(device)
+    field = model.field(feats, K, E)
+    bg = 1.0 if render_cfg.background == "white" else 0.0
+    out = np.full((h * w, 3), bg, np.float32)
+    pix = np.flatnonzero(hit.numpy())
+    for a in range(0, len(pix), chunk):
+        sel = pix[a : a + chunk]
+        rays = [r[sel].float()[None].to(device) for r in (o, d, near, far)]
+        out[sel] = render_rays(field, *rays, render_cfg, perturb=False).rgb_fine[0].float().cpu().numpy()
+    return out.reshape(h, w, 3), hit.numpy().reshape(h, w)
+
+
+def _label(img: np.ndarray, text: str) -> np.ndarray:
+    bar = np.full((14, img.shape[1], 3), 255, np.uint8)
+    cv2.putText(bar, text, (2, 11), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.concatenate([bar, img], axis=0)
+
+
+def render_scene(run: Path, data_ref: str, scene_index: int, png: Path | None, device: str = "cpu") -> dict[str, Any]:
+    """Render all 6 (source, target) pairs of one scene; write a PNG grid; return the PSNRs (box pixels)."""
+    from ..common.torch_utils import pick_device
+    from ..data import open_dataset
+    from .load import load_backbone
+
+    model, manifest = load_backbone(Path(run), pick_device(device))
+    with open_dataset(data_ref) as ds:
+        if not 0 <= scene_index < len(ds):
+            raise UsageError(f"--scene {scene_index} is out of range", hint=f"{ds.ref} has scenes 0..{len(ds) - 1}")
+        if tuple(ds.image_size) != tuple(model.cfg.image_size):
+            raise ValidationError(
+                f"{ds.ref} has {ds.image_size} images, the model was trained at {model.cfg.image_size}",
+                hint="render a dataset of the model's image size",
+            )
+        scene = ds[scene_index]
+        ref = ds.ref
+    margin = manifest.config.render.box_margin
+    low = np.asarray(manifest.workspace_low) - margin
+    high = np.asarray(manifest.workspace_high) + margin
+    names = ("front", "left", "right")
+    pairs, rows = [], []
+    for s in range(3):
+        tiles = [_label(scene.rgb[s], f"source {names[s]}")]
+        for t in range(3):
+            if t == s:
+                continue
+            img, mask = render_view(
+                model,
+                manifest.config.render,
+                scene.rgb[s],
+                scene.intrinsics[s],
+                scene.extrinsics[s],
+                scene.intrinsics[t],
+                scene.extrinsics[t],
+                low,
+                high,
+            )
+            gt = scene.rgb[t].astype(np.float32) / 255.0
+            p = psnr(float(((img[mask] - gt[mask]) ** 2).mean()))
+            pairs.append({"source": names[s], "target": names[t], "psnr": p})
+            tiles += [
+                _label(scene.rgb[t], f"gt {names[t]}"),
+                _label((img * 255).round().astype(np.uint8), f"{p:.1f} dB"),
+            ]
+        rows.append(np.concatenate(tiles, axis=1))
+    grid = np.concatenate(rows, axis=0)
+    out = {
+        "run": str(run),
+        "data": ref,
+        "scene": scene_index,
+        "pairs": pairs,
+        "mean_psnr": float(np.mean([p["psnr"] for p in pairs])),
+    }
+    if png is not None:
+        png = Path(png)
+        with atomic_path(png) as tmp:
+            ok, buf = cv2.imencode(".png", cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
+            tmp.write_bytes(buf.tobytes())
+        out["png"] = str(png)
+    return out
