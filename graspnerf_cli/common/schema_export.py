@@ -17,6 +17,12 @@ def manifest_models() -> dict[str, type[BaseModel]]:
     from ..data.manifest import DatasetManifest
 
     models["dataset_manifest"] = DatasetManifest
+    from ..grasping.eval_manifest import EvalManifest, SceneResult
+    from ..grasping.output import GraspsOutput
+
+    models["eval_manifest"] = EvalManifest
+    models["eval_scene_result"] = SceneResult
+    models["grasps_output"] = GraspsOutput
     return models
 
 
