@@ -1,7 +1,126 @@
-"""CLI commands (stub; filled in by the stage that owns it)."""
+"""`graspnerf transfer` and `graspnerf heatmap`: options -> graspnerf_cli.training.{transfer,heatmap}."""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
 
 import typer
 
+from ..common.cli_support import console, handle_errors, print_json
+from ..common.errors import UsageError
+
+
+class PresetChoice(str, Enum):
+    smoke = "smoke"
+    cpu = "cpu"
+    paper = "paper"
+
+
+def _backbone_path(text: str) -> Path | None:
+    if text.strip().lower() == "none":
+        return None
+    path = Path(text)
+    if not path.is_dir():
+        raise UsageError(f"--backbone {text} is not a run folder", hint="pass a `graspnerf pretrain` run, or 'none'")
+    return path
+
+
+@handle_errors
+def transfer(
+    backbone: str = typer.Option(
+        ..., "--backbone", help="Pretrain run folder whose Ω, Φ are frozen, or 'none' (no-NeRF baseline)."
+    ),
+    data: str = typer.Option(..., "--data", help="Training dataset REF (name, name@vK or folder)."),
+    preset: PresetChoice = typer.Option(
+        PresetChoice.cpu, "--preset", help="smoke (seconds), cpu (default), paper (250 epochs)."
+    ),
+    out: Path | None = typer.Option(
+        None, "--out", help="Run folder. Default: runs/grasp/<data>--<backbone>--<preset>."
+    ),
+    val_data: str | None = typer.Option(
+        None, "--val-data", help="Held-out dataset REF; default: hold out the last episodes of --data."
+    ),
+    set_: list[str] = typer.Option(
+        [], "--set", help="Override a config field, key=value (e.g. epochs=5, head.width=128)."
+    ),
+    vit_weights: Path | None = typer.Option(
+        None, "--vit-weights", help="ViT initial weights (.safetensors/.pth); --backbone none only."
+    ),
+    resume: bool = typer.Option(False, "--resume", help="Continue an unfinished run from its last checkpoint."),
+    force: bool = typer.Option(False, "--force", help="Redo the run even if an identical one exists."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+) -> None:
+    """Train the grasp-success head Ψ on a frozen VisionNeRF (or, with --backbone none, Ω, Φ, Ψ jointly)."""
+    from ..training.transfer import TransferRequest, run_transfer
+    from ..training.transfer_config import resolve_transfer_config
+
+    cfg = resolve_transfer_config(preset.value, set_)
+    req = TransferRequest(
+        data=data,
+        backbone=_backbone_path(backbone),
+        config=cfg,
+        out=out,
+        val_data=val_data,
+        vit_weights=vit_weights,
+        resume=resume,
+        force=force,
+        device=device,
+        plain=True if json_out else None,
+    )
+    result = run_transfer(req)
+    if json_out:
+        print_json(result)
+        return
+    if result["status"] == "skipped":
+        console.print(f"[yellow]skipped[/]: {result['run']} already holds this run (pass --force to redo it)")
+        return
+    held = result.get("heldout")
+    line = f"[green]trained[/] {result['run']} ({result['backbone_mode']}, {result['steps']} steps, loss {result['final_loss']:.3f})"
+    if held:
+        line += (
+            f"; held-out top-1 {held['top1']:.1%} (random {held['random_top1']:.2%}), mean rank {held['mean_rank']:.1f}"
+        )
+    console.print(line, highlight=False)
+
+
+@handle_errors
+def heatmap(
+    model: Path = typer.Option(..., "--model", help="Grasp model run folder (from `graspnerf transfer`)."),
+    data: str = typer.Option(..., "--data", help="Dataset REF holding the scene."),
+    scene: int = typer.Option(..., "--scene", min=0, help="Scene index in the dataset."),
+    views: int = typer.Option(3, "--views", min=1, max=3, help="1: front camera only; 3: Σ over the three cameras."),
+    png: Path | None = typer.Option(None, "--png", help="Output image. Default: heatmap-<data>-scene<I>.png."),
+    resolution: int = typer.Option(64, "--resolution", min=4, max=512, help="Cells along the longer workspace side."),
+    z: str = typer.Option("auto", "--z", help="'auto': max over heights; or a height in metres (one slice)."),
+    z_levels: int = typer.Option(16, "--z-levels", min=1, max=128, help="Heights evaluated with --z auto."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
+    json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
+) -> None:
+    """Draw the paper's Fig. 3: the scene, Σ_i Θ(g, o_i) seen from above, and the top cells."""
+    from ..training.heatmap import render_heatmap
+
+    if views not in (1, 3):
+        raise UsageError(f"--views {views} is not 1 or 3")
+    if z != "auto":
+        try:
+            z = float(z)
+        except ValueError as exc:
+            raise UsageError(f"--z {z!r} is neither 'auto' nor a number", hint="e.g. --z 0.05") from exc
+    summary = render_heatmap(
+        model, data, scene, views=views, png=png, resolution=resolution, z=z, z_levels=z_levels, device=device
+    )
+    if json_out:
+        print_json(summary)
+        return
+    where = "on an object" if summary["max_on_object"] else "NOT on an object"
+    mx = summary["max_x"]
+    console.print(
+        f"wrote {summary['png']}: maximum at ({mx[0]:.3f}, {mx[1]:.3f}, {mx[2]:.3f}) m, {where}", highlight=False
+    )
+
 
 def register(app: typer.Typer) -> None:
-    pass
+    app.command("transfer")(transfer)
+    app.command("heatmap")(heatmap)

@@ -130,18 +130,20 @@ def draw_figure(
     ax0.set_title("scene (front camera), top faces outlined")
     ax0.set_axis_off()
 
+    # Top views are drawn as the front camera sees the table (it looks from +x towards the robot):
+    # y grows to the right and x grows downwards, so the three panels line up.
     dx = (result.xs[1] - result.xs[0]) if len(result.xs) > 1 else 0.01
     dy = (result.ys[1] - result.ys[0]) if len(result.ys) > 1 else 0.01
-    extent = (result.xs[0] - dx / 2, result.xs[-1] + dx / 2, result.ys[0] - dy / 2, result.ys[-1] + dy / 2)
-    im = ax1.imshow(result.best, origin="lower", extent=extent, cmap="viridis", aspect="equal")
+    extent = (result.ys[0] - dy / 2, result.ys[-1] + dy / 2, result.xs[-1] + dx / 2, result.xs[0] - dx / 2)
+    im = ax1.imshow(result.best.T, origin="upper", extent=extent, cmap="viridis", aspect="equal")
     fig.colorbar(im, ax=ax1, fraction=0.046, pad=0.04, label=f"Σ Θ over {result.views} view(s)")
     zdesc = f"max over {len(result.zs)} heights" if len(result.zs) > 1 else f"z = {result.zs[0]:.3f} m"
     ax1.set_title(f"objective seen from above ({zdesc})")
 
     top = result.top_cells(top_k)
     ax2.set_facecolor("#f2f2f2")
-    sc = ax2.scatter(top[:, 0], top[:, 1], c=top[:, 3], cmap="viridis", s=40, marker="s", edgecolors="none")
-    ax2.scatter(top[:1, 0], top[:1, 1], marker="*", s=260, c="red", edgecolors="black", label="max")
+    sc = ax2.scatter(top[:, 1], top[:, 0], c=top[:, 3], cmap="viridis", s=40, marker="s", edgecolors="none")
+    ax2.scatter(top[:1, 1], top[:1, 0], marker="*", s=260, c="red", edgecolors="black", label="max")
     fig.colorbar(sc, ax=ax2, fraction=0.046, pad=0.04, label="Σ Θ")
     ax2.set_xlim(extent[0], extent[1])
     ax2.set_ylim(extent[2], extent[3])
@@ -151,20 +153,14 @@ def draw_figure(
 
     for ax in (ax1, ax2):
         for quad in faces:
-            ax.add_patch(
-                Polygon(
-                    np.asarray(quad)[:, :2],
-                    closed=True,
-                    fill=False,
-                    edgecolor="white" if ax is ax1 else "black",
-                    linewidth=1.4,
-                )
-            )
+            yx = np.asarray(quad)[:, [1, 0]]
+            edge = "white" if ax is ax1 else "black"
+            ax.add_patch(Polygon(yx, closed=True, fill=False, edgecolor=edge, linewidth=1.4))
         if grasp_x is not None:
-            ax.scatter([grasp_x[0]], [grasp_x[1]], marker="x", s=60, c="orange", label="demonstrated grasp")
-        ax.set_xlabel("x (m, away from the robot)")
-        ax.set_ylabel("y (m)")
-    ax2.legend(loc="upper right", fontsize=8)
+            ax.scatter([grasp_x[1]], [grasp_x[0]], marker="x", s=60, c="orange", label="demonstrated grasp")
+        ax.set_xlabel("y (m)")
+        ax.set_ylabel("x (m, away from the robot)")
+    ax2.legend(loc="lower left", fontsize=8, framealpha=0.8)
     fig.suptitle(title)
     fig.tight_layout()
     with atomic_path(Path(path)) as tmp:
@@ -181,3 +177,47 @@ def heatmap_summary(result: HeatmapResult, faces: list[np.ndarray]) -> dict[str,
         "max_value": float(top[3]),
         "max_on_object": max_on_object(result, faces),
     }
+
+
+def render_heatmap(
+    model_run: Path,
+    data: str,
+    scene_index: int,
+    *,
+    views: int = 3,
+    png: Path | None = None,
+    resolution: int = 64,
+    z: str | float = "auto",
+    z_levels: int = 16,
+    device: str = "auto",
+) -> dict[str, Any]:
+    """Load a grasp model, evaluate Σ_i Θ over the workspace for one scene and write the figure."""
+    from ..common.torch_utils import pick_device
+    from ..data import open_dataset
+    from .load import encode_observations, load_grasp_model
+
+    dev = pick_device(device)
+    model, manifest = load_grasp_model(Path(model_run), dev)
+    with open_dataset(data) as ds:
+        if len(ds) == 0:
+            raise UsageError(f"dataset {ds.ref} is empty", hint="generate scenes with `graspnerf gen-scenes`")
+        if not 0 <= scene_index < len(ds):
+            raise UsageError(f"--scene {scene_index} is out of range: {ds.ref} has {len(ds)} scenes")
+        sc = ds[scene_index]
+        low, high = (np.asarray(a, dtype=np.float64) for a in ds.workspace)
+        ref = ds.ref
+    cams = list(range(views))
+    feats = encode_observations(model, sc.rgb[cams], sc.intrinsics[cams], sc.extrinsics[cams])
+    K = torch.as_tensor(sc.intrinsics[cams], dtype=feats.dtype, device=dev)
+    E = torch.as_tensor(sc.extrinsics[cams], dtype=feats.dtype, device=dev)
+    result = evaluate_grid(model, feats, K, E, low, high, resolution=resolution, z=z, z_levels=z_levels)
+    faces = [np.asarray(f, dtype=np.float64) for f in sc.top_face_polygons()]
+    grasp = np.asarray(sc.grasp_x, dtype=np.float64) if int(sc.grasp_object) >= 0 else None
+    out = Path(png) if png is not None else Path(f"heatmap-{ref.replace('@', '-')}-scene{scene_index}.png")
+    backbone = manifest.backbone.path if manifest.backbone else "none"
+    title = (
+        f"{ref} scene {scene_index}: Σ over {views} view(s) of Θ(g, o_i), d = (0, 0, -1); "
+        f"model {Path(model_run).name} (backbone: {Path(backbone).name})"
+    )
+    draw_figure(out, result, sc.rgb[0], sc.intrinsics[0], sc.extrinsics[0], faces, grasp, title)
+    return {"png": str(out), "scene": scene_index, "data": ref, **heatmap_summary(result, faces)}

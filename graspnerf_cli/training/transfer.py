@@ -41,7 +41,9 @@ from .transfer_config import TransferConfig
 __all__ = [
     "ObservationSet",
     "TransferRequest",
+    "TransferTrainer",
     "encode_observations",
+    "execute",
     "load_grasp_model",
     "run_transfer",
 ]
@@ -149,14 +151,20 @@ def default_out(req: TransferRequest, data_ref: str) -> Path:
     return Path("runs") / "grasp" / f"{data_ref.replace('@', '-')}--{bb}--{req.config.preset}"
 
 
-def joint_model_config(preset: str) -> ModelConfig:
-    """Ω, Φ shapes for the no-NeRF baseline: those the pretrain preset of the same name would use."""
-    from .presets import resolve_pretrain_config
+def joint_model_config(preset: str, image_size: tuple[int, int]) -> ModelConfig:
+    """Ω, Φ shapes for the no-NeRF baseline: those the pretrain preset of the same name would use,
+    at the dataset's image size."""
+    from .presets import resolve_config
 
-    return resolve_pretrain_config(preset).model
+    data = resolve_config(preset).model.model_dump()
+    data["image_size"] = tuple(image_size)
+    try:
+        return ModelConfig.model_validate(data)
+    except Exception as exc:  # pydantic: image size not divisible by 16
+        raise ValidationError(f"no-NeRF model at image size {image_size}: {exc}") from exc
 
 
-class _Trainer:
+class TransferTrainer:
     """One transfer run's state: model, optimiser, data and caches."""
 
     def __init__(self, req: TransferRequest):
@@ -182,7 +190,7 @@ class _Trainer:
             nerf, self.backbone_manifest = load_backbone(req.backbone, "cpu")
             self.model = GraspSuccessModel(nerf, self.cfg.head).freeze_backbone()
         else:
-            model_cfg = joint_model_config(self.cfg.preset)
+            model_cfg = joint_model_config(self.cfg.preset, self.ds.image_size)
             nerf = VisionNeRF(model_cfg)
             self.vit_init = init_vit(nerf.encoder, model_cfg, file=req.vit_weights)
             self.model = GraspSuccessModel(nerf, self.cfg.head)
@@ -326,7 +334,12 @@ def _link(ds: Any) -> DatasetLink:
 
 def run_transfer(req: TransferRequest) -> dict[str, Any]:
     """Train (or skip, or resume) a grasp-model run; returns a JSON-able summary."""
-    tr = _Trainer(req)
+    return execute(TransferTrainer(req))
+
+
+def execute(tr: TransferTrainer) -> dict[str, Any]:
+    """Run a prepared trainer: skip-if-identical, resume, train, write weights and manifest."""
+    req = tr.req
     fp = tr.fingerprint()
     out = Path(req.out) if req.out is not None else default_out(req, tr.ds.ref)
     run = RunDir(out)

@@ -1,0 +1,219 @@
+"""Ψ and Θ: the four-point stencil, the gradient in x, the frozen backbone; the candidate sampler."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from graspnerf_cli.model import ModelConfig, VisionNeRF
+from graspnerf_cli.model.grasp_head import (
+    GraspHeadConfig,
+    GraspSuccessModel,
+    head_input,
+    stencil_points,
+)
+from graspnerf_cli.training.candidates import (
+    demonstrated_faces,
+    face_triangles,
+    point_in_quads,
+    sample_candidates,
+    sample_on_faces,
+    sample_uniform_box,
+    triangle_areas,
+)
+
+TINY = ModelConfig(
+    image_size=(32, 48),
+    vit_blocks=(0, 1, 2, 3),
+    reassemble_dim=8,
+    global_dim=8,
+    local_dim=4,
+    local_layers=1,
+    mlp_width=16,
+    mlp_blocks=2,
+)
+
+
+def _camera(dtype=torch.float64):
+    """A camera 0.6 m above the table looking straight down at (0.5, 0, 0)."""
+    K = torch.tensor([[[40.0, 0, 23.5], [0, 40.0, 15.5], [0, 0, 1]]], dtype=dtype)
+    # world-to-camera: camera x = world -y, camera y = world -x, camera z = world -z (looks down)
+    R = torch.tensor([[0.0, -1, 0], [-1, 0, 0], [0, 0, -1]], dtype=dtype)
+    c = torch.tensor([0.5, 0.0, 0.6], dtype=dtype)
+    E = torch.eye(4, dtype=dtype)
+    E[:3, :3] = R
+    E[:3, 3] = -R @ c
+    return K, E[None]
+
+
+def _randomised_model(seed: int = 0) -> GraspSuccessModel:
+    torch.manual_seed(seed)
+    model = GraspSuccessModel(VisionNeRF(TINY), GraspHeadConfig(width=12))
+    with torch.no_grad():  # residual branches start at zero; give them weights so every path matters
+        for p in model.parameters():
+            if p.abs().sum() == 0:
+                p.normal_(0, 0.2)
+    return model
+
+
+def test_stencil_four_points_2_5mm_apart_centred_on_x_along_d():
+    x = torch.tensor([[[0.5, 0.1, 0.05], [0.4, -0.1, 0.02]]], dtype=torch.float64)
+    d = torch.tensor([[[0.0, 0.0, -1.0], [0.0, 3.0, -4.0]]], dtype=torch.float64)  # second not unit length
+    pts = stencil_points(x, d, 4, 0.0025)
+    assert pts.shape == (1, 2, 4, 3)
+    torch.testing.assert_close(pts.mean(2), x)
+    steps = pts[0, :, 1:] - pts[0, :, :-1]  # (2, 3, 3)
+    torch.testing.assert_close(steps.norm(dim=-1), torch.full((2, 3), 0.0025, dtype=torch.float64))
+    unit = d[0] / d[0].norm(dim=-1, keepdim=True)
+    torch.testing.assert_close(steps, unit[:, None, :].expand(2, 3, 3) * 0.0025)
+    assert torch.allclose(pts[0, 0, :, 2], torch.tensor([0.05375, 0.05125, 0.04875, 0.04625], dtype=torch.float64))
+
+
+def test_theta_sums_psi_over_the_stencil_and_objective_sums_views():
+    model = _randomised_model().double().eval()
+    K, E = _camera()
+    img = torch.rand(1, 3, *TINY.image_size, dtype=torch.float64)
+    feats = model.encode(img)
+    x = torch.tensor([[[0.5, 0.02, 0.04], [0.45, -0.05, 0.01], [0.6, 0.1, 0.08]]], dtype=torch.float64)
+    d = torch.tensor([0.0, 0.0, -1.0], dtype=torch.float64).expand_as(x)
+    theta = model.theta(feats, K, E, x, d)
+    assert theta.shape == (1, 3)
+    pts = stencil_points(x, d, 4, 0.0025)
+    psi = model.psi(feats, K, E, pts.reshape(1, 12, 3), d.repeat_interleave(4, dim=1)).reshape(1, 3, 4)
+    torch.testing.assert_close(theta, psi.sum(-1))
+    # The 3-views objective is the sum of Θ over views.
+    feats3 = model.encode(torch.rand(3, 3, *TINY.image_size, dtype=torch.float64))
+    K3, E3 = K.expand(3, 3, 3), E.expand(3, 4, 4)
+    obj = model.objective(feats3, K3, E3, x[0], d[0])
+    per_view = model.theta(feats3, K3, E3, x.expand(3, 3, 3), d.expand(3, 3, 3))
+    torch.testing.assert_close(obj, per_view.sum(0))
+
+
+def test_head_input_is_phi_output_and_every_block():
+    model = _randomised_model()
+    K, E = _camera(torch.float32)
+    feats = model.encode(torch.rand(1, 3, *TINY.image_size))
+    x = torch.rand(1, 5, 3) * 0.1 + torch.tensor([0.45, -0.05, 0.0])
+    out = model.nerf.query(feats, K, E, x, torch.tensor([0.0, 0, -1]).expand_as(x))
+    h = head_input(out)
+    assert h.shape == (1, 5, 4 + TINY.mlp_blocks * TINY.mlp_width) == (1, 5, model.head.in_dim)
+    torch.testing.assert_close(h[..., :3], out.rgb)
+    torch.testing.assert_close(h[..., -TINY.mlp_width :], out.blocks[-1])
+
+
+def test_theta_gradient_in_x_matches_finite_differences_float64():
+    model = _randomised_model(seed=3).double().eval()
+    K, E = _camera()
+    feats = model.encode(
+        torch.rand(1, 3, *TINY.image_size, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    )
+    gen = torch.Generator().manual_seed(2)
+    x = torch.rand(1, 6, 3, dtype=torch.float64, generator=gen) * torch.tensor([0.2, 0.2, 0.1]) + torch.tensor(
+        [0.4, -0.1, 0.0]
+    )
+    x.requires_grad_(True)
+    d = torch.tensor([0.0, 0.0, -1.0], dtype=torch.float64).expand(1, 6, 3)
+    (grad,) = torch.autograd.grad(model.theta(feats, K, E, x, d).sum(), x)
+    h = 1e-6
+    fd = torch.zeros_like(grad)
+    with torch.no_grad():
+        for i in range(6):
+            for j in range(3):
+                xp, xm = x.detach().clone(), x.detach().clone()
+                xp[0, i, j] += h
+                xm[0, i, j] -= h
+                fd[0, i, j] = (model.theta(feats, K, E, xp, d)[0, i] - model.theta(feats, K, E, xm, d)[0, i]) / (2 * h)
+    assert grad.abs().max() > 1e-3  # a gradient that is there
+    # Φ computes its RGB/density heads in fp32 (see docs/GRASP_HEAD.md), which bounds the agreement.
+    torch.testing.assert_close(grad, fd, rtol=1e-3, atol=1e-3 * float(grad.abs().max()))
+
+
+def test_theta_differentiable_in_d_too():
+    model = _randomised_model().double().eval()
+    K, E = _camera()
+    feats = model.encode(torch.rand(1, 3, *TINY.image_size, dtype=torch.float64))
+    x = torch.tensor([[[0.5, 0.0, 0.03]]], dtype=torch.float64)
+    d = torch.tensor([[[0.1, 0.0, -1.0]]], dtype=torch.float64, requires_grad=True)
+    (g,) = torch.autograd.grad(model.theta(feats, K, E, x, d).sum(), d)
+    assert torch.isfinite(g).all() and g.abs().sum() > 0
+
+
+def test_freeze_backbone_stops_gradients_and_keeps_eval_mode():
+    model = _randomised_model().freeze_backbone()
+    model.train()
+    assert not model.nerf.training and model.head.training
+    assert all(not p.requires_grad for p in model.nerf.parameters())
+    assert all(p.requires_grad for p in model.head.parameters())
+    K, E = _camera(torch.float32)
+    feats = model.encode(torch.rand(1, 3, *TINY.image_size))
+    x = torch.rand(1, 8, 3) * 0.1 + torch.tensor([0.45, -0.05, 0.0])
+    loss = model.theta(feats, K, E, x, torch.tensor([0.0, 0, -1]).expand_as(x)).sum()
+    loss.backward()
+    assert all(p.grad is None for p in model.nerf.parameters())
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.head.parameters())
+
+
+# -- candidates -----------------------------------------------------------------------------------
+
+
+def test_positives_lie_on_the_demonstrated_top_face(multi_dataset):
+    rng = np.random.default_rng(0)
+    for i in range(len(multi_dataset)):
+        scene = multi_dataset[i]
+        faces = demonstrated_faces(scene.top_faces, scene.top_face_count, scene.grasp_object)
+        pts = sample_on_faces(faces, 400, rng)
+        assert point_in_quads(pts, faces).all()
+        assert np.allclose(pts[:, 2], scene.obj_height[scene.grasp_object], atol=1e-5)
+        # ... and not on the top face of any other object present (those are disjoint in x-y)
+        others = [
+            scene.top_faces[j, : scene.top_face_count[j]]
+            for j in range(scene.obj_count)
+            if j != scene.grasp_object and scene.obj_shape[j] >= 0
+        ]
+        for f in others:
+            assert not point_in_quads(pts, f, check_height=False).any()
+        # the demonstrated grasp itself is on that face: the sampler and the data agree
+        assert point_in_quads(scene.grasp_x[None].astype(np.float64), faces, tol=1e-4)[0]
+
+
+def test_positives_are_uniform_over_the_face_area():
+    # A cross of three disjoint rectangles of areas 1 : 2 : 1 (like the red cross, 2D units in cm).
+    quads = np.array(
+        [
+            [[-3, -1, 0.05], [-1, -1, 0.05], [-1, 1, 0.05], [-3, 1, 0.05]],
+            [[-1, -3, 0.05], [1, -3, 0.05], [1, 3, 0.05], [-1, 3, 0.05]],
+            [[1, -1, 0.05], [3, -1, 0.05], [3, 1, 0.05], [1, 1, 0.05]],
+        ],
+        dtype=np.float64,
+    )
+    assert triangle_areas(face_triangles(quads)).sum() == pytest.approx(20.0)  # 2x2 + 2x6 + 2x2
+    pts = sample_on_faces(quads, 20000, np.random.default_rng(1))
+    counts = np.array([point_in_quads(pts, q[None]).sum() for q in quads]) / len(pts)
+    np.testing.assert_allclose(counts, [0.2, 0.6, 0.2], atol=0.015)
+    # within the long bar, uniform along y: the mean of |y| is half its half-length
+    bar = pts[point_in_quads(pts, quads[1:2])]
+    assert np.abs(bar[:, 1]).mean() == pytest.approx(1.5, abs=0.05)
+
+
+def test_negatives_inside_the_workspace_and_positive_first(multi_dataset):
+    low, high = multi_dataset.workspace
+    scene = multi_dataset[0]
+    faces = demonstrated_faces(scene.top_faces, scene.top_face_count, scene.grasp_object)
+    cands = sample_candidates(faces, low, high, 2048, np.random.default_rng(5))
+    assert cands.shape == (2048, 3)
+    assert point_in_quads(cands[:1], faces).all()
+    neg = cands[1:]
+    assert (neg >= low).all() and (neg <= high).all()
+    # they spread over the whole box, not a corner of it
+    assert np.all(neg.min(0) < low + 0.05 * (high - low)) and np.all(neg.max(0) > high - 0.05 * (high - low))
+    box = sample_uniform_box(low, high, 50000, np.random.default_rng(6))
+    np.testing.assert_allclose(box.mean(0), (low + high) / 2, atol=0.01 * (high - low).max())
+
+
+def test_scene_without_demonstrated_grasp_is_an_error():
+    from graspnerf_cli.common.errors import ValidationError
+
+    faces = np.zeros((5, 4, 4, 3), dtype=np.float32)
+    with pytest.raises(ValidationError, match="no demonstrated grasp"):
+        demonstrated_faces(faces, np.zeros(5, dtype=np.int32), -1)
