@@ -23,6 +23,9 @@ def manifest_models() -> dict[str, type[BaseModel]]:
     models["eval_manifest"] = EvalManifest
     models["eval_scene_result"] = SceneResult
     models["grasps_output"] = GraspsOutput
+    from ..training.grasp_manifest import GraspModelManifest
+
+    models["grasp_model_manifest"] = GraspModelManifest
     return models
 
 
