@@ -166,7 +166,11 @@ class Dataset:
             values: dict[str, Any] = {}
             for f in FIELDS:
                 v = h5[f.name][local] if f.image else small[f.name][local]
-                values[f.name] = int(v) if f.name in SCALAR_FIELDS else v
+                if f.name in SCALAR_FIELDS:
+                    v = int(v)
+                elif f.stored is not None:
+                    v = v.astype(f.dtype)
+                values[f.name] = v
         except H5_READ_ERRORS as exc:
             raise DataCorruptionError(
                 f"{self.path / name}: cannot read scene {local}: {exc}",

@@ -38,8 +38,13 @@ def stack_scenes(scenes: Sequence[Mapping[str, Any]], height: int, width: int) -
             a = np.asarray(scene[f.name])
             if a.shape != want:
                 raise ValueError(f"simulator scene {i} field {f.name!r} has shape {a.shape}, expected {want}")
-            arrays.append(a.astype(f.dtype, copy=False))
-        out[f.name] = np.stack(arrays)
+            arrays.append(a)
+        stacked = np.stack(arrays)
+        if f.stored is not None and stacked.size:
+            info = np.iinfo(f.stored)
+            if stacked.min() < info.min or stacked.max() > info.max:
+                raise ValueError(f"simulator field {f.name!r} has values outside {f.stored} range")
+        out[f.name] = stacked.astype(f.disk_dtype, copy=False)
     return out
 
 
@@ -118,6 +123,6 @@ def _structure_problems(h5: h5py.File, scenes: int, image_size: tuple[int, int])
             problems.append(f"{f.name!r} is not a dataset")
         elif ds.shape != shape:
             problems.append(f"dataset {f.name!r} has shape {ds.shape}, expected {shape}")
-        elif ds.dtype != f.dtype:
-            problems.append(f"dataset {f.name!r} has dtype {ds.dtype}, expected {f.dtype}")
+        elif ds.dtype != f.disk_dtype:
+            problems.append(f"dataset {f.name!r} has dtype {ds.dtype}, expected {f.disk_dtype}")
     return problems
