@@ -73,7 +73,7 @@ def test_interrupted_run_leaves_nothing_visible_and_rerun_completes(tmp_path, ma
     assert _hashes(done.ref.path) == _hashes(reference.ref.path)
 
 
-def test_a_damaged_leftover_shard_is_regenerated_on_resume(tmp_path, make_generation_config):
+def test_damaged_leftovers_of_a_killed_run_are_redone_on_resume(tmp_path, make_generation_config):
     cfg = make_generation_config("single", 3, shard_size=1)
 
     def stop(index: int) -> None:
@@ -84,8 +84,12 @@ def test_a_damaged_leftover_shard_is_regenerated_on_resume(tmp_path, make_genera
         generate_dataset(cfg, tmp_path, on_shard_written=stop)
     partial = tmp_path / cfg.name / ".v1.partial"
     (partial / "shard-00001.h5").write_bytes(b"garbage")  # e.g. a disk problem
+    (partial / ".shard-00002.h5.abc.tmp").write_bytes(b"half")  # left by a process killed mid-write
     done = generate_dataset(cfg, tmp_path)
     assert done.resumed_shards == 1
+    assert sorted(p.name for p in done.ref.path.iterdir()) == ["manifest.json"] + [
+        f"shard-0000{i}.h5" for i in range(3)
+    ]
     assert _hashes(done.ref.path) == _hashes(generate_dataset(cfg, tmp_path / "fresh").ref.path)
 
 

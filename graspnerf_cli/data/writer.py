@@ -17,6 +17,7 @@ import multiprocessing as mp
 import os
 import queue
 import shutil
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -84,11 +85,25 @@ def _worker_init(sim_json: str, progress_queue: Any) -> None:
     """Pool initializer: one Simulator per process, reused for all its shards."""
     from ..sim import SimConfig, Simulator
 
+    _exit_with_parent()
     sim = Simulator(SimConfig.model_validate_json(sim_json))
     sim.__enter__()
     atexit.register(sim.__exit__, None, None, None)
     _WORKER["sim"] = sim
     _WORKER["queue"] = progress_queue
+
+
+def _exit_with_parent() -> None:
+    """If the parent dies (kill -9), stop too instead of lingering as an orphan: its partial folder stays
+    hidden and the next run redoes whatever this worker had not finished."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def _worker_shard(cfg_json: str, index: int, path: str) -> int:
@@ -196,6 +211,8 @@ def generate_dataset(
         return GenerationResult(existing, man, True, 0, time.perf_counter() - t0)
 
     k, folder = _claim_partial(store, cfg)
+    for stale in folder.glob(".*.tmp"):  # temporaries of a killed run (atomic_path could not clean up)
+        stale.unlink()
     todo = []
     resumed = 0
     for i in range(cfg.n_shards):
