@@ -90,13 +90,13 @@ def load_grasp_model(run_dir: Path, device: torch.device | str = "cpu") -> tuple
         model = GraspSuccessModel(nerf, manifest.config.head)
         head = {k[len("head.") :]: v for k, v in state.items() if k.startswith("head.")}
         load_state(model.head, head, f"grasp head weights {run.weights_path}")
-        model.freeze_backbone()
     else:
         model = GraspSuccessModel(VisionNeRF(manifest.model), manifest.config.head)
         load_state(model, state, f"grasp model weights {run.weights_path}")
-        for p in model.parameters():
-            p.requires_grad_(False)
-        model.backbone_frozen = True  # nothing trains after loading: Φ needs no graph unless x asks for one
+    # Nothing trains after loading: gradients flow only to x (and d) when the caller asks for them.
+    model.freeze_backbone()
+    for p in model.head.parameters():
+        p.requires_grad_(False)
     return model.to(device).eval(), manifest
 
 
