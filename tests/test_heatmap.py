@@ -1,0 +1,126 @@
+"""`graspnerf heatmap`: the grid, the max over heights, and the Fig. 3 PNG."""
+# ruff: noqa: F811  (pytest fixtures imported from grasp_fixtures are arguments by design)
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from grasp_fixtures import invoke, json_out, smoke_backbone, smoke_grasp_model  # noqa: F401 (fixtures)
+
+from graspnerf_cli.common.errors import UsageError
+from graspnerf_cli.training.candidates import DOWN
+from graspnerf_cli.training.heatmap import HeatmapResult, evaluate_grid, grid_axes, max_on_object
+from graspnerf_cli.training.load import encode_observations, load_grasp_model
+
+
+def test_grid_axes_square_cells_inside_the_workspace():
+    low, high = np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12])
+    xs, ys, zs = grid_axes(low, high, 20, "auto", 5)
+    assert len(xs) == len(ys) == 20 and len(zs) == 5
+    assert xs[0] == pytest.approx(0.31) and xs[-1] == pytest.approx(0.69)
+    np.testing.assert_allclose(np.diff(xs), 0.02)
+    assert zs[0] == 0.0 and zs[-1] == pytest.approx(0.12)
+    xs, ys, zs = grid_axes(np.array([0, 0, 0.0]), np.array([0.4, 0.2, 0.1]), 8, 0.05, 5)
+    assert (len(xs), len(ys)) == (8, 4) and zs.tolist() == [0.05]
+    with pytest.raises(UsageError, match="outside the workspace"):
+        grid_axes(low, high, 8, 0.5, 5)
+
+
+def test_grid_values_are_the_3_view_objective_and_best_is_max_over_z(smoke_grasp_model, single_dataset):
+    model, _ = load_grasp_model(smoke_grasp_model, "cpu")
+    scene = single_dataset[0]
+    feats = encode_observations(model, scene.rgb, scene.intrinsics, scene.extrinsics)
+    K, E = (torch.as_tensor(a, dtype=torch.float32) for a in (scene.intrinsics, scene.extrinsics))
+    low, high = single_dataset.workspace
+    res = evaluate_grid(model, feats, K, E, low, high, resolution=6, z="auto", z_levels=3, chunk=17)
+    assert res.values.shape == (3, 6, 6) and res.views == 3
+    np.testing.assert_allclose(res.best, res.values.max(0))
+    # one cell, recomputed directly as Σ_i Θ(g, o_i)
+    iz, iy, ix = 1, 2, 4
+    x = torch.tensor([[res.xs[ix], res.ys[iy], res.zs[iz]]], dtype=torch.float32)
+    d = torch.as_tensor(DOWN, dtype=torch.float32)[None]
+    with torch.no_grad():
+        direct = sum(
+            model.theta(feats[i : i + 1], K[i : i + 1], E[i : i + 1], x[None], d[None])[0, 0] for i in range(3)
+        )
+    assert res.values[iz, iy, ix] == pytest.approx(float(direct), rel=1e-4, abs=1e-5)
+    top = res.top_cells(4)
+    assert top[0, 3] == res.best.max() and np.all(np.diff(top[:, 3]) <= 0)
+
+
+def test_max_on_object_seen_from_above(single_dataset):
+    scene = single_dataset[0]
+    faces = [np.asarray(f, dtype=np.float64) for f in scene.top_face_polygons()]
+    low, _ = single_dataset.workspace
+    xs = np.array([scene.grasp_x[0], low[0]])
+    ys = np.array([scene.grasp_x[1], low[1]])
+    on = np.array([[1.0, 0.0], [0.0, 0.0]])  # [iy, ix]: the max at the demonstrated grasp
+    off = np.array([[0.0, 0.0], [0.0, 1.0]])  # the max at the workspace corner
+    for best, expected in ((on, True), (off, False)):
+        res = HeatmapResult(xs, ys, np.array([0.0]), best[None], best, np.zeros_like(best), views=3)
+        assert max_on_object(res, faces) is expected
+    assert max_on_object(res, []) is False
+
+
+def test_heatmap_cli_writes_one_png(smoke_grasp_model, single_dataset, tmp_path):
+    import matplotlib.image as mpimg
+
+    png = tmp_path / "fig3.png"
+    res = invoke(
+        "heatmap",
+        "--model",
+        smoke_grasp_model,
+        "--data",
+        single_dataset.path,
+        "--scene",
+        "1",
+        "--resolution",
+        "12",
+        "--z-levels",
+        "3",
+        "--png",
+        png,
+        "--json",
+    )
+    assert res.exit_code == 0, res.output
+    summary = json_out(res)
+    assert summary["png"] == str(png) and summary["views"] == 3 and summary["grid"] == [12, 12, 3]
+    img = mpimg.imread(png)
+    assert img.ndim == 3 and img.shape[1] > 2 * img.shape[0]  # three panels side by side
+    assert img[..., :3].std() > 0.05  # not blank
+    low, high = single_dataset.workspace
+    assert np.all(np.array(summary["max_x"]) >= low - 1e-9) and np.all(np.array(summary["max_x"]) <= high + 1e-9)
+    # one view, one slice
+    res = invoke(
+        "heatmap",
+        "--model",
+        smoke_grasp_model,
+        "--data",
+        single_dataset.path,
+        "--scene",
+        "0",
+        "--views",
+        "1",
+        "--z",
+        "0.05",
+        "--resolution",
+        "8",
+        "--png",
+        tmp_path / "one.png",
+        "--json",
+    )
+    assert res.exit_code == 0, res.output
+    assert json_out(res)["views"] == 1 and json_out(res)["grid"][2] == 1
+
+
+def test_heatmap_bad_input(smoke_grasp_model, single_dataset, tmp_path):
+    args = ["heatmap", "--model", smoke_grasp_model, "--data", single_dataset.path, "--png", tmp_path / "x.png"]
+    res = invoke(*args, "--scene", "99")
+    assert res.exit_code == 2 and "out of range" in res.stderr
+    res = invoke(*args, "--scene", "0", "--views", "2")
+    assert res.exit_code == 2 and "--views" in res.stderr
+    res = invoke(*args, "--scene", "0", "--z", "high")
+    assert res.exit_code == 2 and "--z" in res.stderr
+    res = invoke("heatmap", "--model", tmp_path / "none", "--data", single_dataset.path, "--scene", "0")
+    assert res.exit_code == 2 and "does not exist" in res.stderr
