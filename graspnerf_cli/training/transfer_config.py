@@ -7,6 +7,7 @@ with ``--set key=value``; the resolved config is stored in the run's manifest.
 
 from __future__ import annotations
 
+import json
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -42,15 +43,28 @@ class TransferConfig(BaseModel):
 
 
 PRESETS: dict[str, dict[str, Any]] = {
-    "smoke": {"epochs": 2, "obs_per_step": 3, "eval_every_epochs": 1, "checkpoint_every_steps": 2},
-    "cpu": {"epochs": 40, "obs_per_step": 3, "eval_every_epochs": 5, "checkpoint_every_steps": 200},
+    # Ψ's width is not given by the paper; None = Φ's width. On a CPU a narrower Ψ makes the frozen
+    # step (Φ forward + Ψ forward/backward) about twice as cheap; measured in docs/GRASP_HEAD.md.
+    "smoke": {
+        "epochs": 2,
+        "obs_per_step": 3,
+        "eval_every_epochs": 1,
+        "checkpoint_every_steps": 2,
+        "head": {"width": 16},
+    },
+    "cpu": {
+        "epochs": 40,
+        "obs_per_step": 3,
+        "eval_every_epochs": 5,
+        "checkpoint_every_steps": 200,
+        "head": {"width": 128},
+        "feature_cache_dtype": "bfloat16",
+    },
     "paper": {"epochs": 250, "obs_per_step": 3, "eval_every_epochs": 10, "checkpoint_every_steps": 1000},
 }
 
 
 def _coerce(value: str) -> Any:
-    import json
-
     try:
         return json.loads(value)
     except json.JSONDecodeError:
@@ -61,7 +75,7 @@ def resolve_transfer_config(preset: str = "cpu", overrides: list[str] | None = N
     """The preset's config with ``key=value`` overrides (dotted keys reach into ``head``)."""
     if preset not in PRESETS:
         raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
-    data: dict[str, Any] = {"preset": preset, **PRESETS[preset]}
+    data: dict[str, Any] = json.loads(json.dumps({"preset": preset, **PRESETS[preset]}))  # deep copy
     for item in overrides or []:
         key, sep, value = item.partition("=")
         if not sep or not key:
