@@ -80,6 +80,8 @@ def pretrain(
         plain=True if as_json else None,
     )
     result = run_pretrain(req)
+    if not result.main_process:
+        return
     if result.status == "skipped":
         err_console.print(f"{result.run} already holds an identical finished run; skipping (pass --force to redo it)")
     m = result.manifest.metrics

@@ -26,6 +26,9 @@ def manifest_models() -> dict[str, type[BaseModel]]:
     from ..training.grasp_manifest import GraspModelManifest
 
     models["grasp_model_manifest"] = GraspModelManifest
+    from ..training.backbone_manifest import BackboneManifest
+
+    models["backbone_manifest"] = BackboneManifest
     return models
 
 

@@ -56,18 +56,18 @@ _PRESETS: dict[str, dict[str, Any]] = {
         log_every=1,
     ),
     # 2-core CPU, ~30 min on 500 scenes. Measured in docs/MODEL.md. The paper's 10 000-step warm-up is
-    # longer than the whole CPU run, so it is scaled down, and Φ gets Ω's rate (1e-5 barely moves Φ here).
+    # longer than the whole CPU run, so it is scaled down, and Φ gets a NeRF-typical 5e-4 (1e-5 barely moves Φ in 2500 steps).
     "cpu": dict(
         model=dict(reassemble_dim=64, global_dim=64, local_dim=32, mlp_width=256, mlp_blocks=4),
-        render=dict(n_coarse=32, n_fine=32),
-        steps=2000,
-        rays_per_step=512,
+        render=dict(n_coarse=24, n_fine=24),
+        steps=2500,
+        rays_per_step=256,
         lr_omega=1e-4,
-        lr_phi=1e-4,
-        warmup_steps=200,
+        lr_phi=5e-4,
+        warmup_steps=100,
         val_scenes=50,
-        eval_scenes=20,
-        eval_pixels=512,
+        eval_scenes=10,
+        eval_pixels=256,
         eval_every=500,
         checkpoint_every=250,
     ),

@@ -67,6 +67,7 @@ class PretrainResult:
     status: str  # "trained", "resumed" or "skipped"
     run: Path
     manifest: BackboneManifest
+    main_process: bool = True  # False on DDP ranks > 0: they print nothing
 
     def summary(self) -> dict[str, Any]:
         return {"status": self.status, "run": str(self.run), **self.manifest.metrics.model_dump()}
@@ -228,7 +229,7 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
             status = "resume" if req.resume and run.latest_checkpoint_path() is not None else "fresh"
     if status == "skip":
         manifest = run.load_manifest(BackboneManifest)
-        return PretrainResult("skipped", run.path, manifest)  # type: ignore[arg-type]
+        return PretrainResult("skipped", run.path, manifest, info.is_main)  # type: ignore[arg-type]
 
     views = load_views(datasets)
     if val_datasets:
@@ -361,4 +362,4 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
         run.write_weights(model.state_dict(), metadata={"fingerprint": fp, "kind": "backbone"})
         run.write_manifest(manifest)
     ddp.barrier(info)
-    return PretrainResult("resumed" if status == "resume" else "trained", run.path, manifest)
+    return PretrainResult("resumed" if status == "resume" else "trained", run.path, manifest, info.is_main)
