@@ -39,8 +39,11 @@ def report(
         sys.stdout.write(rendered)
         sys.stdout.flush()
     else:
+        from rich.console import Console
+
+        wide = Console(width=max(console.width, 132))  # eight columns of numbers: never truncate the labels
         for t in rendered:
-            console.print(t)
+            wide.print(t)
     if out is not None:
         write_text_atomic(out, rendered if isinstance(rendered, str) else to_markdown(tables))
     if figures is not None:

@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# From nothing to a Table-1-shaped report: small datasets -> pretrain -> transfer -> evaluate -> report.
+#
+#   bash pipelines/quickstart.sh                 # PRESET=quick (default): <= 10 min on a 2-core CPU
+#   PRESET=smoke bash pipelines/quickstart.sh    # seconds per stage: proves the wiring (CI)
+#   GRASPNERF_HOME=/tmp/gn bash pipelines/quickstart.sh   # where datasets, runs and the report go
+#
+# Every stage skips work whose output already exists with identical inputs and config (and says so),
+# so a second run takes seconds. FORCE=1 redoes the training and evaluation stages.
+# Columns filled: single-grasp x {no-NeRF, single-NeRF}; rows: so (and mo-A at PRESET=quick); plus the
+# random baseline (best initial candidate by Θ).
+set -euo pipefail
+
+PRESET="${PRESET:-quick}"
+HOME_DIR="${GRASPNERF_HOME:-./quickstart-out}"
+G="${GRASPNERF:-graspnerf}"
+export GRASPNERF_DATASETS="$HOME_DIR/datasets"
+RUNS="$HOME_DIR/runs"
+FORCE_FLAG=()
+[[ "${FORCE:-0}" == "1" ]] && FORCE_FLAG=(--force)
+
+case "$PRESET" in
+  smoke) # wiring only: tiny data, a few steps
+    TRAIN_EP=4; TEST_SO=2; TASKS=(single-test)
+    PRETRAIN=(--preset smoke); TRANSFER=(--preset smoke --set epochs=1)
+    EVAL=(--preset smoke --candidates 256) ;;
+  quick) # real numbers in minutes on a CPU: the smoke-sized network trained for longer
+    TRAIN_EP=30; TEST_SO=6; TASKS=(single-test multi-A-test)
+    PRETRAIN=(--preset smoke --steps 300 --rays 256); TRANSFER=(--preset smoke --set epochs=12)
+    EVAL=(--preset cpu --candidates 4096) ;;
+  *) echo "unknown PRESET=$PRESET (use quick or smoke)" >&2; exit 2 ;;
+esac
+GEN=(--image-size 64x80 --shard-size 50)
+start=$(date +%s)
+stage() { echo; echo "== $*"; }
+
+stage "datasets"
+"$G" gen-scenes --set single --episodes "$TRAIN_EP" --split train "${GEN[@]}"
+"$G" gen-scenes --set single --episodes "$TEST_SO" --split test "${GEN[@]}"
+if [[ " ${TASKS[*]} " == *" multi-A-test "* ]]; then
+  "$G" gen-scenes --set A --episodes 1 --split test "${GEN[@]}"
+fi
+
+stage "pretrain single-NeRF"
+"$G" pretrain --data single-train --out "$RUNS/nerf/single" "${PRETRAIN[@]}" "${FORCE_FLAG[@]}"
+
+stage "transfer single-grasp on single-NeRF and on no-NeRF"
+"$G" transfer --backbone "$RUNS/nerf/single" --data single-train --out "$RUNS/grasp/single-single" \
+  "${TRANSFER[@]}" "${FORCE_FLAG[@]}"
+"$G" transfer --backbone none --data single-train --out "$RUNS/grasp/single-none" "${TRANSFER[@]}" "${FORCE_FLAG[@]}"
+
+for task in "${TASKS[@]}"; do
+  for model in single-single single-none; do
+    stage "evaluate $model on $task (3-views)"
+    "$G" evaluate --model "$RUNS/grasp/$model" --data "$task" --views 3 \
+      --out "$RUNS/eval/$model--$task--gradient-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
+  done
+done
+stage "baseline: best random candidate by Θ (single-NeRF model, so)"
+"$G" evaluate --model "$RUNS/grasp/single-single" --data single-test --views 3 --method random \
+  --out "$RUNS/eval/single-single--single-test--random-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
+
+stage "report"
+"$G" report "$RUNS/eval" --format markdown --out "$HOME_DIR/report.md" --figures "$HOME_DIR/figures"
+echo
+echo "report: $HOME_DIR/report.md, figures: $HOME_DIR/figures ($(( $(date +%s) - start )) s)"

@@ -1,0 +1,45 @@
+"""pipelines/quickstart.sh at PRESET=smoke: from nothing to a well-formed report; a re-run skips every stage."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+STAGE_DONE = re.compile(r"skipp|reusing|up to date|nothing generated", re.IGNORECASE)
+
+
+def _run(home: Path) -> str:
+    env = {**os.environ, "PRESET": "smoke", "GRASPNERF_HOME": str(home),
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}  # fmt: skip
+    proc = subprocess.run(["bash", str(REPO / "pipelines" / "quickstart.sh")], env=env, cwd=home,
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=900)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-5000:]
+    return proc.stdout
+
+
+def _stages(log: str) -> dict[str, str]:
+    parts = re.split(r"^== (.+)$", log, flags=re.MULTILINE)
+    return {parts[i]: parts[i + 1] for i in range(1, len(parts) - 1, 2)}
+
+
+def test_quickstart_smoke_then_rerun_skips(tmp_path: Path) -> None:
+    _run(tmp_path)
+    report = (tmp_path / "report.md").read_text()
+    assert report.startswith("### Table 1") and "**best-success**" in report and "**lowest-from-5**" in report
+    so = [line for line in report.splitlines() if line.startswith("| so |")]
+    assert len(so) == 4  # gradient and random tables x two blocks
+    cells = [c.strip().strip("*") for c in so[0].strip("|").split("|")]
+    assert len(cells) == 8 and float(cells[1]) > 0 and float(cells[2]) > 0  # no-NeRF and single-NeRF filled
+    assert cells[3:7] == ["", "", "", ""]  # the columns it does not train are blank
+    assert any(p.name.startswith("trajectories-") for p in (tmp_path / "figures").iterdir())
+
+    rerun = _stages(_run(tmp_path))
+    work = {name: text for name, text in rerun.items() if name != "report"}
+    assert len(work) >= 6
+    for name, text in work.items():
+        assert STAGE_DONE.search(text), f"stage '{name}' did work on a re-run:\n{text}"
+    assert (tmp_path / "report.md").read_text() == report
