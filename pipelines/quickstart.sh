@@ -24,10 +24,15 @@ case "$PRESET" in
     TRAIN_EP=4; TEST_SO=2; TASKS=(single-test)
     PRETRAIN=(--preset smoke); TRANSFER=(--preset smoke --set epochs=1)
     EVAL=(--preset smoke --candidates 256) ;;
-  quick) # real numbers in minutes on a CPU: the smoke-sized network trained for longer
-    TRAIN_EP=30; TEST_SO=6; TASKS=(single-test multi-A-test)
-    PRETRAIN=(--preset smoke --steps 300 --rays 256); TRANSFER=(--preset smoke --set epochs=12)
-    EVAL=(--preset cpu --candidates 4096) ;;
+  quick) # real numbers in minutes on a CPU: the smoke-sized network, trained for longer
+    TRAIN_EP=20; TEST_SO=6; TASKS=(single-test multi-A-test)
+    mkdir -p "$HOME_DIR"
+    # Held-out PSNR only at the end (the smoke preset evaluates every 3 steps).
+    echo '{"eval_every": 1000, "eval_scenes": 4, "val_scenes": 4, "checkpoint_every": 100, "log_every": 10}' \
+      > "$HOME_DIR/pretrain-quick.json"
+    PRETRAIN=(--preset smoke --steps 150 --rays 256 --config "$HOME_DIR/pretrain-quick.json")
+    TRANSFER=(--preset smoke --set epochs=8 --set eval_every_epochs=8)
+    EVAL=(--preset cpu --candidates 2048) ;;
   *) echo "unknown PRESET=$PRESET (use quick or smoke)" >&2; exit 2 ;;
 esac
 GEN=(--image-size 64x80 --shard-size 50)

@@ -1,0 +1,169 @@
+"""Grasp-optimisation throughput and gradient ascent vs CEM, in one process.
+
+Times gradient ascent (2^13 candidates, 16 steps, 3 views by default) on Θ of a grasp model at the
+`cpu` preset: the time per scene, the achieved GFLOP/s (matmul FLOPs of one optimisation, counted
+with torch's FlopCounterMode) as a fraction of the fp32 matmul peak measured here, and the time for
+2^10 .. 2^14 candidates (linearity: seconds per 1000 candidates should stay flat). With --model and
+--data it also runs gradient ascent and CEM at equal Θ evaluations on real scenes and reports
+which reaches the lower error. Without --model the network is the cpu preset with random weights
+(enough for timing). Prints one JSON document.
+
+    python bench/optimize.py [--model RUN --data REF --scenes 5] [--candidates 8192] [--views 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from graspnerf_cli.grasping import make_config
+from graspnerf_cli.grasping.metrics import MM, scene_quads, translation_error
+from graspnerf_cli.grasping.objective import ThetaObjective
+from graspnerf_cli.grasping.optimize import run_method
+
+
+def matmul_peak(n: int = 4096, reps: int = 5) -> float:
+    """fp32 GFLOP/s of an n x n matmul here, best of ``reps``."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    best = float("inf")
+    for _ in range(reps):
+        t = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t)
+    return 2 * n**3 / best / 1e9
+
+
+def random_model(image_size: tuple[int, int]):
+    from graspnerf_cli.model import ModelConfig, VisionNeRF
+    from graspnerf_cli.model.grasp_head import GraspSuccessModel
+    from graspnerf_cli.training.presets import resolve_config
+    from graspnerf_cli.training.transfer_config import resolve_transfer_config
+
+    torch.manual_seed(0)
+    cfg = ModelConfig.model_validate({**resolve_config("cpu").model.model_dump(), "image_size": image_size})
+    model = GraspSuccessModel(VisionNeRF(cfg), resolve_transfer_config("cpu").head).eval()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    model.backbone_frozen = True
+    return model
+
+
+def synthetic_observation(image_size):
+    """Three cameras looking at a box workspace (timing only; the pixels do not matter)."""
+    h, w = image_size
+    K = np.array([[w, 0, (w - 1) / 2], [0, w, (h - 1) / 2], [0, 0, 1.0]])
+    E = np.stack([np.eye(4)] * 3)
+    E[:, 2, 3] = 1.0
+    rgb = np.random.default_rng(0).integers(0, 256, (3, h, w, 3), dtype=np.uint8)
+    return rgb, np.stack([K] * 3), E, (np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12]))
+
+
+def time_scene(model, rgb, K, E, ws, cfg, reps: int = 1) -> float:
+    from graspnerf_cli.training.load import encode_observations
+
+    best = float("inf")
+    for _ in range(reps):
+        t = time.perf_counter()
+        feats = encode_observations(model, rgb, K, E)
+        run_method(ThetaObjective(model, feats, K, E, range(cfg.views), cfg.direction), ws, cfg, seed=0)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def count_flops(model, rgb, K, E, ws, cfg) -> float:
+    from graspnerf_cli.training.load import encode_observations
+
+    with FlopCounterMode(display=False) as fc:
+        feats = encode_observations(model, rgb, K, E)
+        run_method(ThetaObjective(model, feats, K, E, range(cfg.views), cfg.direction), ws, cfg, seed=0)
+    return float(fc.get_total_flops())
+
+
+def compare_methods(model, data: str, scenes: int, cfg_kw: dict) -> dict:
+    from graspnerf_cli.data import open_dataset
+    from graspnerf_cli.training.load import encode_observations
+
+    out: dict[str, list[float]] = {"gradient": [], "cem": [], "random": []}
+    with open_dataset(data) as ds:
+        idx = np.linspace(0, len(ds) - 1, min(scenes, len(ds))).round().astype(int)
+        for i in idx:
+            sc = ds[int(i)]
+            feats = encode_observations(model, sc.rgb, sc.intrinsics, sc.extrinsics)
+            quads = scene_quads(sc)
+            for method in out:
+                cfg = make_config(**cfg_kw, method=method)
+                obj = ThetaObjective(model, feats, sc.intrinsics, sc.extrinsics, range(cfg.views), cfg.direction)
+                res = run_method(obj, ds.workspace, cfg, seed=int(i))
+                rec = res.records[cfg.record[-1]]
+                out[method].append(float(translation_error(rec.positions[:1], quads)[0] * MM))
+    means = {m: float(np.mean(v)) for m, v in out.items()}
+    return {"scenes": len(out["gradient"]), "best_success_mean_mm": means,
+            "lower_error": min(("gradient", "cem"), key=means.get),
+            "per_scene_mm": out}  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", type=Path, help="grasp-model run (default: cpu-preset network, random weights)")
+    ap.add_argument("--data", help="dataset REF for the gradient-vs-CEM comparison (needs --model)")
+    ap.add_argument("--scenes", type=int, default=5)
+    ap.add_argument("--candidates", type=int, default=8192)
+    ap.add_argument("--steps", type=int, default=16)
+    ap.add_argument("--views", type=int, default=3)
+    ap.add_argument("--chunk", type=int, default=4096)
+    ap.add_argument("--image-size", default="128x160")
+    ap.add_argument("--sweep", default="10,11,12,13,14", help="log2 candidate counts for the linearity sweep")
+    args = ap.parse_args()
+
+    if args.model is not None:
+        from graspnerf_cli.training.load import load_grasp_model
+
+        model, _ = load_grasp_model(args.model, "cpu")
+        image_size = tuple(model.nerf.cfg.image_size)
+    else:
+        image_size = tuple(int(v) for v in args.image_size.split("x"))
+        model = random_model(image_size)
+    rgb, K, E, ws = synthetic_observation(image_size)
+    kw = dict(steps=args.steps, views=args.views, chunk=args.chunk, record=(args.steps // 2, args.steps))
+    cfg = make_config(candidates=args.candidates, **kw)
+
+    peak = matmul_peak()
+    time_scene(model, rgb, K, E, ws, make_config(candidates=256, **kw))  # warm-up
+    flops = count_flops(model, rgb, K, E, ws, cfg)
+    t = time_scene(model, rgb, K, E, ws, cfg, reps=2)
+    sweep = {}
+    for k in (int(s) for s in args.sweep.split(",")):
+        sweep[2**k] = time_scene(model, rgb, K, E, ws, make_config(candidates=2**k, **kw))
+    per_k = {n: s / n * 1000 for n, s in sweep.items()}
+    result = {
+        "threads": torch.get_num_threads(),
+        "model": str(args.model) if args.model else "cpu preset, random weights",
+        "image_size": image_size,
+        "candidates": args.candidates,
+        "steps": args.steps,
+        "views": args.views,
+        "seconds_per_scene": t,
+        "gflop_per_scene": flops / 1e9,
+        "achieved_gflops": flops / t / 1e9,
+        "matmul_peak_gflops": peak,
+        "fraction_of_peak": flops / t / 1e9 / peak,
+        "seconds_by_candidates": sweep,
+        "ms_per_1000_candidates": per_k,
+        "linearity_max_over_min_of_largest_three": max(list(per_k.values())[-3:]) / min(list(per_k.values())[-3:]),
+    }
+    if args.model is not None and args.data:
+        result["gradient_vs_cem"] = compare_methods(
+            model, args.data, args.scenes, {**kw, "candidates": args.candidates}
+        )
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
