@@ -14,6 +14,9 @@
 # multi-NeRF/multi-grasp model. Every stage skips identical finished work, so the script resumes
 # where it stopped; FORCE=1 redoes training and evaluation. ONLY="multi-multi" restricts the models.
 set -euo pipefail
+# On a shared CPU, OpenMP threads that spin while waiting make torch up to 10x slower whenever
+# another process is busy (measured in docs/EVALUATION.md); passive waiting costs nothing when idle.
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 
 PRESET="${PRESET:-paper}"
 HOME_DIR="${GRASPNERF_HOME:-./paper-out}"

@@ -10,6 +10,9 @@
 # Columns filled: single-grasp x {no-NeRF, single-NeRF}; rows: so (and mo-A at PRESET=quick); plus the
 # random baseline (best initial candidate by Θ).
 set -euo pipefail
+# On a shared CPU, OpenMP threads that spin while waiting make torch up to 10x slower whenever
+# another process is busy (measured in docs/EVALUATION.md); passive waiting costs nothing when idle.
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 
 PRESET="${PRESET:-quick}"
 HOME_DIR="${GRASPNERF_HOME:-./quickstart-out}"
