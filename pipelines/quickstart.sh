@@ -25,7 +25,7 @@ FORCE_FLAG=()
 case "$PRESET" in
   smoke) # wiring only: tiny data, a few steps
     TRAIN_EP=4; TEST_SO=2; TASKS=(single-test)
-    PRETRAIN=(--preset smoke); TRANSFER=(--preset smoke --set epochs=1)
+    PRETRAIN=(--preset smoke); TRANSFER=(--preset smoke --set epochs=1); TRANSFER_FROZEN=("${TRANSFER[@]}")
     EVAL=(--preset smoke --candidates 256) ;;
   quick) # real numbers in minutes on a CPU: the smoke-sized network, trained for longer
     TRAIN_EP=20; TEST_SO=6; TASKS=(single-test multi-A-test)
@@ -33,9 +33,10 @@ case "$PRESET" in
     # Held-out PSNR only at the end (the smoke preset evaluates every 3 steps).
     echo '{"eval_every": 1000, "eval_scenes": 4, "val_scenes": 4, "checkpoint_every": 100, "log_every": 10}' \
       > "$HOME_DIR/pretrain-quick.json"
-    PRETRAIN=(--preset smoke --steps 150 --rays 256 --config "$HOME_DIR/pretrain-quick.json")
+    PRETRAIN=(--preset smoke --steps 1500 --rays 256 --config "$HOME_DIR/pretrain-quick.json")
+    TRANSFER_FROZEN=(--preset smoke --set epochs=40 --set eval_every_epochs=40)
     TRANSFER=(--preset smoke --set epochs=8 --set eval_every_epochs=8)
-    EVAL=(--preset cpu --candidates 2048) ;;
+    EVAL=(--preset cpu --candidates 4096) ;;
   *) echo "unknown PRESET=$PRESET (use quick or smoke)" >&2; exit 2 ;;
 esac
 GEN=(--image-size 64x80 --shard-size 50)
@@ -54,7 +55,7 @@ stage "pretrain single-NeRF"
 
 stage "transfer single-grasp on single-NeRF and on no-NeRF"
 "$G" transfer --backbone "$RUNS/nerf/single" --data single-train --out "$RUNS/grasp/single-single" \
-  "${TRANSFER[@]}" "${FORCE_FLAG[@]}"
+  "${TRANSFER_FROZEN[@]}" "${FORCE_FLAG[@]}"
 "$G" transfer --backbone none --data single-train --out "$RUNS/grasp/single-none" "${TRANSFER[@]}" "${FORCE_FLAG[@]}"
 
 for task in "${TASKS[@]}"; do
@@ -64,9 +65,11 @@ for task in "${TASKS[@]}"; do
       --out "$RUNS/eval/$model--$task--gradient-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
   done
 done
-stage "baseline: best random candidate by Θ (single-NeRF model, so)"
-"$G" evaluate --model "$RUNS/grasp/single-single" --data single-test --views 3 --method random \
-  --out "$RUNS/eval/single-single--single-test--random-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
+for model in single-single single-none; do
+  stage "baseline: best random candidate by Θ, $model on single-test (3-views)"
+  "$G" evaluate --model "$RUNS/grasp/$model" --data single-test --views 3 --method random \
+    --out "$RUNS/eval/$model--single-test--random-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
+done
 
 stage "report"
 "$G" report "$RUNS/eval" --format markdown --out "$HOME_DIR/report.md" --figures "$HOME_DIR/figures"
