@@ -19,6 +19,7 @@ class Views:
     E: np.ndarray  # (N, V, 4, 4) float64 world-to-camera
     episode: np.ndarray  # (N,) int: episode id
     dataset: np.ndarray  # (N,) int: index of the dataset the scene came from
+    objects: np.ndarray  # (N, V, H, W) bool: pixels that show an object (segmentation >= 0)
 
     def __len__(self) -> int:
         return len(self.rgb)
@@ -30,15 +31,16 @@ class Views:
 
 def load_views(datasets) -> Views:
     """Read every scene's images and cameras (500 scenes at 128x160 are ~90 MB)."""
-    rgb, K, E, ep, src = [], [], [], [], []
+    rgb, K, E, ep, src, obj = [], [], [], [], [], []
     for d, ds in enumerate(datasets):
         for scene in ds:
             rgb.append(scene.rgb)
+            obj.append(scene.segmentation >= 0)
             K.append(scene.intrinsics)
             E.append(scene.extrinsics)
             ep.append(int(scene.episode))
             src.append(d)
-    return Views(np.stack(rgb), np.stack(K), np.stack(E), np.asarray(ep), np.asarray(src))
+    return Views(np.stack(rgb), np.stack(K), np.stack(E), np.asarray(ep), np.asarray(src), np.stack(obj))
 
 
 def heldout_split(views: Views, n_val: int) -> tuple[np.ndarray, np.ndarray]:

@@ -25,6 +25,12 @@ class PretrainConfig(BaseModel):
     render: RenderConfig = Field(default_factory=RenderConfig)
     steps: int = Field(gt=0, description="Optimiser steps; each step is one scene per process.")
     rays_per_step: int = Field(gt=0, description="Target-image rays per step (inside the workspace box).")
+    object_ray_fraction: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="Share of each step's rays drawn from pixels that show an object (the rest: any box pixel).",
+    )
     lr_omega: float = Field(1e-4, gt=0, description="Adam learning rate of Ω (the paper: 1e-4).")
     lr_phi: float = Field(1e-5, gt=0, description="Adam learning rate of Φ (the paper: 1e-5).")
     warmup_steps: int = Field(10000, ge=0, description="Linear warm-up from 0 to the learning rates.")
@@ -62,6 +68,7 @@ _PRESETS: dict[str, dict[str, Any]] = {
         render=dict(n_coarse=24, n_fine=24),
         steps=2500,
         rays_per_step=256,
+        object_ray_fraction=0.5,
         lr_omega=1e-4,
         lr_phi=5e-4,
         warmup_steps=100,

@@ -157,8 +157,13 @@ def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, r
     i = int(train_idx[rng.integers(len(train_idx))])
     s, t = (int(c) for c in rng.integers(views.rgb.shape[1], size=2))
     o, d, near, far, hit = box_rays(views.K[i, t], views.E[i, t], low, high, views.image_size)
-    pix = np.flatnonzero(hit.numpy())
-    pix = rng.choice(pix, size=cfg.rays_per_step, replace=len(pix) < cfg.rays_per_step)
+    hit_np = hit.numpy()
+    pix = _sample_pixels(rng, np.flatnonzero(hit_np), cfg.rays_per_step)
+    n_obj = int(round(cfg.object_ray_fraction * cfg.rays_per_step))
+    on_objects = np.flatnonzero(hit_np & views.objects[i, t].reshape(-1))
+    if n_obj and len(on_objects):
+        # Objects cover a few percent of the image; without this most rays teach the empty table.
+        pix[:n_obj] = _sample_pixels(rng, on_objects, n_obj)
     gt = torch.from_numpy(views.rgb[i, t].reshape(-1, 3)[pix].astype(np.float32) / 255.0)[None].to(device)
     gen = torch.Generator(device=device).manual_seed(int(rng.integers(1 << 62)))
     batch = dict(
@@ -171,6 +176,10 @@ def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, r
         far=far[pix].float()[None].to(device),
     )
     return batch, gt, gen
+
+
+def _sample_pixels(rng: np.random.Generator, candidates: np.ndarray, n: int) -> np.ndarray:
+    return rng.choice(candidates, size=n, replace=len(candidates) < n)
 
 
 def _set_lr(opt: torch.optim.Optimizer, cfg: PretrainConfig, step: int) -> float:
