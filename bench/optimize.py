@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -77,13 +78,17 @@ def time_scene(model, rgb, K, E, ws, cfg, reps: int = 1) -> float:
     return best
 
 
-def count_flops(model, rgb, K, E, ws, cfg) -> float:
+def count_flops(model, rgb, K, E, ws, cfg, probe: int = 512) -> float:
+    """Matmul FLOPs of one optimisation at cfg.candidates: Ω once plus Θ's share, which is exactly
+    linear in the candidates, counted at ``probe`` candidates and scaled (counting is slow)."""
     from graspnerf_cli.training.load import encode_observations
 
-    with FlopCounterMode(display=False) as fc:
+    with FlopCounterMode(display=False) as enc:
         feats = encode_observations(model, rgb, K, E)
-        run_method(ThetaObjective(model, feats, K, E, range(cfg.views), cfg.direction), ws, cfg, seed=0)
-    return float(fc.get_total_flops())
+    small = make_config(**{**cfg.model_dump(), "candidates": probe, "chunk": probe})
+    with FlopCounterMode(display=False) as opt:
+        run_method(ThetaObjective(model, feats, K, E, range(cfg.views), cfg.direction), ws, small, seed=0)
+    return float(enc.get_total_flops()) + float(opt.get_total_flops()) * cfg.candidates / probe
 
 
 def compare_methods(model, data: str, scenes: int, cfg_kw: dict) -> dict:
@@ -135,12 +140,16 @@ def main() -> None:
     cfg = make_config(candidates=args.candidates, **kw)
 
     peak = matmul_peak()
-    time_scene(model, rgb, K, E, ws, make_config(candidates=256, **kw))  # warm-up
+    time_scene(model, rgb, K, E, ws, make_config(candidates=256, **kw))  # warm-up (oneDNN kernels)
     flops = count_flops(model, rgb, K, E, ws, cfg)
-    t = time_scene(model, rgb, K, E, ws, cfg, reps=2)
-    sweep = {}
+    t = time_scene(model, rgb, K, E, ws, cfg)
+    print(f"{args.candidates} candidates: {t:.1f} s, {flops / t / 1e9:.1f} GFLOP/s of {peak:.0f}", file=sys.stderr)
+    sweep = {args.candidates: t}
     for k in (int(s) for s in args.sweep.split(",")):
-        sweep[2**k] = time_scene(model, rgb, K, E, ws, make_config(candidates=2**k, **kw))
+        if 2**k not in sweep:
+            sweep[2**k] = time_scene(model, rgb, K, E, ws, make_config(candidates=2**k, **kw))
+            print(f"{2**k} candidates: {sweep[2**k]:.1f} s", file=sys.stderr)
+    sweep = dict(sorted(sweep.items()))
     per_k = {n: s / n * 1000 for n, s in sweep.items()}
     result = {
         "threads": torch.get_num_threads(),

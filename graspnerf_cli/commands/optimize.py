@@ -70,7 +70,9 @@ def optimize(
     lr: float | None = typer.Option(None, "--lr", help="Adam learning rate at step 0 (paper: 0.05)."),
     decay: float | None = typer.Option(None, "--decay", help="Learning-rate factor per step (paper: 0.8)."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates."),
-    preset: PresetChoice = typer.Option(PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu/paper: 8192."),
+    preset: PresetChoice = typer.Option(
+        PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu: 2048; paper: 8192."
+    ),
     out: Path | None = typer.Option(None, "--out", help="Write the grasps: FILE.json, or FILE.h5 for many scenes."),
     force: bool = typer.Option(False, "--force", help="Redo even if --out holds this exact result."),
     device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
@@ -117,7 +119,9 @@ def evaluate(
     lr: float | None = typer.Option(None, "--lr", help="Adam learning rate at step 0 (paper: 0.05)."),
     decay: float | None = typer.Option(None, "--decay", help="Learning-rate factor per step (paper: 0.8)."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates (scene i: seed + i)."),
-    preset: PresetChoice = typer.Option(PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu/paper: 8192."),
+    preset: PresetChoice = typer.Option(
+        PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu: 2048; paper: 8192."
+    ),
     out: Path | None = typer.Option(
         None, "--out", help="Eval run folder. Default: runs/eval/<model>--<data>--<method>-<views>v."
     ),

@@ -70,10 +70,12 @@ def make_config(**kwargs: object) -> OptimizeConfig:
         raise UsageError(what + msg, hint="see `graspnerf optimize --help`") from exc
 
 
-# Evaluation presets: the paper's numbers everywhere except `smoke`, which proves the wiring quickly.
+# Evaluation presets. `paper`: the paper's numbers. `cpu`: 2^11 candidates, because with the cpu-preset
+# network 2^13 x 16 steps x 3 views takes about 160 s per scene on a 2-core CPU (bench/optimize.py;
+# time is linear in the candidates). `smoke` proves the wiring quickly. Flags override any of them.
 PRESETS: dict[str, dict[str, object]] = {
     "smoke": {"candidates": 256, "chunk": 256},
-    "cpu": {},
+    "cpu": {"candidates": 2048},
     "paper": {},
 }
 
