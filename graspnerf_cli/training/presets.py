@@ -68,7 +68,6 @@ _PRESETS: dict[str, dict[str, Any]] = {
         render=dict(n_coarse=24, n_fine=24),
         steps=2500,
         rays_per_step=256,
-        object_ray_fraction=0.5,
         lr_omega=1e-4,
         lr_phi=5e-4,
         warmup_steps=100,
