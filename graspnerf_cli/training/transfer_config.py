@@ -53,9 +53,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         "head": {"width": 16},
     },
     "cpu": {
-        "epochs": 40,
+        # 12 epochs of 100 scenes: 1200 frozen steps, about 14 min on one core of this 2-core machine.
+        "epochs": 12,
         "obs_per_step": 3,
-        "eval_every_epochs": 5,
+        "eval_every_epochs": 4,
         "checkpoint_every_steps": 200,
         "head": {"width": 128},
         "feature_cache_dtype": "bfloat16",
