@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
-import typer
+import os
+
+# Before torch loads its OpenMP runtime: spinning worker threads make torch several times slower
+# whenever another process shares the cores (measured in docs/EVALUATION.md); passive waiting
+# costs nothing on an idle machine. A user's own setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import typer  # noqa: E402
 
 from . import __version__
 from .commands import data as data_commands
