@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 import torch
+from peak import matmul_peak  # bench/ is on sys.path when a script here runs
 from torch import nn
 
 from graspnerf_cli.model import VisionNeRF
@@ -31,12 +32,6 @@ def _time(fn, reps: int) -> float:
         fn()
         best = min(best, time.perf_counter() - t)
     return best
-
-
-def matmul_peak(dtype: torch.dtype, reps: int) -> float:
-    a = torch.randn(4096, 4096).to(dtype)
-    b = torch.randn(4096, 4096).to(dtype)
-    return 2 * 4096**3 / _time(lambda: a @ b, reps) / 1e9
 
 
 def linear_flops(module: nn.Module, points: int) -> float:
@@ -103,8 +98,8 @@ def main() -> None:
     torch.manual_seed(0)
     model = VisionNeRF(cfg.model)
     points = args.points or cfg.rays_per_step * (cfg.render.n_coarse + cfg.render.n_fine)
-    peak32 = matmul_peak(torch.float32, args.reps)
-    peak16 = matmul_peak(torch.bfloat16, args.reps)
+    peak32 = matmul_peak(torch.float32, reps=args.reps)
+    peak16 = matmul_peak(torch.bfloat16, reps=args.reps)
     mlp32 = mlp_gflops(model, points, False, args.reps)
     mlp16 = mlp_gflops(model, points, True, args.reps)
     rays32 = train_rays_per_s(model, cfg, False, args.reps)

@@ -21,24 +21,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from peak import matmul_peak  # bench/ is on sys.path when a script here runs
 from torch.utils.flop_counter import FlopCounterMode
 
 from graspnerf_cli.grasping import make_config
 from graspnerf_cli.grasping.metrics import MM, scene_quads, translation_error
 from graspnerf_cli.grasping.objective import ThetaObjective
 from graspnerf_cli.grasping.optimize import run_method
-
-
-def matmul_peak(n: int = 4096, reps: int = 5) -> float:
-    """fp32 GFLOP/s of an n x n matmul here, best of ``reps``."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
-    a @ b
-    best = float("inf")
-    for _ in range(reps):
-        t = time.perf_counter()
-        a @ b
-        best = min(best, time.perf_counter() - t)
-    return 2 * n**3 / best / 1e9
 
 
 def random_model(image_size: tuple[int, int]):

@@ -15,24 +15,13 @@ import time
 
 import torch
 import torch.nn.functional as F
+from peak import matmul_peak  # bench/ is on sys.path when a script here runs
 
 from graspnerf_cli.model import ModelConfig, VisionNeRF
 from graspnerf_cli.model.encoding import encoded_dim
 from graspnerf_cli.model.grasp_head import GraspSuccessModel, images_to_tensor
 from graspnerf_cli.training.presets import resolve_config
 from graspnerf_cli.training.transfer_config import resolve_transfer_config
-
-
-def matmul_peak(n: int = 4096, reps: int = 5) -> float:
-    """fp32 GFLOP/s of an n x n matmul on this machine, best of ``reps``."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
-    a @ b
-    best = float("inf")
-    for _ in range(reps):
-        t = time.perf_counter()
-        a @ b
-        best = min(best, time.perf_counter() - t)
-    return 2 * n**3 / best / 1e9
 
 
 def mlp_flops_per_step(cfg: ModelConfig, model: GraspSuccessModel, points: int) -> float:
