@@ -14,10 +14,16 @@ Images are 64x80 (H x W, divisible by 16) to keep generation to about a second.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import os
+
+# As the CLI does (graspnerf_cli/cli.py), before torch loads: spinning OpenMP threads make the
+# tests several times slower whenever another process shares the cores.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from collections.abc import Iterator  # noqa: E402
 from pathlib import Path
 
-import pytest
+import pytest  # noqa: E402
 
 FIXTURE_IMAGE_SIZE = (64, 80)
 
