@@ -43,7 +43,9 @@ class NerfMLP(nn.Module):
         for block in self.blocks:
             x = block(x)
             outs.append(x)
-        raw = self.fc_out(F.relu(x)).float()  # heads in fp32 even under autocast: sigmoid/softplus precision
+        raw = self.fc_out(F.relu(x))
+        # Heads in at least fp32 even under bf16 autocast (sigmoid/softplus precision); float64 stays float64.
+        raw = raw.to(torch.promote_types(raw.dtype, torch.float32))
         rgb = torch.sigmoid(raw[..., :3])
         sigma = F.softplus(raw[..., 3]) if self.density_activation == "softplus" else F.relu(raw[..., 3])
         return rgb, sigma, outs
