@@ -38,22 +38,11 @@ def small_generation_config(
     shard_size: int = 4,
     image_size: tuple[int, int] = FIXTURE_IMAGE_SIZE,
 ):
-    """A GenerationConfig like `gen-scenes` builds, small enough for tests."""
-    from graspnerf_cli.data.manifest import GenerationConfig
-    from graspnerf_cli.sim import SimConfig
+    """The GenerationConfig `gen-scenes` builds (the same function), small enough for tests."""
+    from graspnerf_cli.commands.data import build_config
 
-    task = "single" if object_set == "single" else "multi"
-    default = f"single-{split}" if task == "single" else f"multi-{object_set}-{split}"
-    return GenerationConfig(
-        name=name or default,
-        task=task,
-        set=object_set,
-        split=split,
-        seed=seed,
-        episodes=episodes,
-        shard_size=shard_size,
-        sim=SimConfig(task=task, object_set=object_set, image_size=image_size),
-    )
+    h, w = image_size
+    return build_config(object_set, episodes, split, seed, name, shard_size, f"{h}x{w}", "tiny")
 
 
 @pytest.fixture(scope="session")
