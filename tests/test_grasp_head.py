@@ -217,3 +217,30 @@ def test_scene_without_demonstrated_grasp_is_an_error():
     faces = np.zeros((5, 4, 4, 3), dtype=np.float32)
     with pytest.raises(ValidationError, match="no demonstrated grasp"):
         demonstrated_faces(faces, np.zeros(5, dtype=np.int32), -1)
+
+
+def test_near_negatives_lie_on_the_approach_line_at_the_asked_distance():
+    low, high = np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12])
+    face = np.array([[[0.40, 0.00, 0.11], [0.42, 0.00, 0.11], [0.42, 0.02, 0.11], [0.40, 0.02, 0.11]]])
+    plain = sample_candidates(face, low, high, 512, np.random.default_rng(3))
+    near = sample_candidates(face, low, high, 512, np.random.default_rng(3), near_negatives=100)
+    # the uniform part and the positive are the same draws as without near negatives
+    np.testing.assert_array_equal(plain[:-100], near[:-100])
+    pos, hard = near[0], near[-100:]
+    np.testing.assert_allclose(hard[:, :2], np.broadcast_to(pos[:2], (100, 2)))
+    dz = np.abs(hard[:, 2] - pos[2])
+    # 1 cm below the box top: a point more than 1 cm above would leave the box, so it goes below instead
+    assert (dz >= 0.005 - 1e-12).all() and (dz <= 0.03 + 1e-12).all()
+    above = hard[:, 2] > pos[2]
+    assert (hard[:, 2] <= high[2]).all() and (dz[above] <= 0.01 + 1e-12).all() and above.sum() < 25
+
+
+def test_near_negatives_config_is_validated():
+    from graspnerf_cli.common.errors import UsageError
+    from graspnerf_cli.training.transfer_config import resolve_transfer_config
+
+    assert resolve_transfer_config("cpu", ["near_negatives=64"]).near_negatives == 64
+    with pytest.raises(UsageError, match="near_negatives"):
+        resolve_transfer_config("cpu", ["near_negatives=2048"])
+    with pytest.raises(UsageError, match="near_distance"):
+        resolve_transfer_config("cpu", ["near_distance=[0.02, 0.01]"])

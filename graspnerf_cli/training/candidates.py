@@ -61,12 +61,50 @@ def sample_uniform_box(low: np.ndarray, high: np.ndarray, n: int, rng: np.random
     return low + rng.random((n, 3)) * (high - low)
 
 
-def sample_candidates(
-    faces: np.ndarray, low: np.ndarray, high: np.ndarray, n_candidates: int, rng: np.random.Generator
+def offsets_along(
+    anchor: np.ndarray,
+    direction: np.ndarray,
+    n: int,
+    distance: tuple[float, float],
+    low: np.ndarray,
+    high: np.ndarray,
+    rng: np.random.Generator,
 ) -> np.ndarray:
-    """(n_candidates, 3): index 0 one positive on ``faces`` (F, 4, 3), then negatives in the box."""
+    """n points at anchor (3,) ± U[distance] along the unit direction (3,), inside the box -> (n, 3).
+
+    The side is random; a point that would leave the box takes the other side, and is clipped only
+    if both sides leave it (a box thinner than the distance)."""
+    anchor = np.asarray(anchor, dtype=np.float64)
+    direction = np.asarray(direction, dtype=np.float64)
+    dist = rng.uniform(distance[0], distance[1], size=n)
+    side = np.where(rng.random(n) < 0.5, -1.0, 1.0)
+    pts = anchor + (side * dist)[:, None] * direction
+    outside = np.any((pts < low) | (pts > high), axis=1)
+    pts[outside] = anchor - (side[outside] * dist[outside])[:, None] * direction
+    return np.clip(pts, low, high)
+
+
+def sample_candidates(
+    faces: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    n_candidates: int,
+    rng: np.random.Generator,
+    near_negatives: int = 0,
+    near_distance: tuple[float, float] = (0.005, 0.03),
+    direction: np.ndarray = DOWN,
+) -> np.ndarray:
+    """(n_candidates, 3): index 0 one positive on ``faces`` (F, 4, 3), then negatives in the box.
+
+    With ``near_negatives`` > 0 that many of the negatives (the last ones) lie on the positive's
+    approach line, ``near_distance`` metres above or below it: they teach Θ where along d the face is,
+    which uniform negatives (about 0.1 of them within 1 cm of the positive) barely do. The draws for
+    the uniform part come first, so ``near_negatives=0`` gives the same candidates as before."""
     pos = sample_on_faces(faces, 1, rng)
     neg = sample_uniform_box(low, high, n_candidates - 1, rng)
+    if near_negatives > 0:
+        k = min(near_negatives, n_candidates - 1)
+        neg[-k:] = offsets_along(pos[0], direction, k, near_distance, low, high, rng)
     return np.concatenate([pos, neg], axis=0)
 
 

@@ -34,6 +34,12 @@ class PretrainConfig(BaseModel):
     lr_omega: float = Field(1e-4, gt=0, description="Adam learning rate of Ω (the paper: 1e-4).")
     lr_phi: float = Field(1e-5, gt=0, description="Adam learning rate of Φ (the paper: 1e-5).")
     warmup_steps: int = Field(10000, ge=0, description="Linear warm-up from 0 to the learning rates.")
+    lr_decay: Literal["none", "cosine"] = Field(
+        "none", description="After the warm-up: constant rates (the paper) or a cosine decay to lr_final_factor."
+    )
+    lr_final_factor: float = Field(
+        0.05, ge=0.0, le=1.0, description="With lr_decay=cosine: the rates at the last step, as a share of the peak."
+    )
     amp: Literal["none", "bf16"] = Field("none", description="bf16 autocast for Ω and Φ (CPU AMX, GPU).")
     seed: int = Field(0, ge=0, description="Seed of the initialisation and of every step's sampling.")
     val_scenes: int = Field(
@@ -63,6 +69,7 @@ _PRESETS: dict[str, dict[str, Any]] = {
     ),
     # 2-core CPU, ~30 min on 500 scenes. Measured in docs/MODEL.md. The paper's 10 000-step warm-up is
     # longer than the whole CPU run, so it is scaled down, and Φ gets a NeRF-typical 5e-4 (1e-5 barely moves Φ in 2500 steps).
+    # A short run ends on a cosine decay: at a constant rate the held-out PSNR swung by 1.5 dB between evaluations.
     "cpu": dict(
         model=dict(reassemble_dim=64, global_dim=64, local_dim=32, mlp_width=256, mlp_blocks=4),
         render=dict(n_coarse=24, n_fine=24),
@@ -71,10 +78,11 @@ _PRESETS: dict[str, dict[str, Any]] = {
         lr_omega=1e-4,
         lr_phi=5e-4,
         warmup_steps=100,
+        lr_decay="cosine",
         val_scenes=50,
-        eval_scenes=10,
+        eval_scenes=20,
         eval_pixels=256,
-        eval_every=500,
+        eval_every=1250,
         checkpoint_every=250,
     ),
     # The paper: ViT-B/16, VisionNeRF widths, 8000 epochs of 500 scenes at batch size 1, 10 000 warm-up.

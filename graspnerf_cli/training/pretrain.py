@@ -8,6 +8,7 @@ uninterrupted one exactly.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -182,9 +183,19 @@ def _sample_pixels(rng: np.random.Generator, candidates: np.ndarray, n: int) -> 
     return rng.choice(candidates, size=n, replace=len(candidates) < n)
 
 
+def lr_factor(cfg: PretrainConfig, step: int) -> float:
+    """Linear warm-up from 0 over warmup_steps, then constant or a cosine decay to lr_final_factor at the last step."""
+    if cfg.warmup_steps > 0 and step < cfg.warmup_steps:
+        return (step + 1) / cfg.warmup_steps
+    if cfg.lr_decay == "none":
+        return 1.0
+    span = max(cfg.steps - 1 - cfg.warmup_steps, 1)
+    progress = min(max(step - cfg.warmup_steps, 0) / span, 1.0)
+    return cfg.lr_final_factor + (1.0 - cfg.lr_final_factor) * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
 def _set_lr(opt: torch.optim.Optimizer, cfg: PretrainConfig, step: int) -> float:
-    """Linear warm-up from 0 over warmup_steps, then constant. Returns the warm-up factor."""
-    factor = min(1.0, (step + 1) / cfg.warmup_steps) if cfg.warmup_steps > 0 else 1.0
+    factor = lr_factor(cfg, step)
     opt.param_groups[0]["lr"] = cfg.lr_omega * factor
     opt.param_groups[1]["lr"] = cfg.lr_phi * factor
     return factor

@@ -252,12 +252,22 @@ class TransferTrainer:
             self.held_cache = FeatureCache(self.model, self.held, dtype, self.device)
         self.encoder_seconds = time.perf_counter() - t0
 
-    def batch(self, obs_set: ObservationSet, cache: FeatureCache | None, obs: np.ndarray, rng_of) -> tuple:
+    def batch(
+        self, obs_set: ObservationSet, cache: FeatureCache | None, obs: np.ndarray, rng_of, near: int = 0
+    ) -> tuple:
         """feats (B, C, h, w), K (B, 3, 3), E (B, 4, 4), x (B, N, 3), d (B, N, 3) for observations obs."""
         scene, cam = obs_set.split(obs)
         x = np.stack(
             [
-                sample_candidates(obs_set.faces[s], self.low, self.high, self.cfg.candidates, rng_of(k))
+                sample_candidates(
+                    obs_set.faces[s],
+                    self.low,
+                    self.high,
+                    self.cfg.candidates,
+                    rng_of(k),
+                    near_negatives=near,
+                    near_distance=self.cfg.near_distance,
+                )
                 for k, s in enumerate(scene)
             ]
         )
@@ -281,7 +291,7 @@ class TransferTrainer:
         def rng_of(k: int) -> np.random.Generator:
             return np.random.default_rng([self.cfg.seed, epoch, b, k])
 
-        feats, K, E, x, d = self.batch(self.train, self.cache, obs, rng_of)
+        feats, K, E, x, d = self.batch(self.train, self.cache, obs, rng_of, near=self.cfg.near_negatives)
         logits = self.model.theta(feats, K, E, x, d)  # (B, N)
         target = torch.zeros(len(obs), dtype=torch.long, device=self.device)
         loss = F.cross_entropy(logits.float(), target)

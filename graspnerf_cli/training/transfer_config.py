@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic import ValidationError as PydanticValidationError
 
 from ..common.errors import UsageError
@@ -39,7 +39,24 @@ class TransferConfig(BaseModel):
     feature_cache_dtype: Literal["float32", "bfloat16"] = Field(
         "float32", description="dtype of the cached frozen-encoder features"
     )
+    near_negatives: int = Field(
+        0,
+        ge=0,
+        description="training negatives placed on the positive's approach line, above or below it (0: the paper)",
+    )
+    near_distance: tuple[float, float] = Field(
+        (0.005, 0.03), description="metres from the positive, [min, max], of the near negatives"
+    )
     seed: int = 0
+
+    @model_validator(mode="after")
+    def _check_near(self) -> TransferConfig:
+        lo, hi = self.near_distance
+        if not 0 < lo <= hi:
+            raise ValueError("near_distance must be [min, max] with 0 < min <= max")
+        if self.near_negatives >= self.candidates:
+            raise ValueError("near_negatives must be fewer than candidates (one candidate is the positive)")
+        return self
 
 
 PRESETS: dict[str, dict[str, Any]] = {
