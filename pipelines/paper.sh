@@ -5,6 +5,7 @@
 #   TORCHRUN="torchrun --nproc-per-node 4" bash pipelines/paper.sh   # data-parallel pretraining
 #   PRESET=cpu bash pipelines/paper.sh            # the same matrix at the cpu preset, on a CPU
 #   GRASPNERF_HOME=/data/gn bash pipelines/paper.sh                  # where everything goes
+#   EVAL_SCENES=0,5,10,15,20,25,30,35,40,45 PRESET=cpu bash pipelines/paper.sh  # 10 of each task's 50 scenes
 #
 # Training data at the paper's sizes: single-NeRF 100 single episodes; multi-NeRF 100 episodes of set
 # A (500 scenes); single-grasp 100 single scenes; multi-grasp 20 episodes of set B (100 scenes).
@@ -25,6 +26,9 @@ export GRASPNERF_DATASETS="$HOME_DIR/datasets"
 RUNS="$HOME_DIR/runs"
 FORCE_FLAG=()
 [[ "${FORCE:-0}" == "1" ]] && FORCE_FLAG=(--force)
+# A subset of every test set's scenes (comma list of indices), for a matrix that must fit in hours on a CPU.
+SCENES_FLAG=()
+[[ -n "${EVAL_SCENES:-}" ]] && SCENES_FLAG=(--scenes "$EVAL_SCENES")
 case "$PRESET" in
   paper|cpu) ;;
   *) echo "unknown PRESET=$PRESET (use paper or cpu)" >&2; exit 2 ;;
@@ -70,7 +74,7 @@ for model in "${MODELS[@]}"; do
     for views in 1 3; do
       stage "evaluate $model on $task ($views-view)"
       "$G" evaluate --model "$RUNS/grasp/$model" --data "$task" --views "$views" --preset "$PRESET" \
-        --out "$RUNS/eval/$model--$task--gradient-${views}v" "${FORCE_FLAG[@]}"
+        --out "$RUNS/eval/$model--$task--gradient-${views}v" "${SCENES_FLAG[@]}" "${FORCE_FLAG[@]}"
     done
   done
 done
@@ -80,7 +84,7 @@ for method in random cem; do
   for task in single-test multi-A-test multi-B-test multi-C-test; do
     stage "baseline $method with $base on $task (3-views)"
     "$G" evaluate --model "$RUNS/grasp/$base" --data "$task" --views 3 --method "$method" --preset "$PRESET" \
-      --out "$RUNS/eval/$base--$task--$method-3v" "${FORCE_FLAG[@]}"
+      --out "$RUNS/eval/$base--$task--$method-3v" "${SCENES_FLAG[@]}" "${FORCE_FLAG[@]}"
   done
 done
 

@@ -1,0 +1,73 @@
+"""pipelines/paper.sh: the shape of the experiment matrix it runs, with a stand-in CLI that records its calls.
+
+The real stages are tested elsewhere and run end to end in test_pipeline.py; what this checks is the
+script's own logic: 6 training sets, 3 backbones x 2 heads, 4 tasks x 2 objectives, baselines, ONLY,
+EVAL_SCENES, and that a failing stage stops the script."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _run(tmp_path: Path, fail_on: str = "", **env_extra: str) -> tuple[int, list[list[str]]]:
+    log = tmp_path / "calls.txt"
+    fake = tmp_path / "fake-graspnerf"
+    fake.write_text(
+        "#!/usr/bin/env bash\n"
+        f'echo "$*" >> {log}\n'
+        f'if [[ -n "{fail_on}" && "$*" == *"{fail_on}"* ]]; then exit 3; fi\n'
+    )
+    fake.chmod(0o755)
+    env = {**os.environ, "GRASPNERF": str(fake), "GRASPNERF_HOME": str(tmp_path / "home"), **env_extra}
+    proc = subprocess.run(
+        ["bash", str(REPO / "pipelines" / "paper.sh")], env=env, cwd=tmp_path, capture_output=True, text=True
+    )
+    calls = [line.split() for line in log.read_text().splitlines()] if log.exists() else []
+    return proc.returncode, calls
+
+
+def _of(calls: list[list[str]], command: str) -> list[list[str]]:
+    return [c for c in calls if c[0] == command]
+
+
+def test_full_matrix_at_the_cpu_preset(tmp_path: Path) -> None:
+    rc, calls = _run(tmp_path, PRESET="cpu")
+    assert rc == 0
+    assert len(_of(calls, "gen-scenes")) == 8  # 4 training sets of the paper's sizes + 4 test tasks
+    assert len(_of(calls, "pretrain")) == 2
+    transfers = _of(calls, "transfer")
+    backbones = sorted(c[c.index("--backbone") + 1].rsplit("/", 1)[-1] for c in transfers)
+    assert backbones == ["multi", "multi", "none", "none", "single", "single"]
+    evals = _of(calls, "evaluate")
+    gradient = [c for c in evals if "--method" not in c]
+    assert len(gradient) == 6 * 4 * 2
+    assert sorted({c[c.index("--views") + 1] for c in gradient}) == ["1", "3"]
+    methods = sorted(c[c.index("--method") + 1] for c in evals if "--method" in c)
+    assert methods == ["cem"] * 4 + ["random"] * 4
+    assert all(c[c.index("--preset") + 1] == "cpu" for c in transfers + evals)
+    assert not any("--scenes" in c for c in evals)
+    assert _of(calls, "report")
+
+
+def test_only_and_eval_scenes_narrow_the_matrix(tmp_path: Path) -> None:
+    rc, calls = _run(tmp_path, PRESET="cpu", ONLY="multi-multi", EVAL_SCENES="0,25")
+    assert rc == 0
+    assert len(_of(calls, "transfer")) == 1
+    evals = _of(calls, "evaluate")
+    assert len(evals) == 4 * 2 + 8
+    assert all(c[c.index("--scenes") + 1] == "0,25" for c in evals)
+
+
+def test_a_failing_stage_stops_the_script(tmp_path: Path) -> None:
+    rc, calls = _run(tmp_path, fail_on="nerf-multi-A-train --preset")
+    assert rc == 3
+    assert not _of(calls, "transfer") and not _of(calls, "report")
+
+
+def test_unknown_preset_is_a_usage_error(tmp_path: Path) -> None:
+    rc, calls = _run(tmp_path, PRESET="laptop")
+    assert rc == 2 and calls == []
