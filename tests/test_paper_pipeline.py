@@ -17,9 +17,7 @@ def _run(tmp_path: Path, fail_on: str = "", **env_extra: str) -> tuple[int, list
     log = tmp_path / "calls.txt"
     fake = tmp_path / "fake-graspnerf"
     fake.write_text(
-        "#!/usr/bin/env bash\n"
-        f'echo "$*" >> {log}\n'
-        f'if [[ -n "{fail_on}" && "$*" == *"{fail_on}"* ]]; then exit 3; fi\n'
+        f'#!/usr/bin/env bash\necho "$*" >> {log}\nif [[ -n "{fail_on}" && "$*" == *"{fail_on}"* ]]; then exit 3; fi\n'
     )
     fake.chmod(0o755)
     env = {**os.environ, "GRASPNERF": str(fake), "GRASPNERF_HOME": str(tmp_path / "home"), **env_extra}
