@@ -125,8 +125,8 @@ def test_theta_gradient_in_x_matches_finite_differences_float64():
                 xm[0, i, j] -= h
                 fd[0, i, j] = (model.theta(feats, K, E, xp, d)[0, i] - model.theta(feats, K, E, xm, d)[0, i]) / (2 * h)
     assert grad.abs().max() > 1e-3  # a gradient that is there
-    # Φ computes its RGB/density heads in fp32 (see docs/GRASP_HEAD.md), which bounds the agreement.
-    torch.testing.assert_close(grad, fd, rtol=1e-3, atol=1e-3 * float(grad.abs().max()))
+    # All in float64 (Φ's heads too): central differences at h=1e-6 agree to ~1e-8 of the gradient.
+    torch.testing.assert_close(grad, fd, rtol=1e-6, atol=1e-6 * float(grad.abs().max()))
 
 
 def test_theta_differentiable_in_d_too():
