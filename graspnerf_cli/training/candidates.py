@@ -97,9 +97,10 @@ def sample_candidates(
     """(n_candidates, 3): index 0 one positive on ``faces`` (F, 4, 3), then negatives in the box.
 
     With ``near_negatives`` > 0 that many of the negatives (the last ones) lie on the positive's
-    approach line, ``near_distance`` metres above or below it: they teach Θ where along d the face is,
-    which uniform negatives (about 0.1 of them within 1 cm of the positive) barely do. The draws for
-    the uniform part come first, so ``near_negatives=0`` gives the same candidates as before."""
+    approach line, ``near_distance`` metres above or below it, meant to teach Θ where along d the face
+    is, which uniform negatives (about 0.1 of them within 1 cm of the positive) barely do; measured, it
+    gave no gain (docs/GRASP_HEAD.md). The draws for the uniform part come first, so
+    ``near_negatives=0`` gives the same candidates as before."""
     pos = sample_on_faces(faces, 1, rng)
     neg = sample_uniform_box(low, high, n_candidates - 1, rng)
     if near_negatives > 0:
