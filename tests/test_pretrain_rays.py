@@ -8,7 +8,7 @@ import torch
 from graspnerf_cli.model.rays import pixel_rays
 from graspnerf_cli.training.nerf_data import load_views
 from graspnerf_cli.training.presets import resolve_config
-from graspnerf_cli.training.pretrain import _draw
+from graspnerf_cli.training.pretrain import _choose_views, _draw
 
 
 def _pixels_of(batch, views, scene: int, cam: int) -> np.ndarray:
@@ -30,9 +30,7 @@ def test_object_ray_fraction_draws_that_share_from_object_pixels(multi_dataset) 
         on_objects = []
         for step in range(4):
             batch, _, _ = _draw(views, train, cfg, step, 0, low, high, "cpu")
-            rng = np.random.default_rng([cfg.seed, step, 0])  # the same draws _draw made
-            scene = int(train[rng.integers(len(train))])
-            _, target = (int(c) for c in rng.integers(views.rgb.shape[1], size=2))
+            _, scene, _, target = _choose_views(views, train, cfg, step, 0)  # the choice _draw made
             pix = _pixels_of(batch, views, scene, target)
             on_objects.append(views.objects[scene, target].reshape(-1)[pix].mean())
         if fraction == 1.0:

@@ -152,11 +152,19 @@ class _EvalSet:
         return float(np.mean(novel)), float(np.mean(same))
 
 
-def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, rank: int, low, high, device):
-    """The batch of one step for one process: a scene, source and target cameras, target rays."""
+def _choose_views(
+    views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, rank: int
+) -> tuple[np.random.Generator, int, int, int]:
+    """The step's generator (seeded by seed, step, rank), after drawing the scene, source and target camera."""
     rng = np.random.default_rng([cfg.seed, step, rank])
     i = int(train_idx[rng.integers(len(train_idx))])
     s, t = (int(c) for c in rng.integers(views.rgb.shape[1], size=2))
+    return rng, i, s, t
+
+
+def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, rank: int, low, high, device):
+    """The batch of one step for one process: a scene, source and target cameras, target rays."""
+    rng, i, s, t = _choose_views(views, train_idx, cfg, step, rank)
     o, d, near, far, hit = box_rays(views.K[i, t], views.E[i, t], low, high, views.image_size)
     hit_np = hit.numpy()
     pix = _sample_pixels(rng, np.flatnonzero(hit_np), cfg.rays_per_step)
@@ -194,11 +202,10 @@ def lr_factor(cfg: PretrainConfig, step: int) -> float:
     return cfg.lr_final_factor + (1.0 - cfg.lr_final_factor) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
-def _set_lr(opt: torch.optim.Optimizer, cfg: PretrainConfig, step: int) -> float:
+def _set_lr(opt: torch.optim.Optimizer, cfg: PretrainConfig, step: int) -> None:
     factor = lr_factor(cfg, step)
     opt.param_groups[0]["lr"] = cfg.lr_omega * factor
     opt.param_groups[1]["lr"] = cfg.lr_phi * factor
-    return factor
 
 
 def run_fingerprint(inputs, val_inputs, cfg: PretrainConfig, vit: VitInit) -> str:
