@@ -48,7 +48,7 @@ def make_eval_run(root: Path, name: str, *, task: str, head: str, backbone: str,
         traj = np.cumsum(rng.normal(0, 0.01, size=(17, 5, 3)), axis=0) + [0.52, 0.02, 0.05]
         results.append(
             SceneResult(scene=i, episode=i, step=0, objects=1, records=recs, random_candidate_mm=100.0 + i,
-                        evaluations=16 * 17, seconds=0.5, quads=quads,
+                        evaluations=16 * 17, quads=quads,
                         trajectory=traj.tolist() if trajectories else None,
                         trajectory_scores=np.linspace(0, 5, 17)[:, None].repeat(5, 1).tolist() if trajectories else None)
         )  # fmt: skip
@@ -57,7 +57,7 @@ def make_eval_run(root: Path, name: str, *, task: str, head: str, backbone: str,
                            grasp_dataset=_ds(grasp_set, "train"))  # fmt: skip
     m = EvalManifest(graspnerf_version="0", fingerprint=name, created_utc="2024-01-01T00:00:00+00:00", model=lineage,
                      dataset=_ds(SET_OF[task], "test"), task_label=task, method=method, views=views, preset="smoke",
-                     config=cfg, scenes=list(range(len(errors))), summary=summarise(results, cfg), device="cpu",
+                     config=cfg, scenes=list(range(len(errors))), summary=summarise(results, cfg, [0.5] * len(results)), device="cpu",
                      wall_time_s=1.0)  # fmt: skip
     run = RunDir(root / name)
     run.path.mkdir(parents=True)

@@ -9,6 +9,7 @@ import typer
 
 from ..common.cli_support import console, handle_errors, print_json
 from ..common.errors import UsageError
+from .choices import PRECISION_HELP, PrecisionChoice
 
 
 class PresetChoice(str, Enum):
@@ -47,6 +48,7 @@ def transfer(
     vit_weights: Path | None = typer.Option(
         None, "--vit-weights", help="ViT initial weights (.safetensors/.pth); --backbone none only."
     ),
+    precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP),
     resume: bool = typer.Option(False, "--resume", help="Continue an unfinished run from its last checkpoint."),
     force: bool = typer.Option(False, "--force", help="Redo the run even if an identical one exists."),
     device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
@@ -56,7 +58,7 @@ def transfer(
     from ..training.transfer import TransferRequest, run_transfer
     from ..training.transfer_config import resolve_transfer_config
 
-    cfg = resolve_transfer_config(preset.value, set_)
+    cfg = resolve_transfer_config(preset.value, [*set_, *([f"precision={precision.value}"] if precision else [])])
     req = TransferRequest(
         data=data,
         backbone=_backbone_path(backbone),

@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from ..common.cli_support import err_console, handle_errors, print_json
+from .choices import PRECISION_HELP, PrecisionChoice
 
 
 class PresetChoice(str, Enum):
@@ -46,7 +47,8 @@ def pretrain(
     lr_omega: float | None = typer.Option(None, "--lr-omega", help="Override: Adam learning rate of Ω."),
     lr_phi: float | None = typer.Option(None, "--lr-phi", help="Override: Adam learning rate of Φ."),
     warmup: int | None = typer.Option(None, "--warmup", min=0, help="Override: warm-up steps."),
-    amp: AmpChoice | None = typer.Option(None, "--amp", help="Override: bf16 autocast or none."),
+    precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP),
+    amp: AmpChoice | None = typer.Option(None, "--amp", help="Deprecated: --amp bf16 = --precision bf16.", hidden=True),
     seed: int | None = typer.Option(None, "--seed", min=0, help="Override: seed."),
     as_json: bool = typer.Option(False, "--json", help="Print the final summary as JSON on stdout."),
 ) -> None:
@@ -63,7 +65,7 @@ def pretrain(
         "lr_omega": lr_omega,
         "lr_phi": lr_phi,
         "warmup_steps": warmup,
-        "amp": amp.value if amp else None,
+        "precision": precision.value if precision else ({"bf16": "bf16", "none": "fp32"}[amp.value] if amp else None),
         "seed": seed,
     }
     cfg = resolve_config(preset.value, config, overrides)

@@ -9,6 +9,7 @@ import typer
 
 from ..common.cli_support import console, err_console, handle_errors, print_json
 from ..common.errors import UsageError
+from .choices import PRECISION_HELP, PrecisionChoice
 
 
 class MethodChoice(str, Enum):
@@ -40,13 +41,20 @@ def _scenes(text: str | None) -> list[int] | None:
         ) from exc
 
 
+HALVING_HELP = "Successive halving: after each listed step drop the lower-scoring half, e.g. 2,4,6,8; 'off' = none."
+
+
 def _config(preset: str, **kw):
     from ..grasping.config import PRESETS, make_config, parse_steps
 
     record = kw.pop("record")
+    halving = kw.pop("halving", None)
     values = {**PRESETS[preset], **{k: v for k, v in kw.items() if v is not None}}
     if record is not None:
         values["record"] = parse_steps(record)
+    if halving is not None:
+        off = halving.strip().lower() in ("off", "none", "")
+        values["halving"] = () if off else parse_steps(halving, "--halving", "2,4,6,8")
     return make_config(**values)
 
 
@@ -70,6 +78,9 @@ def optimize(
     lr: float | None = typer.Option(None, "--lr", help="Adam learning rate at step 0 (paper: 0.05)."),
     decay: float | None = typer.Option(None, "--decay", help="Learning-rate factor per step (paper: 0.8)."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates."),
+    halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
+    nms_mm: float | None = typer.Option(None, "--nms-mm", help="Top five at least this many mm apart (0: paper)."),
+    precision: PrecisionChoice = typer.Option(PrecisionChoice.auto, "--precision", help=PRECISION_HELP),
     preset: PresetChoice = typer.Option(
         PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu: 2048; paper: 8192."
     ),
@@ -83,7 +94,7 @@ def optimize(
 
     cfg = _config(
         preset.value, views=_views(views), method=method.value, candidates=candidates, steps=steps,
-        record=record, lr=lr, decay=decay, seed=seed,
+        record=record, lr=lr, decay=decay, seed=seed, halving=halving, nms_mm=nms_mm, precision=precision.value,
     )  # fmt: skip
     output, status = optimize_grasps(
         model, cfg, data_ref=data, scenes=_scenes(scenes), observation=observation or None, out=out,
@@ -119,6 +130,9 @@ def evaluate(
     lr: float | None = typer.Option(None, "--lr", help="Adam learning rate at step 0 (paper: 0.05)."),
     decay: float | None = typer.Option(None, "--decay", help="Learning-rate factor per step (paper: 0.8)."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates (scene i: seed + i)."),
+    halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
+    nms_mm: float | None = typer.Option(None, "--nms-mm", help="Top five at least this many mm apart (0: paper)."),
+    precision: PrecisionChoice = typer.Option(PrecisionChoice.auto, "--precision", help=PRECISION_HELP),
     preset: PresetChoice = typer.Option(
         PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu: 2048; paper: 8192."
     ),
@@ -129,18 +143,26 @@ def evaluate(
     device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
     json_out: bool = typer.Option(False, "--json", help="Print the eval manifest as JSON on stdout."),
 ) -> None:
-    """Optimise on every scene of a test dataset; record best-success and lowest-from-5 errors (mm)."""
+    """Optimise on every scene of a test dataset; record best-success and lowest-from-5 errors (mm).
+
+    Under `torchrun --nproc-per-node N -m graspnerf_cli evaluate ...` the scenes are split over the N
+    processes and rank 0 writes the one eval run. The last line on stdout is the run folder.
+    """
+    import os
+
     from ..grasping.evaluate import evaluate as run_evaluate
     from ..grasping.evaluate import summary_lines
 
     cfg = _config(
         preset.value, views=_views(views), method=method.value, candidates=candidates, steps=steps,
-        record=record, lr=lr, decay=decay, seed=seed,
+        record=record, lr=lr, decay=decay, seed=seed, halving=halving, nms_mm=nms_mm, precision=precision.value,
     )  # fmt: skip
-    manifest, status = run_evaluate(
+    manifest, status, run_dir = run_evaluate(
         model, data, out, cfg, preset=preset.value, scenes=_scenes(scenes), force=force, device=device,
-        log=_log(json_out),
+        log=_log(json_out), progress=not json_out,
     )  # fmt: skip
+    if os.environ.get("RANK", "0") != "0":
+        return  # under torchrun only rank 0 reports
     if json_out:
         print_json({"status": "skipped" if status == "skip" else "evaluated", **manifest.model_dump(mode="json")})
         return
@@ -148,6 +170,7 @@ def evaluate(
         console.print("[yellow]skipped[/]: identical eval run exists (pass --force to redo it)")
     for line in summary_lines(manifest):
         console.print(line, highlight=False)
+    console.print(str(run_dir), highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

@@ -27,7 +27,7 @@ def random_best(
     box = Box.of(workspace)
     x0 = initial_candidates(box, cfg, cfg.seed if seed is None else seed)
     s0 = scores_only(counted, x0, cfg.chunk)
-    best = top_k(x0, s0, cfg.top_k)
+    best = top_k(x0, s0, cfg.top_k, cfg.nms_mm / 1000.0)
     return OptimizationResult(
         method="random",
         records={step: best for step in cfg.record},
@@ -56,7 +56,7 @@ def cross_entropy_method(
     mean = std = None
     records = {}
     if 0 in cfg.record:
-        records[0] = top_k(pool_x, pool_s, cfg.top_k)
+        records[0] = top_k(pool_x, pool_s, cfg.top_k, cfg.nms_mm / 1000.0)
     for step in range(1, cfg.steps + 1):
         keep = rank(pool_s, min(n_elite, pool_s.shape[0]))
         elite, elite_s = pool_x[keep], pool_s[keep]
@@ -72,7 +72,7 @@ def cross_entropy_method(
         # Keep only the elite-sized best of the pool: the records need no more, and memory stays flat.
         pool_x, pool_s = torch.cat([elite, x]), torch.cat([elite_s, s])
         if step in cfg.record:
-            records[step] = top_k(pool_x, pool_s, cfg.top_k)
+            records[step] = top_k(pool_x, pool_s, cfg.top_k, cfg.nms_mm / 1000.0)
     return OptimizationResult(
         method="cem", records=records, evaluations=counted.evaluations, initial=x0.double().cpu().numpy()
     )

@@ -30,6 +30,15 @@ class OptimizeConfig(BaseModel):
     chunk: int = Field(4096, ge=1, description="candidates per forward/backward pass (bounds memory)")
     cem_elite: float = Field(1 / 64, gt=0, lt=1, description="CEM: share of the population kept as elite")
     cem_smoothing: float = Field(0.3, ge=0, lt=1, description="CEM: weight of the old mean/std in each update")
+    halving: tuple[int, ...] = Field(
+        (), description="successive halving: after each listed step the lower-scoring half is dropped (() = off)"
+    )
+    nms_mm: float = Field(
+        0.0, ge=0, le=1000, description="recorded top-k at least this far apart, mm, greedy by score (0 = the paper)"
+    )
+    precision: Literal["auto", "fp32", "bf16"] = Field(
+        "auto", description="Θ's layers in bf16 autocast or fp32; auto = bf16 where the hardware runs it natively"
+    )
 
     @field_validator("record")
     @classmethod
@@ -38,8 +47,25 @@ class OptimizeConfig(BaseModel):
             raise ValueError("record must be increasing, non-negative step numbers, e.g. 8,12,16")
         return v
 
+    @field_validator("halving")
+    @classmethod
+    def _increasing(cls, v: tuple[int, ...]) -> tuple[int, ...]:
+        if list(v) != sorted(set(v)):
+            raise ValueError(f"halving steps {','.join(map(str, v))} must be strictly increasing, e.g. 2,4,6,8")
+        return v
+
     @model_validator(mode="after")
     def _fits(self) -> OptimizeConfig:
+        if self.halving:
+            if self.method != "gradient":
+                raise ValueError("halving applies to --method gradient only")
+            bad = [h for h in self.halving if not 1 <= h <= self.steps - 1]
+            if bad:
+                raise ValueError(f"halving step {bad[0]} is outside 1..{self.steps - 1} (steps - 1)")
+            if self.candidates >> len(self.halving) < self.top_k:
+                raise ValueError(
+                    f"{len(self.halving)} halvings leave fewer than the top {self.top_k} of {self.candidates} candidates"
+                )
         if self.record[-1] > self.steps:
             raise ValueError(f"--record step {self.record[-1]} is beyond --steps {self.steps}")
         if self.top_k > self.candidates:
@@ -50,11 +76,26 @@ class OptimizeConfig(BaseModel):
 
     @property
     def evaluations(self) -> int:
-        """Θ evaluations (candidate points) a run of gradient ascent or CEM spends: N (steps + 1)."""
-        return self.candidates * (self.steps + 1)
+        """Θ evaluations (candidate points) a run of gradient ascent or CEM spends: N (steps + 1)
+        without halving; with it, each step's population (the one after the final step included)."""
+        n, total = self.candidates, 0
+        for step in range(self.steps + 1):
+            total += n
+            if step in self.halving:
+                n -= n // 2
+        return total
 
 
-_FLAGS = {"candidates": "--candidates", "steps": "--steps", "record": "--record", "lr": "--lr", "decay": "--decay"}
+_FLAGS = {
+    "candidates": "--candidates",
+    "steps": "--steps",
+    "record": "--record",
+    "lr": "--lr",
+    "decay": "--decay",
+    "halving": "--halving",
+    "nms_mm": "--nms-mm",
+    "precision": "--precision",
+}
 
 
 def make_config(**kwargs: object) -> OptimizeConfig:
@@ -80,9 +121,9 @@ PRESETS: dict[str, dict[str, object]] = {
 }
 
 
-def parse_steps(text: str) -> tuple[int, ...]:
-    """'8,12,16' -> (8, 12, 16); a malformed list is a UsageError naming --record."""
+def parse_steps(text: str, flag: str = "--record", example: str = "8,12,16") -> tuple[int, ...]:
+    """'8,12,16' -> (8, 12, 16); a malformed list is a UsageError naming ``flag``."""
     try:
         return tuple(int(s) for s in text.split(",") if s.strip())
     except ValueError as exc:
-        raise UsageError(f"invalid --record {text!r}: expected comma-separated steps, e.g. 8,12,16") from exc
+        raise UsageError(f"invalid {flag} {text!r}: expected comma-separated steps, e.g. {example}") from exc

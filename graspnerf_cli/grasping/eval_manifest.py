@@ -9,8 +9,9 @@ from pydantic import BaseModel, ConfigDict, Field
 from .config import OptimizeConfig
 from .lineage import DatasetInfo, ModelLineage
 
-EVAL_SCHEMA = 1
+EVAL_SCHEMA = 2  # 2: per-scene seconds moved from results.jsonl to timings.jsonl
 RESULTS_FILE = "results.jsonl"
+TIMINGS_FILE = "timings.jsonl"
 
 
 class ErrorStats(BaseModel):
@@ -62,8 +63,13 @@ class EvalManifest(BaseModel):
     config: OptimizeConfig
     scenes: list[int]
     results_file: str = RESULTS_FILE
+    timings_file: str = Field(
+        TIMINGS_FILE, description="per-scene seconds, kept apart so results.jsonl is reproducible"
+    )
     summary: EvalSummary
     device: str
+    precision_reason: str = Field("", description="why config.precision was chosen (auto: the hardware's bf16 support)")
+    world_size: int = Field(1, ge=1, description="processes the scenes were split over (torchrun)")
     wall_time_s: float = Field(ge=0)
 
 
@@ -80,7 +86,8 @@ class RecordResult(BaseModel):
 
 
 class SceneResult(BaseModel):
-    """One line of results.jsonl."""
+    """One line of results.jsonl: a pure function of model, scene and config (no timings), so the same
+    evaluation gives the same bytes however it is split over processes."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -91,7 +98,6 @@ class SceneResult(BaseModel):
     records: dict[str, RecordResult] = Field(description="by optimisation step ('8', '12', '16')")
     random_candidate_mm: float
     evaluations: int
-    seconds: float
     quads: list[list[list[float]]] = Field(description="(Q, 4, 3) ground-truth top-face quads, for figures")
     trajectory: list[list[list[float]]] | None = Field(None, description="(S+1, k, 3) of the final top-k")
     trajectory_scores: list[list[float]] | None = None

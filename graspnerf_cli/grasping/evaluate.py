@@ -12,17 +12,21 @@ import time
 from collections.abc import Callable, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from .. import __version__
 from ..common.atomic import fingerprint, write_text_atomic
 from ..common.errors import UsageError, ValidationError
+from ..common.precision import resolve_precision
+from ..common.progress import TrainingProgress
 from ..common.runs import RunDir
 from .config import OptimizeConfig
 from .eval_manifest import (
     EVAL_SCHEMA,
     RESULTS_FILE,
+    TIMINGS_FILE,
     ErrorStats,
     EvalManifest,
     EvalSummary,
@@ -34,6 +38,12 @@ from .lineage import DatasetInfo, read_lineage
 from .metrics import MM, best_and_lowest, scene_quads, translation_error
 from .predict import check_views, optimize_observation
 from .result import OptimizationResult
+
+
+class EvalOutcome(NamedTuple):
+    manifest: EvalManifest
+    status: str  # 'skip' | 'fresh'
+    path: Path
 
 
 def error_stats(errors_mm: Sequence[float]) -> ErrorStats:
@@ -49,7 +59,7 @@ def error_stats(errors_mm: Sequence[float]) -> ErrorStats:
     )
 
 
-def scene_result(index: int, scene, quads: np.ndarray, res: OptimizationResult, seconds: float) -> SceneResult:
+def scene_result(index: int, scene, quads: np.ndarray, res: OptimizationResult) -> SceneResult:
     """Translation errors of one scene's records, through the same metric code for every method."""
     records = {}
     for step, rec in sorted(res.records.items()):
@@ -71,14 +81,13 @@ def scene_result(index: int, scene, quads: np.ndarray, res: OptimizationResult, 
         records=records,
         random_candidate_mm=uniform,
         evaluations=res.evaluations,
-        seconds=seconds,
         quads=quads.tolist(),
         trajectory=None if res.trajectory is None else res.trajectory.tolist(),
         trajectory_scores=None if res.trajectory_scores is None else res.trajectory_scores.tolist(),
     )
 
 
-def summarise(results: list[SceneResult], cfg: OptimizeConfig) -> EvalSummary:
+def summarise(results: list[SceneResult], cfg: OptimizeConfig, seconds: Sequence[float]) -> EvalSummary:
     steps = [
         StepSummary(
             step=s,
@@ -91,7 +100,7 @@ def summarise(results: list[SceneResult], cfg: OptimizeConfig) -> EvalSummary:
         steps=steps,
         random_candidate=error_stats([r.random_candidate_mm for r in results]),
         theta_evaluations_per_scene=max((r.evaluations for r in results), default=0),
-        seconds_per_scene=float(np.mean([r.seconds for r in results])) if results else 0.0,
+        seconds_per_scene=float(np.mean(seconds)) if len(seconds) else 0.0,
     )
 
 
@@ -125,21 +134,42 @@ def evaluate(
     device: str = "auto",
     store: Path | None = None,
     log: Callable[[str], None] = print,
-) -> tuple[EvalManifest, str]:
+    progress: bool = False,
+) -> EvalOutcome:
     """Evaluate ``cfg.method`` with grasp model ``model_dir`` on dataset ``data_ref``.
 
-    Returns (manifest, 'skip' | 'fresh'). An eval run with the same fingerprint is reused.
+    Returns (manifest, 'skip' | 'fresh', run folder). An eval run with the same fingerprint is reused. Under
+    torchrun the scenes are split over the ranks (rank r takes every world-size-th scene from the
+    r-th) and rank 0 writes the one run; its results.jsonl is the single-process one, byte for byte
+    (at equal threads per process). ``progress`` draws a bar on stderr when it is a terminal.
     """
+    from ..common.torch_utils import pick_device
+    from ..training import ddp
+
+    dev = pick_device(device)
+    info = ddp.init_distributed(dev)
+    try:
+        return _evaluate(
+            model_dir, data_ref, out, cfg, ddp.local_device(dev, info), info,
+            preset=preset, scenes=scenes, force=force, store=store, log=log, progress=progress,
+        )  # fmt: skip
+    finally:
+        ddp.shutdown(info)
+
+
+def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force, store, log, progress):
     import torch
 
-    from ..common.torch_utils import pick_device
     from ..data import open_dataset
+    from ..training import ddp
     from ..training.load import load_grasp_model
 
     lineage = read_lineage(model_dir)  # broken lineage fails here, before any work
+    precision = resolve_precision(cfg.precision, dev)
+    cfg = cfg.model_copy(update={"precision": precision.name})  # the manifest says what ran
     with open_dataset(data_ref, store=store) as ds:
         c = ds.manifest.config
-        info = DatasetInfo(
+        info_ds = DatasetInfo(
             ref=str(ds.ref),
             path=str(ds.path),
             fingerprint=ds.fingerprint,
@@ -149,72 +179,99 @@ def evaluate(
             scenes=len(ds),
         )
         chosen = _select_scenes(len(ds), scenes)
-        out = Path(out) if out is not None else default_eval_dir(model_dir, info, cfg)
+        out = Path(out) if out is not None else default_eval_dir(model_dir, info_ds, cfg)
         fp = fingerprint(
             {
                 "schema": EVAL_SCHEMA,
                 "model": lineage.fingerprint,
-                "dataset": info.fingerprint,
+                "dataset": info_ds.fingerprint,
                 "scenes": chosen,
                 "config": cfg.model_dump(mode="json"),
             }
         )
         run = RunDir(out)
-        if run.prepare(fp, force=force, resume=False) == "skip":
+        status = run.prepare(fp, force=force, resume=False) if info.is_main else None
+        status = ddp.broadcast_object(status, info)  # every rank follows rank 0's decision
+        if status == "skip":
             log(f"evaluate: {out} is up to date (same model, dataset and config); skipped (--force redoes it)")
-            return run.load_manifest(EvalManifest), "skip"  # type: ignore[return-value]
+            return EvalOutcome(run.load_manifest(EvalManifest), "skip", out)  # type: ignore[arg-type]
         # Ground truth first: a dataset without top faces fails before any optimisation.
         quads = {}
         for i in chosen:
             q = scene_quads(ds[i])
             if q.shape[0] == 0:
                 raise ValidationError(
-                    f"dataset {info.ref} scene {i} has no ground-truth top faces",
+                    f"dataset {info_ds.ref} scene {i} has no ground-truth top faces",
                     hint="evaluate needs a labelled test dataset written by gen-scenes",
                 )
             quads[i] = q
-        if info.split != "test":
-            log(f"evaluate: note: {info.ref} is a '{info.split}' split; the paper evaluates on test splits")
-        dev = pick_device(device)
+        if info_ds.split != "test" and info.is_main:
+            log(f"evaluate: note: {info_ds.ref} is a '{info_ds.split}' split; the paper evaluates on test splits")
         model, _ = load_grasp_model(Path(model_dir), dev)
-        check_views(cfg, ds[chosen[0]].rgb.shape[0], f"dataset {info.ref}")
+        check_views(cfg, ds[chosen[0]].rgb.shape[0], f"dataset {info_ds.ref}")
+        mine = chosen[info.rank :: info.world_size]
+        if info.is_main:
+            log(precision.log_line("evaluate"))
+        if info.enabled:
+            log(f"evaluate: rank {info.rank}/{info.world_size}: {len(mine)} of {len(chosen)} scenes")
+            if not mine:
+                log(f"evaluate: rank {info.rank} is idle: {len(chosen)} scenes for {info.world_size} ranks")
         t0 = time.perf_counter()
-        results: list[SceneResult] = []
+        results: list[tuple[SceneResult, float]] = []
         last = cfg.record[-1]
-        for n, i in enumerate(chosen, 1):
-            scene = ds[i]
-            t = time.perf_counter()
-            res = optimize_observation(
-                model, scene.rgb, scene.intrinsics, scene.extrinsics, ds.workspace, cfg, seed=cfg.seed + i
-            )
-            if dev.type == "cuda":
-                torch.cuda.synchronize()
-            r = scene_result(i, scene, quads[i], res, time.perf_counter() - t)
-            results.append(r)
-            rec = r.records[str(last)]
-            log(
-                f"evaluate: scene {n}/{len(chosen)} (#{i}): step {last} best-success {rec.best_success_mm:.1f} mm, "
-                f"lowest-from-5 {rec.lowest_from_5_mm:.1f} mm ({r.seconds:.1f} s)"
-            )
-    write_text_atomic(out / RESULTS_FILE, "".join(r.model_dump_json() + "\n" for r in results))
+        with TrainingProgress(len(mine), "evaluate", plain=not progress or None) as bar:
+            say = log if bar.plain else bar.log
+            for n, i in enumerate(mine, 1):
+                scene = ds[i]
+                t = time.perf_counter()
+                res = optimize_observation(
+                    model, scene.rgb, scene.intrinsics, scene.extrinsics, ds.workspace, cfg, seed=cfg.seed + i
+                )
+                if dev.type == "cuda":
+                    torch.cuda.synchronize()
+                r = scene_result(i, scene, quads[i], res)
+                seconds = time.perf_counter() - t
+                results.append((r, seconds))
+                rec = r.records[str(last)]
+                say(
+                    f"evaluate: scene {n}/{len(mine)} (#{i}): step {last} best-success {rec.best_success_mm:.1f} mm, "
+                    f"lowest-from-5 {rec.lowest_from_5_mm:.1f} mm ({seconds:.1f} s)"
+                )
+                if not bar.plain:
+                    bar.update(n, best_mm=round(rec.best_success_mm, 2))
+    gathered = ddp.gather_objects(results, info)
+    if not info.is_main:
+        ddp.barrier(info)
+        return EvalOutcome(run.load_manifest(EvalManifest), "fresh", out)  # type: ignore[arg-type]
+    order = {s: k for k, s in enumerate(chosen)}
+    merged = sorted((item for part in gathered for item in part), key=lambda item: order[item[0].scene])
+    scene_results = [r for r, _ in merged]
+    seconds = [sec for _, sec in merged]
+    write_text_atomic(
+        out / TIMINGS_FILE, "".join(json.dumps({"scene": r.scene, "seconds": sec}) + "\n" for r, sec in merged)
+    )
+    write_text_atomic(out / RESULTS_FILE, "".join(r.model_dump_json() + "\n" for r in scene_results))
     manifest = EvalManifest(
         graspnerf_version=__version__,
         fingerprint=fp,
         created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
         model=lineage,
-        dataset=info,
-        task_label=info.label,
+        dataset=info_ds,
+        task_label=info_ds.label,
         method=cfg.method,
         views=cfg.views,
         preset=preset,
         config=cfg,
         scenes=chosen,
-        summary=summarise(results, cfg),
+        summary=summarise(scene_results, cfg, seconds),
         device=str(dev),
+        precision_reason=precision.reason,
+        world_size=info.world_size,
         wall_time_s=time.perf_counter() - t0,
     )
     run.write_manifest(manifest)
-    return manifest, "fresh"
+    ddp.barrier(info)
+    return EvalOutcome(manifest, "fresh", out)
 
 
 def default_eval_dir(model_dir: Path, info: DatasetInfo, cfg: OptimizeConfig) -> Path:

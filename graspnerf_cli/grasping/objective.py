@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..common.precision import Precision
+
 Objective = Callable[[torch.Tensor], torch.Tensor]
 """x (N, 3) world-frame positions -> (N,) scores (higher is better); differentiable in x."""
 
@@ -33,7 +35,8 @@ class ThetaObjective:
 
     feats (V, C, h, w) from ``model.encode`` (computed once per observation), K (V, 3, 3),
     E (V, 4, 4) world-to-camera. ``views`` picks the observations the sum runs over: (0,) is the
-    paper's 1-view objective, (0, 1, 2) its 3-views objective.
+    paper's 1-view objective, (0, 1, 2) its 3-views objective. ``precision`` bf16 runs Θ's layers
+    under autocast; the positions, the geometry and the returned scores stay in x's dtype.
     """
 
     def __init__(
@@ -44,8 +47,10 @@ class ThetaObjective:
         extrinsics: np.ndarray | torch.Tensor,
         views: Sequence[int],
         direction: Sequence[float] = (0.0, 0.0, -1.0),
+        precision: Precision | None = None,
     ):
         idx = list(views)
+        self.precision = precision or Precision("fp32", "default")
         device, dtype = feats.device, feats.dtype
         self.model = model
         self.feats = feats[idx]
@@ -58,4 +63,6 @@ class ThetaObjective:
         n = x.shape[0]
         xb = x.to(device=self.feats.device, dtype=self.feats.dtype).unsqueeze(0).expand(self.views, n, 3)
         db = self.d.view(1, 1, 3).expand(self.views, n, 3)
-        return self.model.theta(self.feats, self.K, self.E, xb, db).sum(dim=0).to(x.device)
+        with self.precision.autocast(self.feats.device):
+            theta = self.model.theta(self.feats, self.K, self.E, xb, db)
+        return theta.sum(dim=0).to(device=x.device, dtype=x.dtype)

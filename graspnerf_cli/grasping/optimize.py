@@ -15,7 +15,7 @@ import torch
 
 from .config import OptimizeConfig
 from .objective import CountingObjective, Objective
-from .result import OptimizationResult, rank, top_k
+from .result import OptimizationResult, rank, select, top_k
 
 
 class Box:
@@ -76,35 +76,64 @@ def scores_only(objective: Objective, x: torch.Tensor, chunk: int) -> torch.Tens
         return torch.cat([objective(x[s : s + chunk]).detach() for s in range(0, x.shape[0], chunk)])
 
 
+def _keep_rows(x: torch.Tensor, opt: torch.optim.Adam, keep: torch.Tensor) -> tuple[torch.Tensor, torch.optim.Adam]:
+    """A new leaf x[keep] and an Adam over it whose moments are the kept rows of the old ones."""
+    group = {k: v for k, v in opt.param_groups[0].items() if k != "params"}
+    state = opt.state.get(x, {})
+    x_new = x.detach()[keep].clone().requires_grad_(True)
+    opt_new = torch.optim.Adam([x_new], **group)
+    if state:
+        opt_new.state[x_new] = {
+            k: (v[keep].clone() if torch.is_tensor(v) and v.dim() > 0 and v.shape[0] == x.shape[0] else v)
+            for k, v in state.items()
+        }
+    return x_new, opt_new
+
+
 def gradient_ascent(
     objective: Objective, workspace: Any, cfg: OptimizeConfig, *, seed: int | None = None
 ) -> OptimizationResult:
     """Maximise ``objective`` from ``cfg.candidates`` uniform starts; see the module docstring.
 
-    Θ is evaluated N times per step plus once more after the last step: N (steps + 1) in all.
+    Θ is evaluated N times per step plus once more after the last step: N (steps + 1) in all. With
+    ``cfg.halving``, the candidates are ranked on Θ at step h (which the next step computes anyway)
+    and the lower-scoring half is dropped before the step is taken, Adam's moments with them; a
+    dropped candidate keeps its last position and scores -inf in every later step's record.
     """
     counted = CountingObjective(objective)
     box = Box.of(workspace)
     x0 = initial_candidates(box, cfg, cfg.seed if seed is None else seed)
+    n = x0.shape[0]
+    alive = torch.arange(n)
+    halve = set(cfg.halving)
     x = x0.clone().requires_grad_(True)
     opt = torch.optim.Adam([x], lr=cfg.lr)
-    sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=cfg.decay)
-    xs: list[torch.Tensor] = [x0.clone()]
+    lr = cfg.lr
+    pos = x0.clone()
+    xs: list[torch.Tensor] = [pos]
     ss: list[torch.Tensor] = []
     lrs: list[float] = []
-    for _ in range(cfg.steps):
+    for step in range(cfg.steps):
         s, g = scores_and_grads(counted, x, cfg.chunk)
-        ss.append(s)
+        ss.append(_scatter(s, alive, n))
+        if step in halve:
+            keep = torch.sort(rank(s, s.shape[0] - s.shape[0] // 2)).values  # original order among the kept
+            x, opt = _keep_rows(x, opt, keep)
+            alive, g = alive[keep], g[keep]
         x.grad = -g  # Adam minimises -Θ
-        lrs.append(float(opt.param_groups[0]["lr"]))
+        lrs.append(lr)
         opt.step()
-        sched.step()
+        lr = lr * cfg.decay  # as ExponentialLR does it, so the rates are bit-identical to it
+        opt.param_groups[0]["lr"] = lr
         with torch.no_grad():
             box.clamp_(x)
-        xs.append(x.detach().clone())
-    ss.append(scores_only(counted, x.detach(), cfg.chunk))
-    records = {step: top_k(xs[step], ss[step], cfg.top_k) for step in cfg.record}
-    final = rank(ss[-1], cfg.top_k)
+        pos = pos.clone()
+        pos[alive] = x.detach()
+        xs.append(pos)
+    ss.append(_scatter(scores_only(counted, x.detach(), cfg.chunk), alive, n))
+    radius = cfg.nms_mm / 1000.0
+    records = {step: top_k(xs[step], ss[step], cfg.top_k, radius) for step in cfg.record}
+    final = select(xs[-1], ss[-1], cfg.top_k, radius)
     traj = torch.stack([p[final] for p in xs]).double().cpu().numpy()
     traj_scores = torch.stack([s[final] for s in ss]).double().cpu().numpy()
     return OptimizationResult(
@@ -116,6 +145,15 @@ def gradient_ascent(
         trajectory_scores=traj_scores,
         initial=x0.double().cpu().numpy(),
     )
+
+
+def _scatter(scores: torch.Tensor, alive: torch.Tensor, n: int) -> torch.Tensor:
+    """Scores of the ``alive`` candidates placed among n; the dropped ones score -inf."""
+    if alive.shape[0] == n:
+        return scores
+    full = torch.full((n,), -torch.inf, dtype=scores.dtype, device=scores.device)
+    full[alive] = scores
+    return full
 
 
 def run_method(objective: Objective, workspace: Any, cfg: OptimizeConfig, *, seed: int | None = None):

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from ..common.errors import UsageError
+from ..common.precision import resolve_precision
 from .config import OptimizeConfig
 from .objective import ThetaObjective
 from .optimize import run_method
@@ -34,11 +35,17 @@ def optimize_observation(
     """rgb (V, H, W, 3) uint8, K (V, 3, 3), E (V, 4, 4) world-to-camera -> the method's result.
 
     Ω encodes the views once; the objective sums Θ over the first ``cfg.views`` of them (o_1 is the
-    front camera, index 0).
+    front camera, index 0). ``cfg.precision`` is resolved for the model's device (see
+    common/precision.py); callers that log it resolve it first.
     """
     from ..training.load import encode_observations
 
     check_views(cfg, int(rgb.shape[0]), "the observation")
-    feats = encode_observations(model, rgb, intrinsics, extrinsics)
-    objective = ThetaObjective(model, feats, intrinsics, extrinsics, views=range(cfg.views), direction=cfg.direction)
+    device = next(model.parameters()).device
+    precision = resolve_precision(cfg.precision, device, warn=False)
+    with precision.autocast(device):
+        feats = encode_observations(model, rgb, intrinsics, extrinsics)
+    objective = ThetaObjective(
+        model, feats, intrinsics, extrinsics, views=range(cfg.views), direction=cfg.direction, precision=precision
+    )
     return run_method(objective, workspace, cfg, seed=seed)

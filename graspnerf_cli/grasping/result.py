@@ -41,8 +41,26 @@ def rank(scores: torch.Tensor, k: int) -> torch.Tensor:
     return torch.topk(clean, k).indices
 
 
-def top_k(x: torch.Tensor, scores: torch.Tensor, k: int) -> TopK:
-    idx = rank(scores, k)
+def select(x: torch.Tensor, scores: torch.Tensor, k: int, radius: float = 0.0) -> torch.Tensor:
+    """Indices of the k best candidates, best first. With ``radius`` > 0 (metres), greedy
+    non-maximum suppression: each pick removes every candidate closer than ``radius`` to it, so the
+    k are distinct grasps (fewer than k only if the scored candidates do not spread that far)."""
+    if radius <= 0:
+        return rank(scores, k)
+    clean = torch.nan_to_num(scores.detach(), nan=-torch.inf)
+    order = torch.argsort(clean, descending=True, stable=True)
+    pts = x.detach()[order].double()
+    alive = clean[order] > -torch.inf  # dropped (halving) and NaN-scored candidates are never picked
+    picked: list[int] = []
+    while len(picked) < k and bool(alive.any()):
+        i = int(torch.nonzero(alive)[0])
+        picked.append(i)
+        alive &= (pts - pts[i]).norm(dim=-1) >= radius
+    return order[torch.tensor(picked, dtype=torch.long)]
+
+
+def top_k(x: torch.Tensor, scores: torch.Tensor, k: int, radius: float = 0.0) -> TopK:
+    idx = select(x, scores, k, radius)
     return TopK(
         positions=x.detach()[idx].double().cpu().numpy(),
         scores=scores.detach()[idx].double().cpu().numpy(),

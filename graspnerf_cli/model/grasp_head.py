@@ -12,9 +12,11 @@ from __future__ import annotations
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
+from ..common.precision import fp32_region
 from .nerf import ResMLPBlock
 
 
@@ -43,7 +45,12 @@ class GraspHead(nn.Module):
         z = self.lin_in(h)
         for block in self.blocks:
             z = block(z)
-        return self.lin_out(torch.relu(z)).squeeze(-1)
+        # The logit in at least fp32 even under bf16 autocast: candidates are ranked by sums of these,
+        # and bf16's 8-bit mantissa would tie scores that differ in the third digit.
+        z = torch.relu(z)
+        with fp32_region(z):
+            z = z.to(torch.promote_types(z.dtype, torch.float32))
+            return F.linear(z, self.lin_out.weight.to(z.dtype), self.lin_out.bias.to(z.dtype)).squeeze(-1)
 
 
 def head_input(out: Any) -> torch.Tensor:

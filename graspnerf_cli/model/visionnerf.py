@@ -8,6 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ..common.precision import fp32_region
 from .config import ModelConfig
 from .encoder import Encoder
 from .encoding import positional_encoding
@@ -39,7 +40,9 @@ def sample_features(feats: torch.Tensor, uv: torch.Tensor, image_size: tuple[int
     -> (B, P, C). With align_corners=False, pixel centre u maps to 2 (u + 0.5) / W - 1 at any map size."""
     h, w = image_size
     grid = torch.stack([2.0 * (uv[..., 0] + 0.5) / w - 1.0, 2.0 * (uv[..., 1] + 0.5) / h - 1.0], dim=-1)
-    out = F.grid_sample(feats, grid[:, :, None, :].to(feats.dtype), align_corners=False, padding_mode="border")
+    # Sample in the wider of the two dtypes: bf16 grid coordinates would be off by up to half a pixel.
+    dtype = torch.promote_types(feats.dtype, grid.dtype)
+    out = F.grid_sample(feats.to(dtype), grid[:, :, None, :].to(dtype), align_corners=False, padding_mode="border")
     return out[..., 0].transpose(1, 2)
 
 
@@ -59,17 +62,21 @@ class VisionNeRF(nn.Module):
     def mlp_input(
         self, feats: torch.Tensor, K: torch.Tensor, E: torch.Tensor, x_world: torch.Tensor, d_world: torch.Tensor
     ) -> torch.Tensor:
-        """[γ(x_cam), γ(d_cam), feature at π_K(x_cam)]: (B, P, Φ in_dim)."""
-        x_cam, d_cam = to_camera(E.to(x_world.dtype), x_world, d_world)
-        feat = sample_features(feats, project(K.to(x_world.dtype), x_cam), self.cfg.image_size)
-        return torch.cat(
-            [
-                positional_encoding(x_cam * self.cfg.pe_scale, self.cfg.pe_freqs),
-                positional_encoding(d_cam, self.cfg.pe_freqs_dir),
-                feat.to(x_cam.dtype),
-            ],
-            dim=-1,
-        )
+        """[γ(x_cam), γ(d_cam), feature at π_K(x_cam)]: (B, P, Φ in_dim).
+
+        Under bf16 autocast this stays in the points' dtype: the frame change, the projection and γ
+        are where a bf16 rounding would move a point by millimetres; only Φ's layers run in bf16."""
+        with fp32_region(x_world):
+            x_cam, d_cam = to_camera(E.to(x_world.dtype), x_world, d_world)
+            feat = sample_features(feats, project(K.to(x_world.dtype), x_cam), self.cfg.image_size)
+            return torch.cat(
+                [
+                    positional_encoding(x_cam * self.cfg.pe_scale, self.cfg.pe_freqs),
+                    positional_encoding(d_cam, self.cfg.pe_freqs_dir),
+                    feat.to(x_cam.dtype),
+                ],
+                dim=-1,
+            )
 
     def query(
         self, feats: torch.Tensor, K: torch.Tensor, E: torch.Tensor, x_world: torch.Tensor, d_world: torch.Tensor

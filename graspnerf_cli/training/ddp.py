@@ -1,4 +1,5 @@
-"""Data-parallel training under torchrun: gloo on CPU, nccl on GPU. One process = one scene per step."""
+"""torchrun support: gloo on CPU, nccl on GPU. Pretraining is data-parallel (one scene per process per
+step); evaluation splits the scenes over the ranks and gathers the results on rank 0."""
 
 from __future__ import annotations
 
@@ -69,3 +70,21 @@ def barrier(info: DistInfo) -> None:
 def shutdown(info: DistInfo) -> None:
     if info.enabled and dist.is_initialized():
         dist.destroy_process_group()
+
+
+def broadcast_object(obj, info: DistInfo):
+    """Rank 0's ``obj`` on every rank (picklable; used for small decisions such as skip/fresh)."""
+    if not info.enabled:
+        return obj
+    box = [obj if info.is_main else None]
+    dist.broadcast_object_list(box, src=0)
+    return box[0]
+
+
+def gather_objects(obj, info: DistInfo) -> list:
+    """[rank 0's obj, rank 1's obj, ...] on rank 0 (and [] elsewhere); [obj] for a single process."""
+    if not info.enabled:
+        return [obj]
+    parts = [None] * info.world_size if info.is_main else None
+    dist.gather_object(obj, parts, dst=0)
+    return parts if info.is_main else []

@@ -120,4 +120,5 @@ def encode_observations(model: GraspSuccessModel, rgb: Any, K: Any, E: Any) -> t
             hint="use a dataset with the model's image size",
         )
     param = next(model.parameters())
-    return model.encode(images_to_tensor(rgb, param.device, param.dtype))
+    # Under bf16 autocast Ω runs in bf16; its features come back in the model's dtype either way.
+    return model.encode(images_to_tensor(rgb, param.device, param.dtype)).to(param.dtype)

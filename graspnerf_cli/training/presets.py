@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import pydantic
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..common.errors import UsageError
 from ..model.config import ModelConfig, RenderConfig
@@ -40,7 +40,11 @@ class PretrainConfig(BaseModel):
     lr_final_factor: float = Field(
         0.05, ge=0.0, le=1.0, description="With lr_decay=cosine: the rates at the last step, as a share of the peak."
     )
-    amp: Literal["none", "bf16"] = Field("none", description="bf16 autocast for Ω and Φ (CPU AMX, GPU).")
+    precision: Literal["auto", "fp32", "bf16"] = Field(
+        "auto",
+        description="bf16 autocast for Ω and Φ, or fp32; auto = bf16 where the hardware runs it natively. "
+        "A run's manifest holds the resolved choice.",
+    )
     seed: int = Field(0, ge=0, description="Seed of the initialisation and of every step's sampling.")
     val_scenes: int = Field(
         50, ge=0, description="Held-out scenes (whole episodes, the last ones) when no --val-data is given."
@@ -50,6 +54,16 @@ class PretrainConfig(BaseModel):
     eval_every: int = Field(500, gt=0, description="Steps between held-out evaluations (and at the end).")
     checkpoint_every: int = Field(250, gt=0, description="Steps between atomic checkpoints.")
     log_every: int = Field(10, gt=0, description="Steps between metrics.jsonl lines.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_amp(cls, data: Any) -> Any:
+        """Runs and --config files before the precision policy said amp: none | bf16."""
+        if isinstance(data, dict) and "amp" in data:
+            data = dict(data)
+            amp = data.pop("amp")
+            data.setdefault("precision", "bf16" if amp == "bf16" else "fp32")
+        return data
 
 
 _PRESETS: dict[str, dict[str, Any]] = {

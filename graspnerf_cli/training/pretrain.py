@@ -23,6 +23,7 @@ from torch import nn
 from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError
+from ..common.precision import Precision, resolve_precision
 from ..common.progress import TrainingProgress
 from ..common.runs import RunDir
 from ..common.torch_utils import pick_device, seed_everything
@@ -131,7 +132,9 @@ class _EvalSet:
         self.baseline_psnr = float(np.mean([psnr(m) for *_, m in self.items])) if self.items else None
 
     @torch.no_grad()
-    def evaluate(self, step_module: RenderStep, views: Views, device, amp: bool) -> tuple[float | None, float | None]:
+    def evaluate(
+        self, step_module: RenderStep, views: Views, device, precision: Precision
+    ) -> tuple[float | None, float | None]:
         """(novel-view PSNR: source != target, same-view PSNR), each the mean over images."""
         if not self.items:
             return None, None
@@ -144,7 +147,7 @@ class _EvalSet:
                 K = torch.from_numpy(views.K[i, s]).float()[None].to(device)
                 E = torch.from_numpy(views.E[i, s]).float()[None].to(device)
                 o, d, near, far = (r[None].to(device) for r in rays)
-                with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
+                with precision.autocast(device):
                     out = step_module(img, K, E, o, d, near, far, perturb=False)
                 mse = float(((out.rgb_fine[0].float().cpu() - gt) ** 2).mean())
                 (same if s == t else novel).append(psnr(mse))
@@ -236,6 +239,8 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
     datasets = _open(req.data, "--data")
     val_datasets = _open(req.val_data, "--val-data")
     cfg, low, high = _check_compatible(datasets + val_datasets, req.config)
+    precision = resolve_precision(cfg.precision, device)
+    cfg = cfg.model_copy(update={"precision": precision.name})  # the fingerprint and manifest say what ran
     box_low = low - cfg.render.box_margin
     box_high = high + cfg.render.box_margin
     inputs, val_inputs = _inputs(datasets), _inputs(val_datasets)
@@ -291,7 +296,6 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
         if info.is_main:
             run.truncate_metrics(start)
 
-    amp = cfg.amp == "bf16"
     window: list[tuple[float, float]] = []
     last_eval: tuple[float | None, float | None] = (None, None)
     rays_per_s = 0.0
@@ -302,10 +306,11 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
             for w in caught:
                 progress.log(f"warning: {w.message}")
             progress.log(f"{status} run in {run.path}: {len(train_idx)} train scenes, held out: {heldout}")
+            progress.log(precision.log_line("pretrain"))
         for step in range(start, cfg.steps):
             _set_lr(opt, cfg, step)
             batch, gt, gen = _draw(views, train_idx, cfg, step, info.rank, box_low, box_high, device)
-            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
+            with precision.autocast(device):
                 out = trained(**batch, perturb=True, generator=gen)
             mse_c = F.mse_loss(out.rgb_coarse.float(), gt)
             mse_f = F.mse_loss(out.rgb_fine.float(), gt)
@@ -340,7 +345,7 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
                     run.log_metrics(rec)
                 progress.update(done, loss=rec["loss"], psnr=rec["psnr"], rays_s=round(rays_per_s))
             if evalset is not None and (done % cfg.eval_every == 0 or done == cfg.steps):
-                last_eval = evalset.evaluate(step_module, val_views, device, amp)
+                last_eval = evalset.evaluate(step_module, val_views, device, precision)
                 if last_eval[0] is not None:
                     run.log_metrics(
                         dict(

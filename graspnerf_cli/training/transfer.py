@@ -27,6 +27,7 @@ import torch.nn.functional as F
 from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError
+from ..common.precision import resolve_precision
 from ..common.progress import TrainingProgress
 from ..common.runs import RunDir
 from ..common.torch_utils import pick_device, seed_everything
@@ -172,8 +173,9 @@ class TransferTrainer:
         from ..model.vit_weights import init_vit
 
         self.req = req
-        self.cfg = req.config
         self.device = pick_device(req.device)
+        self.precision = resolve_precision(req.config.precision, self.device)
+        self.cfg = req.config.model_copy(update={"precision": self.precision.name})  # what ran, in the manifest
         seed_everything(self.cfg.seed)
         self.ds = open_dataset(req.data)
         if len(self.ds) == 0:
@@ -291,8 +293,9 @@ class TransferTrainer:
         def rng_of(k: int) -> np.random.Generator:
             return np.random.default_rng([self.cfg.seed, epoch, b, k])
 
-        feats, K, E, x, d = self.batch(self.train, self.cache, obs, rng_of, near=self.cfg.near_negatives)
-        logits = self.model.theta(feats, K, E, x, d)  # (B, N)
+        with self.precision.autocast(self.device):
+            feats, K, E, x, d = self.batch(self.train, self.cache, obs, rng_of, near=self.cfg.near_negatives)
+            logits = self.model.theta(feats, K, E, x, d)  # (B, N)
         target = torch.zeros(len(obs), dtype=torch.long, device=self.device)
         loss = F.cross_entropy(logits.float(), target)
         if not torch.isfinite(loss):
@@ -318,8 +321,9 @@ class TransferTrainer:
             def rng_of(k: int, obs=obs) -> np.random.Generator:
                 return np.random.default_rng([HELDOUT_SEED, int(obs[k])])
 
-            feats, K, E, x, d = self.batch(self.held, self.held_cache, obs, rng_of)
-            logits = self.model.theta(feats, K, E, x, d)
+            with self.precision.autocast(self.device):
+                feats, K, E, x, d = self.batch(self.held, self.held_cache, obs, rng_of)
+                logits = self.model.theta(feats, K, E, x, d)
             ranks.append((1 + (logits[:, 1:] > logits[:, :1]).sum(1)).cpu().numpy())
         r = np.concatenate(ranks).astype(np.float64)
         return HeldoutMetrics(
@@ -382,6 +386,7 @@ def execute(tr: TransferTrainer) -> dict[str, Any]:
                 f"cached Ω features of {tr.train.observations} training observations "
                 f"({tr.cache.nbytes / 2**20:.0f} MiB, {tr.encoder_seconds:.1f} s)"
             )
+        progress.log(tr.precision.log_line("transfer"))
         if action == "resume":
             progress.log(f"resuming from step {step}")
         while step < tr.total_steps:

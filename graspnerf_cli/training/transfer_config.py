@@ -47,6 +47,9 @@ class TransferConfig(BaseModel):
     near_distance: tuple[float, float] = Field(
         (0.005, 0.03), description="metres from the positive, [min, max], of the near negatives"
     )
+    precision: Literal["auto", "fp32", "bf16"] = Field(
+        "auto", description="bf16 autocast for Θ's layers, or fp32; auto = bf16 where the hardware runs it natively"
+    )
     seed: int = 0
 
     @model_validator(mode="after")
