@@ -1,9 +1,11 @@
 """Grasp-optimisation throughput and gradient ascent vs CEM, in one process.
 
 Times gradient ascent (2^13 candidates, 16 steps, 3 views by default) on Θ of a grasp model at the
-`cpu` preset: the time per scene, the achieved GFLOP/s (matmul FLOPs of one optimisation, counted
-with torch's FlopCounterMode) as a fraction of the fp32 matmul peak measured here, and the time for
-2^10 .. 2^14 candidates (linearity: seconds per 1000 candidates should stay flat). With --model and
+`cpu` preset in four variants: fp32, bf16 autocast, and each with successive halving (--halving).
+For each: the time per scene, the achieved GFLOP/s (matmul FLOPs of one optimisation, counted with
+torch's FlopCounterMode) as a fraction of the matmul peak of its dtype measured in this process,
+and the speed-up over fp32; then the fp32 time for 2^10 .. 2^14 candidates (linearity: seconds per
+1000 candidates should stay flat). It also says whether this CPU runs bf16 natively. With --model and
 --data it also runs gradient ascent and CEM at equal Θ evaluations on real scenes and reports
 which reaches the lower error. Without --model the network is the cpu preset with random weights
 (enough for timing). Prints one JSON document.
@@ -17,6 +19,7 @@ import argparse
 import json
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -24,10 +27,12 @@ import torch
 from peak import matmul_peak  # bench/ is on sys.path when a script here runs
 from torch.utils.flop_counter import FlopCounterMode
 
+from graspnerf_cli.common.precision import native_bf16
 from graspnerf_cli.grasping import make_config
 from graspnerf_cli.grasping.metrics import MM, scene_quads, translation_error
 from graspnerf_cli.grasping.objective import ThetaObjective
 from graspnerf_cli.grasping.optimize import run_method
+from graspnerf_cli.grasping.predict import optimize_observation
 
 
 def random_model(image_size: tuple[int, int]):
@@ -56,28 +61,27 @@ def synthetic_observation(image_size):
 
 
 def time_scene(model, rgb, K, E, ws, cfg, reps: int = 1) -> float:
-    from graspnerf_cli.training.load import encode_observations
-
+    """Seconds for one scene through the real path (encode + optimise), best of ``reps``."""
     best = float("inf")
     for _ in range(reps):
         t = time.perf_counter()
-        feats = encode_observations(model, rgb, K, E)
-        run_method(ThetaObjective(model, feats, K, E, range(cfg.views), cfg.direction), ws, cfg, seed=0)
+        optimize_observation(model, rgb, K, E, ws, cfg, seed=0)
         best = min(best, time.perf_counter() - t)
     return best
 
 
 def count_flops(model, rgb, K, E, ws, cfg, probe: int = 512) -> float:
-    """Matmul FLOPs of one optimisation at cfg.candidates: Ω once plus Θ's share, which is exactly
-    linear in the candidates, counted at ``probe`` candidates and scaled (counting is slow)."""
+    """Matmul FLOPs of one optimisation: Ω once plus Θ's share, which is exactly linear in the Θ
+    evaluations (cfg.evaluations, halving included), counted at ``probe`` candidates and scaled."""
     from graspnerf_cli.training.load import encode_observations
 
     with FlopCounterMode(display=False) as enc:
         feats = encode_observations(model, rgb, K, E)
-    small = make_config(**{**cfg.model_dump(), "candidates": probe, "chunk": probe})
+    small = make_config(**{**cfg.model_dump(), "candidates": probe, "chunk": probe, "halving": (), "precision": "fp32"})
     with FlopCounterMode(display=False) as opt:
         run_method(ThetaObjective(model, feats, K, E, range(cfg.views), cfg.direction), ws, small, seed=0)
-    return float(enc.get_total_flops()) + float(opt.get_total_flops()) * cfg.candidates / probe
+    per_eval = float(opt.get_total_flops()) / small.evaluations
+    return float(enc.get_total_flops()) + per_eval * cfg.evaluations
 
 
 def compare_methods(model, data: str, scenes: int, cfg_kw: dict) -> dict:
@@ -112,8 +116,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=16)
     ap.add_argument("--views", type=int, default=3)
     ap.add_argument("--chunk", type=int, default=4096)
+    ap.add_argument("--halving", default="2,4,6,8", help="halving steps of the halving variants")
     ap.add_argument("--image-size", default="128x160")
-    ap.add_argument("--sweep", default="10,11,12,13,14", help="log2 candidate counts for the linearity sweep")
+    ap.add_argument("--sweep", default="10,11,12,13,14", help="log2 candidate counts for the linearity sweep (fp32)")
     args = ap.parse_args()
 
     if args.model is not None:
@@ -126,18 +131,43 @@ def main() -> None:
         model = random_model(image_size)
     rgb, K, E, ws = synthetic_observation(image_size)
     kw = dict(steps=args.steps, views=args.views, chunk=args.chunk, record=(args.steps // 2, args.steps))
-    cfg = make_config(candidates=args.candidates, **kw)
-
-    peak = matmul_peak()
-    time_scene(model, rgb, K, E, ws, make_config(candidates=256, **kw))  # warm-up (oneDNN kernels)
-    flops = count_flops(model, rgb, K, E, ws, cfg)
-    t = time_scene(model, rgb, K, E, ws, cfg)
-    print(f"{args.candidates} candidates: {t:.1f} s, {flops / t / 1e9:.1f} GFLOP/s of {peak:.0f}", file=sys.stderr)
-    sweep = {args.candidates: t}
+    halving = tuple(int(v) for v in args.halving.split(","))
+    variants = {
+        "fp32": dict(precision="fp32"),
+        "bf16": dict(precision="bf16"),
+        "fp32+halving": dict(precision="fp32", halving=halving),
+        "bf16+halving": dict(precision="bf16", halving=halving),
+    }
+    native, why = native_bf16("cpu")
+    peaks = {"fp32": matmul_peak(torch.float32), "bf16": matmul_peak(torch.bfloat16)}
+    print(f"matmul peaks: {peaks} GFLOP/s; native bf16: {native} ({why})", file=sys.stderr)
+    results = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # bf16 without native support: measured anyway
+        for name, over in variants.items():
+            cfg = make_config(candidates=args.candidates, **kw, **over)
+            time_scene(model, rgb, K, E, ws, make_config(**{**cfg.model_dump(), "candidates": 256, "halving": ()}))
+            flops = count_flops(model, rgb, K, E, ws, cfg)
+            t = time_scene(model, rgb, K, E, ws, cfg)
+            peak = peaks[cfg.precision]
+            results[name] = {
+                "seconds_per_scene": t,
+                "theta_evaluations": cfg.evaluations,
+                "gflop_per_scene": flops / 1e9,
+                "achieved_gflops": flops / t / 1e9,
+                "matmul_peak_gflops": peak,
+                "fraction_of_peak": flops / t / 1e9 / peak,
+            }
+            print(f"{name}: {t:.1f} s/scene, {flops / t / 1e9:.1f} GFLOP/s of {peak:.0f}", file=sys.stderr)
+    fp32_t = results["fp32"]["seconds_per_scene"]
+    for r in results.values():
+        r["speedup_over_fp32"] = fp32_t / r["seconds_per_scene"]
+    cfg = make_config(candidates=args.candidates, precision="fp32", **kw)
+    sweep = {args.candidates: fp32_t}
     for k in (int(s) for s in args.sweep.split(",")):
         if 2**k not in sweep:
-            sweep[2**k] = time_scene(model, rgb, K, E, ws, make_config(candidates=2**k, **kw))
-            print(f"{2**k} candidates: {sweep[2**k]:.1f} s", file=sys.stderr)
+            sweep[2**k] = time_scene(model, rgb, K, E, ws, make_config(**{**cfg.model_dump(), "candidates": 2**k}))
+            print(f"fp32, {2**k} candidates: {sweep[2**k]:.1f} s", file=sys.stderr)
     sweep = dict(sorted(sweep.items()))
     per_k = {n: s / n * 1000 for n, s in sweep.items()}
     result = {
@@ -147,13 +177,14 @@ def main() -> None:
         "candidates": args.candidates,
         "steps": args.steps,
         "views": args.views,
-        "seconds_per_scene": t,
-        "gflop_per_scene": flops / 1e9,
-        "achieved_gflops": flops / t / 1e9,
-        "matmul_peak_gflops": peak,
-        "fraction_of_peak": flops / t / 1e9 / peak,
-        "seconds_by_candidates": sweep,
-        "ms_per_1000_candidates": per_k,
+        "halving": halving,
+        "native_bf16": native,
+        "native_bf16_evidence": why,
+        "matmul_peak_gflops": peaks,
+        "bf16_over_fp32_matmul_peak": peaks["bf16"] / peaks["fp32"],
+        "variants": results,
+        "fp32_seconds_by_candidates": sweep,
+        "fp32_ms_per_1000_candidates": per_k,
         "linearity_max_over_min_of_largest_three": max(list(per_k.values())[-3:]) / min(list(per_k.values())[-3:]),
     }
     if args.model is not None and args.data:

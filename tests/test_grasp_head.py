@@ -223,7 +223,9 @@ def test_near_negatives_lie_on_the_approach_line_at_the_asked_distance():
     low, high = np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12])
     face = np.array([[[0.40, 0.00, 0.11], [0.42, 0.00, 0.11], [0.42, 0.02, 0.11], [0.40, 0.02, 0.11]]])
     plain = sample_candidates(face, low, high, 512, np.random.default_rng(3))
-    near = sample_candidates(face, low, high, 512, np.random.default_rng(3), near_negatives=100)
+    near = sample_candidates(
+        face, low, high, 512, np.random.default_rng(3), near_negatives=100, near_distance=(0.005, 0.03)
+    )
     # the uniform part and the positive are the same draws as without near negatives
     np.testing.assert_array_equal(plain[:-100], near[:-100])
     pos, hard = near[0], near[-100:]
@@ -233,6 +235,30 @@ def test_near_negatives_lie_on_the_approach_line_at_the_asked_distance():
     assert (dz >= 0.005 - 1e-12).all() and (dz <= 0.03 + 1e-12).all()
     above = hard[:, 2] > pos[2]
     assert (hard[:, 2] <= high[2]).all() and (dz[above] <= 0.01 + 1e-12).all() and above.sum() < 25
+
+
+def test_near_negatives_around_other_faces_are_above_or_below_them():
+    from graspnerf_cli.training.candidates import point_in_quads
+
+    low, high = np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12])
+    face = np.array([[[0.40, 0.00, 0.05], [0.42, 0.00, 0.05], [0.42, 0.02, 0.05], [0.40, 0.02, 0.05]]])
+    other = np.array([[[0.55, 0.10, 0.03], [0.60, 0.10, 0.03], [0.60, 0.14, 0.03], [0.55, 0.14, 0.03]]])
+    base = sample_candidates(face, low, high, 512, np.random.default_rng(5), near_negatives=100)
+    mixed = sample_candidates(
+        face, low, high, 512, np.random.default_rng(5), near_negatives=100, other_faces=other, near_other=0.4
+    )
+    np.testing.assert_array_equal(base[:-100], mixed[:-100])  # positive and uniform part unchanged
+    own, around = mixed[-100:-40], mixed[-40:]
+    np.testing.assert_allclose(own[:, :2], np.broadcast_to(mixed[0, :2], (60, 2)))
+    assert point_in_quads(around, other, check_height=False).all()  # over the other face, seen from above
+    dz = np.abs(around[:, 2] - 0.03)
+    assert (dz >= 0.002 - 1e-12).all() and (dz <= 0.02 + 1e-12).all()
+    assert (around[:, 2] > 0.03).any() and (around[:, 2] < 0.03).any()
+    # no other objects: every near negative goes on the positive's line
+    alone = sample_candidates(
+        face, low, high, 512, np.random.default_rng(5), near_negatives=100, other_faces=other[:0], near_other=0.4
+    )
+    np.testing.assert_array_equal(alone, base)
 
 
 def test_near_negatives_config_is_validated():

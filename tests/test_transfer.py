@@ -13,6 +13,7 @@ import pytest
 import torch
 from grasp_fixtures import invoke, json_out, smoke_backbone, smoke_grasp_model  # noqa: F401 (fixtures)
 
+from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.training.load import load_backbone, load_grasp_model
 from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer, execute
@@ -128,6 +129,25 @@ def test_backbone_none_trains_all_jointly(multi_dataset, tmp_path):
     assert any(k.startswith("nerf.encoder.") for k in keys) and any(k.startswith("head.") for k in keys)
     model, _ = load_grasp_model(tmp_path / "none")
     torch.testing.assert_close(model.nerf.encoder.state_dict(), tr.model.nerf.encoder.state_dict())
+
+
+def test_backbone_none_without_vit_is_a_local_cnn_and_reloads(multi_dataset, tmp_path):
+    cfg = resolve_transfer_config(
+        "smoke", ["epochs=1", "joint_model.vit_name=none", "joint_model.local_layers=3", "near_negatives=16"]
+    )
+    tr = TransferTrainer(
+        TransferRequest(data=str(multi_dataset.path), backbone=None, config=cfg, out=tmp_path / "cnn", plain=True)
+    )
+    enc = tr.model.nerf.encoder
+    assert enc.global_branch is None and enc.vit is None and len(enc.local_branch.layers) == 3
+    assert tr.model.nerf.cfg.feature_dim == tr.model.nerf.cfg.local_dim
+    execute(tr)
+    m = json.loads((tmp_path / "cnn" / "manifest.json").read_text())
+    assert m["vit_init"]["source"] == "none" and m["model"]["vit_name"] == "none"
+    model, _ = load_grasp_model(tmp_path / "cnn")
+    torch.testing.assert_close(model.state_dict(), tr.model.state_dict())
+    with pytest.raises(UsageError, match="joint_model only applies"):
+        TransferTrainer(TransferRequest(data=str(multi_dataset.path), backbone=tmp_path / "cnn", config=cfg))
 
 
 def test_backbone_none_via_cli(single_dataset, tmp_path):

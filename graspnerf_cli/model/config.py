@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+NO_VIT = "none"
+
 
 class ModelConfig(BaseModel):
     """Shapes of the VisionNeRF. Two runs with equal configs have weights of equal shapes."""
@@ -13,7 +15,10 @@ class ModelConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     # Ω, global branch: a timm ViT at the dataset's image size.
-    vit_name: str = Field("vit_tiny_patch16_224", description="timm model name of the ViT (patch 16).")
+    vit_name: str = Field(
+        "vit_tiny_patch16_224",
+        description="timm model name of the ViT (patch 16), or 'none': Ω is the local CNN alone (no global branch).",
+    )
     image_size: tuple[int, int] = Field((128, 160), description="Input H, W in pixels; both divisible by 16.")
     vit_blocks: tuple[int, int, int, int] | None = Field(
         None, description="The four ViT blocks whose tokens are reassembled; None = evenly spaced, last included."
@@ -39,9 +44,13 @@ class ModelConfig(BaseModel):
         return self
 
     @property
+    def has_vit(self) -> bool:
+        return self.vit_name != NO_VIT
+
+    @property
     def feature_dim(self) -> int:
-        """C of encode(): global + local channels."""
-        return self.global_dim + self.local_dim
+        """C of encode(): global + local channels (local only without a ViT)."""
+        return (self.global_dim if self.has_vit else 0) + self.local_dim
 
 
 class RenderConfig(BaseModel):

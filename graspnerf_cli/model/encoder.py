@@ -1,4 +1,7 @@
-"""Ω: global ViT features reassembled DPT-style, plus local CNN features, concatenated at H/2."""
+"""Ω: global ViT features reassembled DPT-style, plus local CNN features, concatenated at H/2.
+
+With ``vit_name: none`` Ω is the local CNN alone: pixel-aligned features without a global branch,
+far cheaper on a CPU (a cpu-scale option, measured in docs/RESULTS.md)."""
 
 from __future__ import annotations
 
@@ -112,14 +115,16 @@ class Encoder(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         self.cfg = cfg
-        self.global_branch = GlobalBranch(cfg)
+        self.global_branch = GlobalBranch(cfg) if cfg.has_vit else None
         self.local_branch = LocalBranch(cfg)
 
     @property
-    def vit(self) -> nn.Module:
-        return self.global_branch.vit
+    def vit(self) -> nn.Module | None:
+        return self.global_branch.vit if self.global_branch is not None else None
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         if tuple(images.shape[-2:]) != tuple(self.cfg.image_size):
             raise ValueError(f"images of size {tuple(images.shape[-2:])}, the model expects {self.cfg.image_size}")
+        if self.global_branch is None:
+            return self.local_branch(images)
         return torch.cat([self.global_branch(images), self.local_branch(images)], dim=1)

@@ -12,7 +12,7 @@ import warnings
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 from ..common.atomic import sha256_file
 from ..common.errors import UsageError, ValidationError
@@ -25,7 +25,7 @@ class VitInit(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    source: Literal["random", "file", "hub"]
+    source: Literal["random", "file", "hub", "none"] = Field(description="none: the encoder has no ViT")
     vit_name: str
     file: str | None = None
     file_sha256: str | None = None
@@ -53,6 +53,10 @@ def init_vit(encoder: Encoder, cfg: ModelConfig, *, file: Path | None = None, pr
     """Load initial ViT weights into ``encoder.vit`` in place and say where they came from."""
     if file is not None and pretrained:
         raise UsageError("--vit-weights and --vit-pretrained exclude each other", hint="pass only one")
+    if not cfg.has_vit:
+        if file is not None or pretrained:
+            raise UsageError("--vit-weights/--vit-pretrained need a ViT, but the config has vit_name: none")
+        return VitInit(source="none", vit_name=cfg.vit_name)
     if file is None and not pretrained:
         warnings.warn(
             f"ViT {cfg.vit_name} starts from random initialisation (no --vit-weights FILE or --vit-pretrained)",

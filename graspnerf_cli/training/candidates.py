@@ -91,22 +91,48 @@ def sample_candidates(
     n_candidates: int,
     rng: np.random.Generator,
     near_negatives: int = 0,
-    near_distance: tuple[float, float] = (0.005, 0.03),
+    near_distance: tuple[float, float] = (0.002, 0.02),
     direction: np.ndarray = DOWN,
+    other_faces: np.ndarray | None = None,
+    near_other: float = 0.0,
 ) -> np.ndarray:
     """(n_candidates, 3): index 0 one positive on ``faces`` (F, 4, 3), then negatives in the box.
 
-    With ``near_negatives`` > 0 that many of the negatives (the last ones) lie on the positive's
-    approach line, ``near_distance`` metres above or below it, meant to teach Θ where along d the face
-    is, which uniform negatives (about 0.1 of them within 1 cm of the positive) barely do; measured, it
-    gave no gain (docs/GRASP_HEAD.md). The draws for the uniform part come first, so
-    ``near_negatives=0`` gives the same candidates as before."""
+    With ``near_negatives`` > 0 that many of the negatives (the last ones) lie ``near_distance``
+    metres above or below a top face along d, to teach Θ where along d a face is, which uniform
+    negatives (about 0.1 of them within 1 cm of the positive) barely do: a share ``near_other`` of
+    them around random points of ``other_faces`` (the other objects' top faces, (G, 4, 3)), the rest
+    on the positive's own approach line. The draws for the uniform part come first, so
+    ``near_negatives=0`` gives the same candidates as the paper's sampler, and ``near_other=0`` the
+    same as before other faces were used."""
     pos = sample_on_faces(faces, 1, rng)
     neg = sample_uniform_box(low, high, n_candidates - 1, rng)
     if near_negatives > 0:
         k = min(near_negatives, n_candidates - 1)
-        neg[-k:] = offsets_along(pos[0], direction, k, near_distance, low, high, rng)
+        has_others = other_faces is not None and len(other_faces) > 0 and near_other > 0
+        k_other = int(round(k * near_other)) if has_others else 0
+        k_own = k - k_other
+        if k_own:
+            neg[n_candidates - 1 - k : n_candidates - 1 - k_other] = offsets_along(
+                pos[0], direction, k_own, near_distance, low, high, rng
+            )
+        if k_other:
+            anchors = sample_on_faces(other_faces, k_other, rng)
+            dist = rng.uniform(near_distance[0], near_distance[1], size=k_other)
+            side = np.where(rng.random(k_other) < 0.5, -1.0, 1.0)
+            unit = np.asarray(direction, dtype=np.float64) / np.linalg.norm(direction)
+            neg[n_candidates - 1 - k_other :] = np.clip(anchors + (side * dist)[:, None] * unit, low, high)
     return np.concatenate([pos, neg], axis=0)
+
+
+def other_top_faces(top_faces: np.ndarray, top_face_count: np.ndarray, obj_count: int, grasp_object: int) -> np.ndarray:
+    """The top-face quads (G, 4, 3) of every object in the scene but the demonstrated one."""
+    quads = [
+        np.asarray(top_faces[o, : int(top_face_count[o])], dtype=np.float64)
+        for o in range(int(obj_count))
+        if o != int(grasp_object) and int(top_face_count[o]) > 0
+    ]
+    return np.concatenate(quads) if quads else np.zeros((0, 4, 3))
 
 
 def point_in_quads(points: np.ndarray, quads: np.ndarray, tol: float = 1e-6, check_height: bool = True) -> np.ndarray:

@@ -34,7 +34,7 @@ from ..common.torch_utils import pick_device, seed_everything
 from ..model.config import ModelConfig
 from ..model.grasp_head import GraspSuccessModel, images_to_tensor
 from ..model.visionnerf import VisionNeRF
-from .candidates import DOWN, demonstrated_faces, sample_candidates
+from .candidates import DOWN, demonstrated_faces, other_top_faces, sample_candidates
 from .grasp_manifest import BackboneLink, DatasetLink, GraspModelManifest, HeldoutMetrics
 from .load import encode_observations, load_backbone, load_grasp_model
 from .transfer_config import TransferConfig
@@ -65,6 +65,7 @@ class ObservationSet:
     E: np.ndarray
     faces: list[np.ndarray]
     scene_ids: list[int]
+    others: list[np.ndarray] = field(default_factory=list)  # other objects' top faces (G, 4, 3) per scene
 
     @property
     def scenes(self) -> int:
@@ -82,7 +83,7 @@ class ObservationSet:
 
 def load_observations(ds: Any, indices: list[int]) -> ObservationSet:
     """Read the scenes ``indices`` of an open dataset; every one must record a demonstrated grasp."""
-    rgb, K, E, faces = [], [], [], []
+    rgb, K, E, faces, others = [], [], [], [], []
     for i in indices:
         scene = ds[i]
         try:
@@ -92,10 +93,11 @@ def load_observations(ds: Any, indices: list[int]) -> ObservationSet:
                 f"dataset {ds.ref}: scene {i} has no demonstrated grasp (grasp_object={scene.grasp_object})",
                 hint="transfer needs scenes with demonstrated grasps (gen-scenes writes them for every task)",
             ) from exc
+        others.append(other_top_faces(scene.top_faces, scene.top_face_count, scene.obj_count, scene.grasp_object))
         rgb.append(scene.rgb)
         K.append(scene.intrinsics)
         E.append(scene.extrinsics)
-    return ObservationSet(np.stack(rgb), np.stack(K), np.stack(E), faces, list(indices))
+    return ObservationSet(np.stack(rgb), np.stack(K), np.stack(E), faces, list(indices), others)
 
 
 def heldout_split(episodes: list[int], fraction: float, max_scenes: int) -> tuple[list[int], list[int]]:
@@ -152,17 +154,21 @@ def default_out(req: TransferRequest, data_ref: str) -> Path:
     return Path("runs") / "grasp" / f"{data_ref.replace('@', '-')}--{bb}--{req.config.preset}"
 
 
-def joint_model_config(preset: str, image_size: tuple[int, int]) -> ModelConfig:
+def joint_model_config(
+    preset: str, image_size: tuple[int, int], overrides: dict[str, Any] | None = None
+) -> ModelConfig:
     """Ω, Φ shapes for the no-NeRF baseline: those the pretrain preset of the same name would use,
-    at the dataset's image size."""
+    with the transfer config's ``joint_model`` overrides, at the dataset's image size."""
     from .presets import resolve_config
 
-    data = resolve_config(preset).model.model_dump()
+    data = {**resolve_config(preset).model.model_dump(), **(overrides or {})}
     data["image_size"] = tuple(image_size)
     try:
         return ModelConfig.model_validate(data)
     except Exception as exc:  # pydantic: image size not divisible by 16
-        raise ValidationError(f"no-NeRF model at image size {image_size}: {exc}") from exc
+        raise ValidationError(
+            f"no-NeRF model (joint_model {overrides or {}}) at image size {image_size}: {exc}"
+        ) from exc
 
 
 class TransferTrainer:
@@ -189,10 +195,12 @@ class TransferTrainer:
         if req.backbone is not None:
             if req.vit_weights is not None:
                 raise UsageError("--vit-weights only applies to --backbone none", hint="Ω comes from the backbone run")
+            if self.cfg.joint_model:
+                raise UsageError("joint_model only applies to --backbone none", hint="Ω, Φ come from the backbone run")
             nerf, self.backbone_manifest = load_backbone(req.backbone, "cpu")
             self.model = GraspSuccessModel(nerf, self.cfg.head).freeze_backbone()
         else:
-            model_cfg = joint_model_config(self.cfg.preset, self.ds.image_size)
+            model_cfg = joint_model_config(self.cfg.preset, self.ds.image_size, self.cfg.joint_model)
             nerf = VisionNeRF(model_cfg)
             self.vit_init = init_vit(nerf.encoder, model_cfg, file=req.vit_weights)
             self.model = GraspSuccessModel(nerf, self.cfg.head)
@@ -269,6 +277,8 @@ class TransferTrainer:
                     rng_of(k),
                     near_negatives=near,
                     near_distance=self.cfg.near_distance,
+                    other_faces=obs_set.others[s],
+                    near_other=self.cfg.near_other,
                 )
                 for k, s in enumerate(scene)
             ]

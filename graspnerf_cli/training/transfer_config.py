@@ -42,10 +42,17 @@ class TransferConfig(BaseModel):
     near_negatives: int = Field(
         0,
         ge=0,
-        description="training negatives placed on the positive's approach line, above or below it (0: the paper)",
+        description="training negatives placed near top faces along d, above or below them (0: the paper)",
     )
     near_distance: tuple[float, float] = Field(
-        (0.005, 0.03), description="metres from the positive, [min, max], of the near negatives"
+        (0.002, 0.02), description="metres along d from a top face, [min, max], of the near negatives"
+    )
+    near_other: float = Field(
+        0.5, ge=0, le=1, description="share of the near negatives placed around the other objects' top faces"
+    )
+    joint_model: dict[str, Any] = Field(
+        default_factory=dict,
+        description="--backbone none only: ModelConfig fields over the pretrain preset's (e.g. vit_name: none)",
     )
     precision: Literal["auto", "fp32", "bf16"] = Field(
         "auto", description="bf16 autocast for Θ's layers, or fp32; auto = bf16 where the hardware runs it natively"
