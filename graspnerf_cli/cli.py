@@ -18,6 +18,7 @@ from .commands import nerf as nerf_commands
 from .commands import optimize as optimize_commands
 from .commands import report as report_commands
 from .commands import schema as schema_commands
+from .commands import view as view_commands
 
 app = typer.Typer(
     name="graspnerf",
@@ -52,6 +53,7 @@ for module in (
     optimize_commands,
     report_commands,
     schema_commands,
+    view_commands,
 ):
     module.register(app)
 

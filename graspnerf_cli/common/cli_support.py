@@ -10,6 +10,7 @@ from typing import Any, TypeVar
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from .errors import GraspNerfError
 
@@ -27,7 +28,7 @@ def handle_errors(func: F) -> F:
         try:
             return func(*args, **kwargs)
         except GraspNerfError as exc:
-            err_console.print(f"[bold red]error:[/] {exc.one_line()}", highlight=False, soft_wrap=True)
+            err_console.print(f"[bold red]error:[/] {escape(exc.one_line())}", highlight=False, soft_wrap=True)
             raise typer.Exit(code=exc.exit_code) from exc
         except KeyboardInterrupt:
             err_console.print("[bold red]interrupted[/]: nothing half-written was left; re-run to continue")

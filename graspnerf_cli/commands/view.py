@@ -1,0 +1,85 @@
+"""`graspnerf view`: a 3-D rerun recording of a dataset scene or of an eval run's optimisation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ..common.cli_support import err_console, handle_errors, print_json
+from ..common.errors import UsageError
+
+ANALYTICS_NOTE = (
+    "note: rerun's viewer may ask to collect anonymous usage data; graspnerf never opts you in. "
+    "`rerun analytics disable` turns it off."
+)
+
+
+@handle_errors
+def view(
+    data: str | None = typer.Option(None, "--data", help="Dataset REF whose scene to show (name, name@vK, folder)."),
+    eval_run: Path | None = typer.Option(None, "--eval", help="Eval run folder: adds candidates and trajectories."),
+    scene: int = typer.Option(0, "--scene", min=0, help="Scene index in the dataset (for --eval: an evaluated one)."),
+    save: Path | None = typer.Option(
+        None, "--save", help="Write the recording to FILE.rrd (open it later with `rerun FILE.rrd`)."
+    ),
+    spawn: bool = typer.Option(False, "--spawn", help="Open rerun's viewer on the recording."),
+    theta: bool = typer.Option(
+        True, "--theta/--no-theta", help="--eval: load the run's model and colour the initial candidates by Θ."
+    ),
+    png: Path | None = typer.Option(
+        None, "--png", help="Also draw the same 3-D content with matplotlib into FILE.png (not a rerun screenshot)."
+    ),
+    out: Path | None = typer.Option(None, "--out", help="Dataset store folder. Default: $GRASPNERF_DATASETS."),
+    device: str = typer.Option("cpu", "--device", help="Device for Θ with --eval: auto, cpu, cuda."),
+    as_json: bool = typer.Option(False, "--json", help="Print the file and entity paths as JSON."),
+) -> None:
+    """Show a scene in 3-D with rerun: the three cameras with their images, the coloured point cloud
+    fused from depth, the top faces and the demonstrated grasp; with --eval, the initial candidates
+    (coloured by Θ) and the top five's trajectories on a `step` timeline you can scrub.
+
+    Needs the optional extra: pip install -e '.[viz]'. Without --save or --spawn the recording is
+    saved as view-<ref>-scene<N>.rrd. The last line on stdout is the .rrd path.
+
+    [bold]Examples[/]
+
+      graspnerf view --data single-test --scene 0 --save scene0.rrd && rerun scene0.rrd
+
+      graspnerf view --eval runs/eval/M--single-test--gradient-3v --scene 0 --spawn
+    """
+    from ..data.store import default_store
+    from ..reporting import view3d
+
+    if (data is None) == (eval_run is None):
+        raise UsageError(
+            "give exactly one of --data or --eval", hint="e.g. graspnerf view --data single-test --scene 0"
+        )
+    view3d.import_rerun()  # fail before any work when the extra is missing
+    if eval_run is not None:
+        sc, ev = view3d.eval_content(eval_run, scene, theta=theta, device=device)
+        stem = f"view-{Path(eval_run).name}-scene{scene}"
+    else:
+        from ..data.reader import open_dataset
+
+        with open_dataset(data, out if out is not None else default_store()) as ds:
+            sc, ev = view3d.scene_content(ds, scene), None
+            stem = f"view-{ds.ref.replace('@', '-')}-scene{scene}"
+    if save is None and not spawn:
+        save = Path(f"{stem}.rrd")
+    if spawn:
+        err_console.print(ANALYTICS_NOTE, highlight=False)
+    paths = view3d.write_recording(sc, ev, save=save, spawn=spawn)
+    if png is not None:
+        view3d.draw_matplotlib(sc, ev, png)
+        err_console.print(f"wrote {png} (matplotlib drawing, not a rerun screenshot)", highlight=False)
+    if as_json:
+        print_json({"rrd": str(save) if save else None, "png": str(png) if png else None, "entities": paths})
+        return
+    err_console.print(f"{len(paths)} entities: {sc.title}", highlight=False)
+    if save is not None:
+        err_console.print(f"open it with: rerun {save}", highlight=False)
+        typer.echo(str(save))
+
+
+def register(app: typer.Typer) -> None:
+    app.command("view")(view)
