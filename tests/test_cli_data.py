@@ -113,9 +113,13 @@ def test_show_writes_a_png_of_the_three_cameras(tmp_path, multi_dataset, dataset
     img = cv2.imread(str(png))
     h, w = multi_dataset.image_size
     s = round(480 / w)
-    assert img.shape == (h * s, 3 * w * s + 8, 3)
+    from graspnerf_cli.data.show import TITLE_H
+
+    assert img.shape == (TITLE_H + h * s + 34, 3 * w * s + 8, 3)  # title bar, the panels, the legend strip
     assert not list(png.parent.glob("*.tmp"))
+    assert (img[:TITLE_H] < 100).any() and (img[-34:] < 100).any()  # the title and the legend hold text
     # the demonstrated grasp is drawn: magenta pixels (BGR 255, 0, 255) appear in every camera panel
+    img = img[TITLE_H : TITLE_H + h * s]
     magenta = (img[..., 0] > 200) & (img[..., 1] < 60) & (img[..., 2] > 200)
     for cam in range(3):
         assert magenta[:, cam * (w * s + 4) : cam * (w * s + 4) + w * s].any()

@@ -124,3 +124,30 @@ def test_heatmap_bad_input(smoke_grasp_model, single_dataset, tmp_path):
     assert res.exit_code == 2 and "--z" in res.stderr
     res = invoke("heatmap", "--model", tmp_path / "none", "--data", single_dataset.path, "--scene", "0")
     assert res.exit_code == 2 and "does not exist" in res.stderr
+
+
+def test_heatmap_figure_has_a_legend_in_every_panel_and_names_the_unit(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from graspnerf_cli.training.heatmap import HeatmapResult, draw_figure
+
+    closed = []
+    monkeypatch.setattr(plt, "close", lambda fig=None: closed.append(fig))
+    xs, ys = np.linspace(0.3, 0.7, 8), np.linspace(-0.2, 0.2, 8)
+    best = np.random.default_rng(0).normal(size=(8, 8))
+    res = HeatmapResult(xs, ys, np.array([0.05]), best[None], best, np.full_like(best, 0.05), views=3)
+    face = np.array([[0.45, -0.02, 0.05], [0.5, -0.02, 0.05], [0.5, 0.03, 0.05], [0.45, 0.03, 0.05]])
+    K = np.array([[100.0, 0, 40], [0, 100.0, 32], [0, 0, 1]])
+    E = np.eye(4)
+    E[:3, :3] = [[0, 1, 0], [1, 0, 0], [0, 0, -1]]  # looking down
+    E[2, 3] = 1.0
+    draw_figure(tmp_path / "h.png", res, np.zeros((64, 80, 3), np.uint8), K, E, [face], face[0], "title")
+    fig = closed[0]
+    panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert len(panels) == 3
+    for ax in panels:
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert any("top face" in t for t in labels) and "demonstrated grasp" in labels
+    bars = [ax.get_ylabel() for ax in fig.axes if ax.get_label() == "<colorbar>"]
+    assert len(bars) == 2 and all("logit" in b for b in bars)
+    assert "logits" in fig._suptitle.get_text()

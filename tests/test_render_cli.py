@@ -26,7 +26,8 @@ def test_render_writes_grid_and_psnrs(multi_dataset, tmp_path):
     assert len(res["pairs"]) == 6 and {p["source"] for p in res["pairs"]} == {"front", "left", "right"}
     assert all(p["source"] != p["target"] and 0 < p["psnr"] < 60 for p in res["pairs"])
     img = cv2.imread(str(png))
-    assert img.shape == (3 * (64 + 14), 5 * 80, 3)
+    k = round(240 / 80)  # tiles upscaled to about 240 px wide, each under a 26 px label
+    assert img.shape[1] == 5 * 80 * k and img.shape[0] > 3 * (64 * k + 26)
     bad = runner.invoke(app, ["render", "--model", str(out), "--data", str(multi_dataset.path), "--scene", "99"])
     assert bad.exit_code == 2 and "out of range" in bad.output
 

@@ -16,7 +16,7 @@ from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.grasping.config import OptimizeConfig
 from graspnerf_cli.grasping.eval_manifest import RESULTS_FILE, EvalManifest, RecordResult, SceneResult
-from graspnerf_cli.grasping.evaluate import summarise
+from graspnerf_cli.grasping.evaluate import read_results, summarise
 from graspnerf_cli.grasping.lineage import DatasetInfo, ModelLineage
 from graspnerf_cli.reporting import build_tables, load_eval_runs
 from graspnerf_cli.reporting.table import to_csv, to_json, to_markdown
@@ -152,3 +152,47 @@ def test_cli_bad_inputs(tmp_path: Path) -> None:
     (bad / "manifest.json").write_text(json.dumps({"kind": "eval"}))
     res = runner.invoke(app, ["report", str(bad)])
     assert res.exit_code == 2 and "manifest.json" in res.output
+
+
+def _captured_figure(monkeypatch, draw):
+    """Run ``draw()`` with figures._save capturing the matplotlib figure instead of closing it."""
+    from graspnerf_cli.reporting import figures
+
+    caught = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path: caught.append(fig) or path)
+    draw()
+    return caught[0]
+
+
+@pytest.mark.parametrize("errors", [[30.0, 60.0, 300.0], [1.0, 2.0, 4.0]], ids=["symlog", "linear"])
+def test_error_figure_labels_every_axis_and_keeps_the_legend_off_the_boxes(tmp_path, monkeypatch, errors) -> None:
+    from graspnerf_cli.reporting.figures import error_distribution_figure
+
+    paths = [
+        make_eval_run(tmp_path, "a", task="so", head="single-grasp", backbone="no-NeRF", errors=errors),
+        make_eval_run(tmp_path, "b", task="so", head="single-grasp", backbone="no-NeRF", errors=errors, views=1),
+    ]
+    runs = load_eval_runs(paths)
+    fig = _captured_figure(monkeypatch, lambda: error_distribution_figure("so", "gradient", runs, tmp_path / "e.png"))
+    fig.canvas.draw()
+    for ax in fig.axes:
+        lo, hi = ax.get_ylim()
+        shown = [t for t in ax.get_yticklabels() if t.get_text() and lo <= t.get_position()[1] <= hi]
+        assert len(shown) >= 3, [t.get_text() for t in ax.get_yticklabels()]  # symlog once left a single label
+        assert all("n = 3" in t.get_text() for t in ax.get_xticklabels())
+        assert ax.get_legend() is None  # one figure legend above the panels instead
+    assert len(fig.legends) == 1 and "after step 16" in [t.get_text() for t in fig.legends[0].get_texts()]
+
+
+def test_trajectory_figure_shares_the_heatmap_orientation(tmp_path, monkeypatch) -> None:
+    from graspnerf_cli.reporting.figures import trajectory_figure
+
+    (run,) = load_eval_runs([make_eval_run(tmp_path, "t", task="so", head="single-grasp", backbone="no-NeRF",
+                                           errors=[5.0])])  # fmt: skip
+    res = read_results(run.path)[0]
+    fig = _captured_figure(monkeypatch, lambda: trajectory_figure(run, res, tmp_path / "t.png"))
+    top, side, _ = fig.axes
+    assert top.get_xlabel() == "y (m)" and top.get_ylabel().startswith("x (m")
+    assert top.yaxis_inverted()  # x grows downwards, as in `heatmap`
+    assert side.get_xlabel() == "y (m)"
+    assert "x-single-test@v1 scene 0" in fig._suptitle.get_text()

@@ -84,12 +84,80 @@ def project(points: np.ndarray, K: np.ndarray, E: np.ndarray) -> np.ndarray:
     return uv.reshape(-1, 2)
 
 
-def render_scene_png(scene: Scene) -> np.ndarray:
-    """The three cameras side by side (H*s, 3*W*s + 8, 3) uint8 RGB: valid-mask pixels tinted with white
-    diagonal stripes (objects of any colour stay recognisable), top faces outlined cyan, the
-    demonstrated grasp as a magenta cross and circle."""
+AXIS_LEN_M = 0.05  # the drawn world axes: 5 cm each
+AXIS_RGB = ((230, 40, 40), (40, 200, 40), (60, 110, 255))  # x red, y green, z blue
+TITLE_H = 34
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+
+def _axes_origin(scene: Scene, workspace: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray | None:
+    """A table point near a workspace corner whose 5 cm axes every camera sees (None if none does)."""
+    if workspace is None:
+        return None
+    low, high = (np.asarray(a, dtype=np.float64) for a in workspace)
+    _, h, w, _ = scene.rgb.shape
+    inset = 0.03
+    for x in (low[0] + inset, high[0] - inset - AXIS_LEN_M):
+        for y in (low[1] + inset, high[1] - inset - AXIS_LEN_M):
+            o = np.array([x, y, 0.0])
+            pts = np.stack([o, *(o + AXIS_LEN_M * np.eye(3))])
+            if all(
+                np.all((uv >= 0) & (uv <= [w - 1, h - 1]))
+                for uv in (project(pts, scene.intrinsics[c], scene.extrinsics[c]) for c in range(3))
+            ):
+                return o
+    return None
+
+
+def _text(img: np.ndarray, text: str, org: tuple[int, int], scale: float, color=(255, 255, 255)) -> None:
+    """Text on a dark box: legible on any background."""
+    (tw, th), base = cv2.getTextSize(text, FONT, scale, 1)
+    x, y = org
+    cv2.rectangle(img, (x - 2, y - th - 3), (x + tw + 2, y + base), (30, 30, 30), -1)
+    cv2.putText(img, text, org, FONT, scale, color, 1, cv2.LINE_AA)
+
+
+def _legend_bar(width: int, axes_drawn: bool) -> np.ndarray:
+    """White strip under the panels naming every mark."""
+    bar = np.full((34, width, 3), 255, np.uint8)
+    x = 8
+    stripes = np.full((16, 28, 3), 200, np.uint8)
+    r, c = np.indices(stripes.shape[:2])
+    stripes[((r + c) // 3) % 2 == 0] = 255
+    stripes[((r + c) // 3) % 2 == 1] = (120, 120, 120)
+    items = [
+        ("stripes", "white stripes: valid-grasp mask (top-face pixels)"),
+        ("face", "cyan outline: top face (ground truth)"),
+        ("grasp", "magenta circle + cross: demonstrated grasp"),
+    ]
+    if axes_drawn:
+        items.append(("axes", f"world axes x / y / z, {AXIS_LEN_M * 100:.0f} cm each"))
+    for kind, text in items:
+        if kind == "stripes":
+            bar[9:25, x : x + 28] = stripes
+        elif kind == "face":
+            cv2.rectangle(bar, (x + 2, 10), (x + 26, 24), FACE_COLOR, 2, cv2.LINE_AA)
+        elif kind == "grasp":
+            cv2.circle(bar, (x + 14, 17), 7, GRASP_COLOR, 2, cv2.LINE_AA)
+            cv2.drawMarker(bar, (x + 14, 17), GRASP_COLOR, cv2.MARKER_CROSS, 14, 2, cv2.LINE_AA)
+        else:
+            for i, col in enumerate(AXIS_RGB):
+                cv2.line(bar, (x + 2 + 9 * i, 24), (x + 2 + 9 * i, 10), col, 3)
+        cv2.putText(bar, text, (x + 34, 22), FONT, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        x += 34 + cv2.getTextSize(text, FONT, 0.45, 1)[0][0] + 22
+    return bar
+
+
+def render_scene_png(
+    scene: Scene, *, title: str | None = None, workspace: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
+    """The three cameras side by side under a title bar, with a legend strip below (RGB uint8):
+    valid-mask pixels tinted with white diagonal stripes (objects of any colour stay recognisable),
+    top faces outlined cyan, the demonstrated grasp as a magenta cross and circle, and (given the
+    workspace) the world axes, 5 cm each, on the table near a workspace corner."""
     _, h, w, _ = scene.rgb.shape
     s = max(1, round(TARGET_CAMERA_WIDTH / w))
+    origin = _axes_origin(scene, workspace)
     panels = []
     for cam in range(3):
         big = cv2.resize(scene.rgb[cam], (w * s, h * s), interpolation=cv2.INTER_NEAREST).astype(np.float32)
@@ -106,23 +174,44 @@ def render_scene_png(scene: Scene) -> np.ndarray:
 
         for quad in scene.top_face_polygons():
             cv2.polylines(big, [to_big(project(quad, K, E))], True, FACE_COLOR, 1, cv2.LINE_AA)
+        if origin is not None:
+            ends = to_big(project(np.stack([origin, *(origin + AXIS_LEN_M * np.eye(3))]), K, E))
+            for i, (col, name) in enumerate(zip(AXIS_RGB, "xyz", strict=True)):
+                cv2.arrowedLine(
+                    big, tuple(map(int, ends[0])), tuple(map(int, ends[i + 1])), col, 2, cv2.LINE_AA, 0, 0.2
+                )
+                org = (int(ends[i + 1][0]) + 3, int(ends[i + 1][1]) - 3)
+                cv2.putText(big, name, org, FONT, 0.55, col, 2, cv2.LINE_AA)
         u, v = to_big(project(scene.grasp_x[None], K, E))[0]
         r = max(6, 3 * s)
         cv2.circle(big, (int(u), int(v)), r, GRASP_COLOR, 2, cv2.LINE_AA)
         cv2.drawMarker(big, (int(u), int(v)), GRASP_COLOR, cv2.MARKER_CROSS, 2 * r, 2, cv2.LINE_AA)
-        cv2.putText(big, CAMERA_NAMES[cam], (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(big, CAMERA_NAMES[cam], (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+        _text(big, f"{CAMERA_NAMES[cam]} camera", (8, 22), 0.6)
         panels.append(big)
         if cam < 2:
             panels.append(np.full((h * s, 4, 3), 255, np.uint8))  # white gutter
-    return np.concatenate(panels, axis=1)
+    picture = np.concatenate(panels, axis=1)
+    head = np.full((TITLE_H, picture.shape[1], 3), 255, np.uint8)
+    if title:
+        cv2.putText(head, title, (8, 23), FONT, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.concatenate([head, picture, _legend_bar(picture.shape[1], origin is not None)], axis=0)
+
+
+def scene_title(ds: Dataset, index: int, scene: Scene) -> str:
+    return (
+        f"{ds.ref} scene {index}: episode {scene.episode}, removal step {scene.step}, "
+        f"{scene.obj_count} object(s); image {scene.rgb.shape[2]}x{scene.rgb.shape[1]} px"
+    )
 
 
 def write_scene_png(ds: Dataset, index: int, out: Path) -> tuple[int, int]:
     """Write the picture of scene ``index`` to ``out`` atomically; returns its (height, width)."""
     if out.suffix.lower() != ".png":
         raise UsageError(f"--png {out} must end in .png")
-    picture = render_scene_png(get_scene(ds, index))
+    scene = get_scene(ds, index)
+    if index < 0:
+        index += len(ds)
+    picture = render_scene_png(scene, title=scene_title(ds, index, scene), workspace=tuple(ds.workspace))
     ok, buf = cv2.imencode(".png", cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
     if not ok:
         raise UsageError(f"could not encode {out} as PNG")

@@ -46,18 +46,44 @@ def _config_order(run: EvalRun) -> int:
     return COLUMNS.index(run.column) if run.column in COLUMNS else len(COLUMNS)
 
 
+SYMLOG_TICKS = (0, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000)
+
+
+def _error_axis(ax, top: float, low: float = 0.0) -> bool:
+    """Linear from 0 for short tails; symlog (linear below 10 mm) for long ones, with labelled ticks
+    at 1-2-5 steps: matplotlib's own symlog ticks are decades only, which left a panel whose data lay
+    between 20 and 300 mm with a single label."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
+
+    if top > 100:  # long tails (a missed object is ~100 mm off): log beyond 10 mm
+        ax.set_yscale("symlog", linthresh=10)
+        bottom = max((t for t in SYMLOG_TICKS if t <= 0.7 * low), default=0)  # no empty decades below the data
+        ax.yaxis.set_major_locator(FixedLocator([t for t in SYMLOG_TICKS if bottom <= t <= top * 1.5]))
+        ax.yaxis.set_minor_locator(NullLocator())
+        ax.set_ylim(bottom=bottom, top=top * 1.5)
+    else:
+        ax.set_ylim(bottom=0, top=max(top * 1.15, 1.0))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    return top > 100
+
+
 def error_distribution_figure(task: str, method: str, runs: list[EvalRun], out: Path) -> Path:
-    """Box plots of per-scene errors: rows = metrics, columns = objectives, groups = configurations."""
+    """Box plots of per-scene errors: rows = metrics, columns = objectives, groups = configurations;
+    every group's label gives its number of scenes n, and one legend (the recorded steps) sits above
+    the panels, clear of the boxes."""
     plt = _plt()
     views = sorted({r.manifest.views for r in runs})
-    fig, axes = plt.subplots(len(METRICS), len(views), figsize=(4.5 * len(views) + 2, 7), squeeze=False)
+    fig, axes = plt.subplots(len(METRICS), len(views), figsize=(4.5 * len(views) + 2, 7.5), squeeze=False)
+    all_steps: list[int] = []
+    cmap = None
     for j, v in enumerate(views):
         members = sorted((r for r in runs if r.manifest.views == v), key=_config_order)
         for i, (key, name) in enumerate(METRICS):
             ax = axes[i, j]
             data, positions, colors, ticks, labels = [], [], [], [], []
             steps = members[0].manifest.config.record if members else ()
-            cmap = plt.get_cmap("viridis", max(len(steps), 1) + 1)
+            all_steps = list(steps) if len(steps) > len(all_steps) else all_steps
+            cmap = plt.get_cmap("viridis", max(len(all_steps), 1) + 1)
             for c, run in enumerate(members):
                 results = read_results(run.path)
                 for s_i, s in enumerate(run.manifest.config.record):
@@ -65,23 +91,28 @@ def error_distribution_figure(task: str, method: str, runs: list[EvalRun], out: 
                     positions.append(c * (len(steps) + 1) + s_i)
                     colors.append(cmap(s_i))
                 ticks.append(c * (len(steps) + 1) + (len(steps) - 1) / 2)
-                labels.append(_config_label(run))
+                labels.append(f"{_config_label(run)}\nn = {len(results)}")
             if data:
                 box = ax.boxplot(data, positions=positions, widths=0.8, patch_artist=True, showfliers=True)
                 for patch, col in zip(box["boxes"], colors, strict=True):
                     patch.set_facecolor(col)
+                for med in box["medians"]:
+                    med.set_color("black")
                 ax.set_xticks(ticks, labels, fontsize=7)
-                handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(k)) for k in range(len(steps))]
-                ax.legend(handles, [f"step {s}" for s in steps], fontsize=7, loc="upper right")
-            top = max((max(d) for d in data if d), default=0.0)
-            if top > 100:  # long tails (a missed object is ~100 mm off): log beyond 10 mm
-                ax.set_yscale("symlog", linthresh=10)
-            else:
-                ax.set_ylim(bottom=0)
-            ax.set_ylabel(f"{name} error (mm)")
-            ax.set_title(f"{task}, {'1-view' if v == 1 else '3-views'}, {name}", fontsize=9)
+            logy = _error_axis(
+                ax, max((max(d) for d in data if d), default=0.0), min((min(d) for d in data if d), default=0.0)
+            )
+            ax.set_ylabel(f"{name} error (mm{', log scale' if logy else ''})")
+            ax.set_title(f"{task}, {'1-view' if v == 1 else '3-views'} objective, {name}", fontsize=9)
             ax.grid(axis="y", alpha=0.3)
-    fig.suptitle(f"Error distribution per configuration ({method}), task {task}")
+    if all_steps and cmap is not None:
+        handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(k)) for k in range(len(all_steps))]
+        handles.append(plt.Line2D([], [], color="black"))
+        fig.legend(handles, [f"after step {s}" for s in all_steps] + ["median (box: quartiles, whiskers: 1.5 IQR)"],
+                   loc="upper center", bbox_to_anchor=(0.5, 0.95), ncol=len(handles), fontsize=8, frameon=False)  # fmt: skip
+    sources = sorted({r.manifest.dataset.ref for r in runs})
+    fig.suptitle(f"Per-scene translation error, task {task} ({', '.join(sources)}), method {method}")
+    fig.tight_layout(rect=(0, 0, 1, 0.92))
     return _save(fig, out)
 
 
@@ -92,33 +123,71 @@ def _draw_quads(ax, quads: np.ndarray, axes: tuple[int, int]) -> None:
         ax.plot(loop[:, axes[0]], loop[:, axes[1]], color="tab:red", lw=0.8)
 
 
+def _demonstrated_grasp(run: EvalRun, scene: int) -> np.ndarray | None:
+    """The scene's demonstrated grasp from the dataset the run names (None when it is gone or changed)."""
+    from ..common.errors import GraspNerfError
+    from ..data import open_dataset
+
+    try:
+        with open_dataset(run.manifest.dataset.path) as ds:
+            if ds.fingerprint != run.manifest.dataset.fingerprint or not 0 <= scene < len(ds):
+                return None
+            sc = ds[scene]
+            return np.asarray(sc.grasp_x, dtype=np.float64) if int(sc.grasp_object) >= 0 else None
+    except (GraspNerfError, OSError):
+        return None
+
+
 def trajectory_figure(run: EvalRun, result: SceneResult, out: Path) -> Path:
-    """Fig. 4: top five's paths (top view, side view) and their Θ after every step."""
+    """Fig. 4: top five's paths seen from above and from the front, and their Θ after every step.
+
+    Both views are drawn as `graspnerf heatmap` draws the table: as the front camera sees it, y to the
+    right and x (away from the robot) downwards; the side view shares the horizontal y axis."""
     plt = _plt()
     traj = np.asarray(result.trajectory)  # (S+1, k, 3)
     scores = np.asarray(result.trajectory_scores)  # (S+1, k)
     quads = np.asarray(result.quads)
-    fig, (top, side, prog) = plt.subplots(1, 3, figsize=(15, 4.5))
-    _draw_quads(top, quads, (0, 1))
+    grasp = _demonstrated_grasp(run, result.scene)
+    fig, (top, side, prog) = plt.subplots(1, 3, figsize=(15, 5))
+    _draw_quads(top, quads, (1, 0))
     for q in quads:  # side view: each face is a segment at its height
         top_z = q[:, 2].mean()
-        side.plot([q[:, 0].min(), q[:, 0].max()], [top_z, top_z], color="tab:red", lw=2, alpha=0.6)
+        side.plot([q[:, 1].min(), q[:, 1].max()], [top_z, top_z], color="tab:red", lw=2, alpha=0.6)
     cols = plt.get_cmap("tab10")
     for k in range(traj.shape[1]):
         c = cols(k)
-        top.plot(traj[:, k, 0], traj[:, k, 1], "-o", ms=2.5, color=c, label=f"#{k + 1}")
-        top.plot(traj[0, k, 0], traj[0, k, 1], "x", color=c, ms=7)
-        side.plot(traj[:, k, 0], traj[:, k, 2], "-o", ms=2.5, color=c)
-        prog.plot(np.arange(len(scores)), scores[:, k], "-o", ms=3, color=c, label=f"#{k + 1}")
-    ws_note = f"{run.manifest.dataset.ref} scene {result.scene}"
-    top.set(xlabel="x (m)", ylabel="y (m)", title=f"top view ({ws_note})", aspect="equal")
-    side.set(xlabel="x (m)", ylabel="z (m)", title="side view")
-    prog.set(xlabel="optimisation step", ylabel="Θ (sum over views)", title="score of the final top five")
-    top.legend(fontsize=7)
+        top.plot(traj[:, k, 1], traj[:, k, 0], "-o", ms=2.5, color=c, label=f"top {k + 1} (final rank)")
+        top.plot(traj[0, k, 1], traj[0, k, 0], "x", color=c, ms=8, mew=2)
+        side.plot(traj[:, k, 1], traj[:, k, 2], "-o", ms=2.5, color=c)
+        side.plot(traj[0, k, 1], traj[0, k, 2], "x", color=c, ms=8, mew=2)
+        prog.plot(np.arange(len(scores)), scores[:, k], "-o", ms=3, color=c, label=f"top {k + 1}")
+    if grasp is not None:
+        for ax, (a, b) in ((top, (1, 0)), (side, (1, 2))):
+            ax.plot(grasp[a], grasp[b], "*", ms=16, mfc="magenta", mec="black", zorder=5)
+    top.invert_yaxis()  # x grows downwards, as in the heat map
+    top.set(xlabel="y (m)", ylabel="x (m, away from the robot)", title="seen from above", aspect="equal")
+    side.set(xlabel="y (m)", ylabel="z (m, above the table)", title="seen from the front")
+    prog.set(xlabel="optimisation step", ylabel="Σ_i Θ (sum of Ψ logits; higher = likelier success)",
+             title="score of the final top five")  # fmt: skip
+    proxies = [
+        plt.Line2D([], [], color="gray", marker="x", ls="none", ms=8, mew=2, label="start (step 0)"),
+        plt.Rectangle((0, 0), 1, 1, color="tab:red", alpha=0.35, label="top faces (ground truth)"),
+    ]
+    if grasp is not None:
+        proxies.append(plt.Line2D([], [], marker="*", ms=14, mfc="magenta", mec="black", ls="none",
+                                  label="demonstrated grasp"))  # fmt: skip
+    handles, _ = top.get_legend_handles_labels()
+    top.legend(handles=handles + proxies, fontsize=7, loc="best", framealpha=0.85)
+    side.legend(handles=proxies, fontsize=7, loc="best", framealpha=0.85)
+    prog.legend(fontsize=7, loc="lower right")
     for ax in (top, side, prog):
         ax.grid(alpha=0.3)
     head, backbone = run.column
-    fig.suptitle(f"Optimisation trajectories, {head} / {backbone}, {run.manifest.views}-view(s); x = start")
+    fig.suptitle(
+        f"Optimisation trajectories: {run.manifest.dataset.ref} scene {result.scene}; model {head} / {backbone} "
+        f"({Path(run.manifest.model.path).name}), {run.manifest.views}-view(s) objective"
+    )
+    fig.tight_layout()
     return _save(fig, out)
 
 

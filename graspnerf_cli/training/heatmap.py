@@ -102,6 +102,10 @@ def _project(points: np.ndarray, K: np.ndarray, E: np.ndarray) -> np.ndarray:
     return uvw[:, :2] / uvw[:, 2:3]
 
 
+THETA_UNIT = "logit units"
+THETA_NOTE = "Θ sums Ψ's logits at 4 points along d: dimensionless, higher = likelier success"
+
+
 def draw_figure(
     path: Path,
     result: HeatmapResult,
@@ -114,20 +118,31 @@ def draw_figure(
     top_k: int = 20,
 ) -> None:
     """One PNG, three panels: the scene (front camera, top faces outlined), the heat map seen from
-    above, and the ``top_k`` highest cells; the true top faces are outlined in every panel."""
+    above, and the ``top_k`` highest cells; the true top faces and the demonstrated grasp are drawn,
+    and named in a legend, in every panel."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Polygon
 
-    fig, axes = plt.subplots(1, 3, figsize=(16, 5.2), gridspec_kw={"width_ratios": [1.25, 1, 1]})
+    fig, axes = plt.subplots(1, 3, figsize=(17, 5.8), gridspec_kw={"width_ratios": [1.25, 1, 1]})
     ax0, ax1, ax2 = axes
+    grasp_mark = {"marker": "X", "s": 110, "c": "magenta", "edgecolors": "black", "linewidths": 0.8, "zorder": 5}
     ax0.imshow(rgb)
     for quad in faces:
         uv = _project(np.asarray(quad, dtype=np.float64), K, E)
         ax0.add_patch(Polygon(uv, closed=True, fill=False, edgecolor="cyan", linewidth=1.2))
-    ax0.set_title("scene (front camera), top faces outlined")
+    handles0 = [Line2D([], [], color="cyan", lw=2, label="top face (ground truth)")]
+    if grasp_x is not None:
+        uv = _project(np.asarray(grasp_x, dtype=np.float64)[None], K, E)[0]
+        ax0.scatter([uv[0]], [uv[1]], **grasp_mark)
+        handles0.append(
+            Line2D([], [], marker="X", ms=10, mfc="magenta", mec="black", ls="none", label="demonstrated grasp")
+        )
+    ax0.legend(handles=handles0, loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=2, fontsize=8, frameon=False)
+    ax0.set_title("scene (front camera image)")
     ax0.set_axis_off()
 
     # Top views are drawn as the front camera sees the table (it looks from +x towards the robot):
@@ -136,35 +151,46 @@ def draw_figure(
     dy = (result.ys[1] - result.ys[0]) if len(result.ys) > 1 else 0.01
     extent = (result.ys[0] - dy / 2, result.ys[-1] + dy / 2, result.xs[-1] + dx / 2, result.xs[0] - dx / 2)
     im = ax1.imshow(result.best.T, origin="upper", extent=extent, cmap="viridis", aspect="equal")
-    fig.colorbar(im, ax=ax1, fraction=0.046, pad=0.04, label=f"Σ Θ over {result.views} view(s)")
-    zdesc = f"max over {len(result.zs)} heights" if len(result.zs) > 1 else f"z = {result.zs[0]:.3f} m"
-    ax1.set_title(f"objective seen from above ({zdesc})")
+    fig.colorbar(im, ax=ax1, fraction=0.046, pad=0.04, label=f"Σ Θ over {result.views} view(s) ({THETA_UNIT})")
+    zdesc = f"max over {len(result.zs)} heights per cell" if len(result.zs) > 1 else f"slice z = {result.zs[0]:.3f} m"
+    ax1.set_title(f"Σ Θ seen from above ({zdesc})")
 
     top = result.top_cells(top_k)
     ax2.set_facecolor("#f2f2f2")
     sc = ax2.scatter(top[:, 1], top[:, 0], c=top[:, 3], cmap="viridis", s=40, marker="s", edgecolors="none")
-    ax2.scatter(top[:1, 1], top[:1, 0], marker="*", s=260, c="red", edgecolors="black", label="max")
-    fig.colorbar(sc, ax=ax2, fraction=0.046, pad=0.04, label="Σ Θ")
+    ax2.scatter(top[:1, 1], top[:1, 0], marker="*", s=260, c="red", edgecolors="black", zorder=6)
+    fig.colorbar(sc, ax=ax2, fraction=0.046, pad=0.04, label=f"Σ Θ ({THETA_UNIT})")
     ax2.set_xlim(extent[0], extent[1])
     ax2.set_ylim(extent[2], extent[3])
     ax2.set_aspect("equal")
     hit = "on an object" if max_on_object(result, faces) else "NOT on an object"
-    ax2.set_title(f"top {len(top)} cells (max {hit})")
+    ax2.set_title(f"the {len(top)} highest cells (maximum {hit})")
 
     for ax in (ax1, ax2):
+        edge = "white" if ax is ax1 else "black"
         for quad in faces:
             yx = np.asarray(quad)[:, [1, 0]]
-            edge = "white" if ax is ax1 else "black"
             ax.add_patch(Polygon(yx, closed=True, fill=False, edgecolor=edge, linewidth=1.4))
+        handles = [Line2D([], [], color=edge, lw=2, label="top face (ground truth)")]
         if grasp_x is not None:
-            ax.scatter([grasp_x[1]], [grasp_x[0]], marker="x", s=60, c="orange", label="demonstrated grasp")
+            ax.scatter([grasp_x[1]], [grasp_x[0]], **grasp_mark)
+            handles.append(
+                Line2D([], [], marker="X", ms=10, mfc="magenta", mec="black", ls="none", label="demonstrated grasp")
+            )
+        if ax is ax2:
+            handles += [
+                Line2D([], [], marker="s", ms=7, color="tab:green", ls="none", label=f"top {len(top)} cells"),
+                Line2D([], [], marker="*", ms=14, mfc="red", mec="black", ls="none", label="maximum"),
+            ]
+        if ax is ax1:  # white outlines on the map; grey in the legend below it, so they show on white
+            handles[0] = Line2D([], [], color="0.6", lw=2, label="top face (ground truth; white on the map)")
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8, frameon=False)
         ax.set_xlabel("y (m)")
         ax.set_ylabel("x (m, away from the robot)")
-    ax2.legend(loc="lower left", fontsize=8, framealpha=0.8)
-    fig.suptitle(title)
+    fig.suptitle(f"{title}\n{THETA_NOTE}")
     fig.tight_layout()
     with atomic_path(Path(path)) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
+        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 

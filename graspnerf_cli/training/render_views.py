@@ -41,10 +41,27 @@ def render_view(
     return out.reshape(h, w, 3), hit.numpy().reshape(h, w)
 
 
-def _label(img: np.ndarray, text: str) -> np.ndarray:
-    bar = np.full((14, img.shape[1], 3), 255, np.uint8)
-    cv2.putText(bar, text, (2, 11), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
+TILE_WIDTH = 240  # px: tiles are upscaled (nearest) to about this width, so labels stay readable
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+
+def _upscale(img: np.ndarray, s: int) -> np.ndarray:
+    return cv2.resize(img, (img.shape[1] * s, img.shape[0] * s), interpolation=cv2.INTER_NEAREST)
+
+
+def _label(img: np.ndarray, text: str, color: tuple[int, int, int] = (0, 0, 0)) -> np.ndarray:
+    """A white bar with ``text`` (about 13 px high) above the tile."""
+    bar = np.full((26, img.shape[1], 3), 255, np.uint8)
+    cv2.putText(bar, text, (4, 19), FONT, 0.5, color, 1, cv2.LINE_AA)
     return np.concatenate([bar, img], axis=0)
+
+
+def _text_rows(width: int, lines: list[str], scale: float = 0.5) -> np.ndarray:
+    """White rows of text, one line each (title and notes of the grid)."""
+    rows = np.full((10 + 22 * len(lines), width, 3), 255, np.uint8)
+    for i, line in enumerate(lines):
+        cv2.putText(rows, line, (6, 24 + 22 * i), FONT, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    return rows
 
 
 def render_scene(run: Path, data_ref: str, scene_index: int, png: Path | None, device: str = "cpu") -> dict[str, Any]:
@@ -68,9 +85,10 @@ def render_scene(run: Path, data_ref: str, scene_index: int, png: Path | None, d
     low = np.asarray(manifest.workspace_low) - margin
     high = np.asarray(manifest.workspace_high) + margin
     names = ("front", "left", "right")
+    k = max(1, round(TILE_WIDTH / scene.rgb.shape[2]))
     pairs, rows = [], []
     for s in range(3):
-        tiles = [_label(scene.rgb[s], f"source {names[s]}")]
+        tiles = [_label(_upscale(scene.rgb[s], k), f"input: {names[s]}", (0, 0, 160))]
         for t in range(3):
             if t == s:
                 continue
@@ -89,11 +107,34 @@ def render_scene(run: Path, data_ref: str, scene_index: int, png: Path | None, d
             p = psnr(float(((img[mask] - gt[mask]) ** 2).mean()))
             pairs.append({"source": names[s], "target": names[t], "psnr": p})
             tiles += [
-                _label(scene.rgb[t], f"gt {names[t]}"),
-                _label((img * 255).round().astype(np.uint8), f"{p:.1f} dB"),
+                _label(_upscale(scene.rgb[t], k), f"ground truth: {names[t]}"),
+                _label(_upscale((img * 255).round().astype(np.uint8), k), f"render: {names[t]}, {p:.1f} dB"),
             ]
         rows.append(np.concatenate(tiles, axis=1))
     grid = np.concatenate(rows, axis=0)
+    bg = manifest.config.render.background
+    grid = np.concatenate(
+        [
+            _text_rows(
+                grid.shape[1],
+                [
+                    f"{ref} scene {scene_index}, NeRF {Path(run).name}: each row renders the two other cameras from one input"
+                ],
+                0.55,
+            ),
+            grid,
+            _text_rows(
+                grid.shape[1],
+                [
+                    "columns: input view | ground truth, render of the 2nd camera | ground truth, render of the 3rd camera",
+                    f"{bg} in a render: rays that miss the workspace box (+{margin * 100:.0f} cm margin); the NeRF models "
+                    "only that box. PSNR: pixels inside it.",
+                ],
+                0.45,
+            ),
+        ],
+        axis=0,
+    )
     out = {
         "run": str(run),
         "data": ref,
