@@ -10,6 +10,7 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import typer  # noqa: E402
+import typer.core  # noqa: E402
 
 from . import __version__
 from .commands import data as data_commands
@@ -17,6 +18,7 @@ from .commands import grasp as grasp_commands
 from .commands import nerf as nerf_commands
 from .commands import optimize as optimize_commands
 from .commands import report as report_commands
+from .commands import runs as runs_commands
 from .commands import schema as schema_commands
 from .commands import view as view_commands
 
@@ -28,7 +30,7 @@ app = typer.Typer(
     ),
     no_args_is_help=True,
     pretty_exceptions_enable=False,
-    add_completion=False,
+    add_completion=True,
     rich_markup_mode="rich",
 )
 
@@ -52,10 +54,52 @@ for module in (
     grasp_commands,
     optimize_commands,
     report_commands,
+    runs_commands,
     schema_commands,
     view_commands,
 ):
     module.register(app)
+
+
+EXAMPLES = {
+    "gen-scenes": "graspnerf gen-scenes --set B --episodes 20 --split train   # prints multi-B-train@v1",
+    "pretrain": "graspnerf pretrain --data multi-A-train --preset cpu   # prints the run folder",
+    "render": "graspnerf render --model runs/nerf/multi-A-train--cpu --data multi-A-test --scene 0 --png fig2.png",
+    "transfer": "graspnerf transfer --backbone runs/nerf/multi-A-train--cpu --data multi-B-train --preset cpu",
+    "heatmap": "graspnerf heatmap --model runs/grasp/M --data multi-B-test --scene 0 --png fig3.png",
+    "optimize": "graspnerf optimize --model runs/grasp/M --observation front.png left.png right.png cameras.json",
+    "evaluate": "graspnerf evaluate --model runs/grasp/M --data multi-B-test --views 3   # prints the eval run folder",
+    "report": "graspnerf report runs/eval --format markdown --figures figures/",
+    "view": "graspnerf view --data multi-B-test --scene 0 --save scene.rrd && rerun scene.rrd",
+    "datasets list": "graspnerf datasets list --json",
+    "datasets show": "graspnerf datasets show multi-B-train --scene 0 --png scene.png",
+    "datasets verify": "graspnerf datasets verify multi-B-train@v1",
+    "schema export": "graspnerf schema export --out schemas",
+    "schema check": "graspnerf schema check",
+    "runs list": "GRASPNERF_RUNS=quickstart-out/runs graspnerf runs list",
+}
+
+
+def _add_examples(typer_app: typer.Typer, prefix: str = "") -> None:
+    """Every command's help ends with an example (Typer's epilog)."""
+    for info in typer_app.registered_commands:
+        name = info.name or (info.callback.__name__ if info.callback else "")
+        example = EXAMPLES.get(f"{prefix}{name}")
+        if example and not info.epilog:
+            info.epilog = f"Example: {example}"
+    for group in typer_app.registered_groups:
+        _add_examples(group.typer_instance, f"{prefix}{group.name} ")
+
+
+_add_examples(app)
+
+
+def _flag_type(self, ctx):  # a boolean flag takes no value: show no type (was "--force <bool>")
+    return None if getattr(self, "is_flag", False) and not getattr(self, "count", False) else _plain_type(self, ctx)
+
+
+_plain_type = typer.core.TyperOption.display_type_rich
+typer.core.TyperOption.display_type_rich = _flag_type
 
 
 def main() -> None:

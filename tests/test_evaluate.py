@@ -45,6 +45,7 @@ def test_evaluate_writes_an_eval_run_and_skips_a_rerun(grasp_run, single_dataset
     out = tmp_path / "eval"
     res = _evaluate(grasp_run, single_dataset.path, out)
     assert res.exit_code == 0, res.output
+    assert res.stdout.strip().splitlines()[-1] == str(out)  # the last line on stdout is the eval run folder
     m: EvalManifest = RunDir(out).load_manifest(EvalManifest)  # type: ignore[assignment]
     assert m.kind == "eval" and m.task_label == "so" and m.scenes == [0, 2] and m.method == "gradient"
     assert (m.model.backbone, m.model.head) == ("no-NeRF", "single-grasp")  # from the manifests

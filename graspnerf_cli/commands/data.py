@@ -218,7 +218,8 @@ def show_cmd(
         for o in s["objects"]:
             console.print(f"  slot {o['slot']}: {o['name']} at {o['position']} yaw {o['yaw']}")
     if png is not None:
-        console.print(f"wrote {png} ({info['png']['width']}x{info['png']['height']})")
+        err_console.print(f"wrote {info['png']['width']}x{info['png']['height']} px:", highlight=False)
+        typer.echo(str(png))  # the last line on stdout is the file written
 
 
 @datasets_app.command("verify")

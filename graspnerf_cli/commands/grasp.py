@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from ..common.cli_support import console, handle_errors, print_json
+from ..common.cli_support import err_console, handle_errors, print_json
 from ..common.errors import UsageError
 
 
@@ -74,7 +74,8 @@ def transfer(
         print_json(result)
         return
     if result["status"] == "skipped":
-        console.print(f"[yellow]skipped[/]: {result['run']} already holds this run (pass --force to redo it)")
+        err_console.print(f"[yellow]skipped[/]: {result['run']} already holds this run (pass --force to redo it)")
+        typer.echo(str(result["run"]))  # the last line on stdout is the run folder
         return
     held = result.get("heldout")
     line = f"[green]trained[/] {result['run']} ({result['backbone_mode']}, {result['steps']} steps, loss {result['final_loss']:.3f})"
@@ -82,7 +83,8 @@ def transfer(
         line += (
             f"; held-out top-1 {held['top1']:.1%} (random {held['random_top1']:.2%}), mean rank {held['mean_rank']:.1f}"
         )
-    console.print(line, highlight=False)
+    err_console.print(line, highlight=False)
+    typer.echo(str(result["run"]))  # the last line on stdout is the run folder
 
 
 @handle_errors
@@ -116,9 +118,8 @@ def heatmap(
         return
     where = "on an object" if summary["max_on_object"] else "NOT on an object"
     mx = summary["max_x"]
-    console.print(
-        f"wrote {summary['png']}: maximum at ({mx[0]:.3f}, {mx[1]:.3f}, {mx[2]:.3f}) m, {where}", highlight=False
-    )
+    err_console.print(f"maximum at ({mx[0]:.3f}, {mx[1]:.3f}, {mx[2]:.3f}) m, {where}", highlight=False)
+    typer.echo(summary["png"])  # the last line on stdout is the file written
 
 
 def register(app: typer.Typer) -> None:

@@ -112,7 +112,9 @@ def render(
         return
     for p in out["pairs"]:
         typer.echo(f"{p['source']:>5} -> {p['target']:<5} PSNR {p['psnr']:.2f} dB")
-    typer.echo(f"mean PSNR {out['mean_psnr']:.2f} dB" + (f"; grid written to {out['png']}" if png else ""))
+    typer.echo(f"mean PSNR {out['mean_psnr']:.2f} dB")
+    if png:
+        typer.echo(out["png"])  # the last line on stdout is the file written
 
 
 def register(app: typer.Typer) -> None:

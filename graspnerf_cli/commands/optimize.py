@@ -100,8 +100,8 @@ def optimize(
             f"d = ({b.d[0]:.0f}, {b.d[1]:.0f}, {b.d[2]:.0f}), Θ = {b.score:.3f}",
             highlight=False,
         )
-    if out is not None and status == "fresh":
-        console.print(f"wrote {out}")
+    if out is not None:  # the last line on stdout is the file written
+        typer.echo(str(out))
 
 
 @handle_errors
@@ -130,8 +130,8 @@ def evaluate(
     json_out: bool = typer.Option(False, "--json", help="Print the eval manifest as JSON on stdout."),
 ) -> None:
     """Optimise on every scene of a test dataset; record best-success and lowest-from-5 errors (mm)."""
+    from ..grasping.evaluate import default_eval_dir, summary_lines
     from ..grasping.evaluate import evaluate as run_evaluate
-    from ..grasping.evaluate import summary_lines
 
     cfg = _config(
         preset.value, views=_views(views), method=method.value, candidates=candidates, steps=steps,
@@ -148,6 +148,8 @@ def evaluate(
         console.print("[yellow]skipped[/]: identical eval run exists (pass --force to redo it)")
     for line in summary_lines(manifest):
         console.print(line, highlight=False)
+    # the last line on stdout is the eval run folder
+    typer.echo(str(out if out is not None else default_eval_dir(model, manifest.dataset, manifest.config)))
 
 
 def register(app: typer.Typer) -> None:

@@ -14,7 +14,9 @@ from rich.markup import escape
 
 from .errors import GraspNerfError
 
-console = Console()
+# Piped or redirected output is for programs and files: never wrapped at 80 columns.
+_PIPED = not sys.stdout.isatty()
+console = Console(soft_wrap=_PIPED, width=240 if _PIPED else None)
 err_console = Console(stderr=True)
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -44,5 +46,7 @@ def print_json(obj: Any) -> None:
 
 
 def interactive() -> bool:
-    """Whether to draw rich progress bars (a terminal) or plain log lines (pipes, CI, --json)."""
-    return sys.stdout.isatty()
+    """Whether to draw rich progress bars (stderr is a terminal) or plain log lines (pipes, CI).
+
+    Bars go to stderr, so `gen-scenes ... > ref.txt` still shows one."""
+    return sys.stderr.isatty()

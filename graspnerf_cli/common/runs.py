@@ -19,6 +19,16 @@ from .atomic import atomic_path, ensure_writable_dir, write_text_atomic
 from .errors import UsageError, ValidationError
 
 MANIFEST = "manifest.json"
+RUNS_ENV = "GRASPNERF_RUNS"
+
+
+def runs_root() -> Path:
+    """Where runs go by default: $GRASPNERF_RUNS, else ./runs (as $GRASPNERF_DATASETS sets the store)."""
+    import os
+
+    return Path(os.environ.get(RUNS_ENV) or "runs")
+
+
 WEIGHTS = "weights.safetensors"
 METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"

@@ -5,12 +5,15 @@ from __future__ import annotations
 import pkgutil
 
 import numpy as np
-import pybullet as p
 
 from ..common.errors import UsageError
+from ..common.quiet import quiet_fds
 from .cameras import Camera
 from .catalog import CATALOG
 from .tasks import Placement
+
+with quiet_fds():  # pybullet prints "pybullet build time: ..." on import
+    import pybullet as p
 
 TABLE_COLOR = (0.62, 0.60, 0.57, 1.0)
 TABLE_HALF_SIZE = 1.0  # metres; large enough that every camera ray ends on the table
@@ -21,7 +24,8 @@ class World:
     stepping, so scenes are deterministic and cheap."""
 
     def __init__(self, renderer: str = "tiny", light_direction=(0.4, 0.3, 1.0)):
-        self.client = p.connect(p.DIRECT)
+        with quiet_fds():
+            self.client = p.connect(p.DIRECT)
         if self.client < 0:
             raise RuntimeError("pybullet could not start a DIRECT client")
         self.renderer = renderer

@@ -24,7 +24,7 @@ from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.progress import TrainingProgress
-from ..common.runs import RunDir
+from ..common.runs import RunDir, runs_root
 from ..common.torch_utils import pick_device, seed_everything
 from ..model.config import RenderConfig
 from ..model.render import RenderOutput, render_rays
@@ -76,7 +76,7 @@ class PretrainResult:
 
 def default_out(refs: list[str], preset: str) -> Path:
     names = "+".join(r.split("@")[0].replace("/", "_") for r in refs)
-    return Path("runs") / "nerf" / f"{names}--{preset}"
+    return runs_root() / "nerf" / f"{names}--{preset}"
 
 
 def _open(refs: list[str], flag: str):

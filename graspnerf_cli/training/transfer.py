@@ -28,7 +28,7 @@ from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.progress import TrainingProgress
-from ..common.runs import RunDir
+from ..common.runs import RunDir, runs_root
 from ..common.torch_utils import pick_device, seed_everything
 from ..model.config import ModelConfig
 from ..model.grasp_head import GraspSuccessModel, images_to_tensor
@@ -148,7 +148,7 @@ class TransferRequest:
 
 def default_out(req: TransferRequest, data_ref: str) -> Path:
     bb = req.backbone.name if req.backbone is not None else "none"
-    return Path("runs") / "grasp" / f"{data_ref.replace('@', '-')}--{bb}--{req.config.preset}"
+    return runs_root() / "grasp" / f"{data_ref.replace('@', '-')}--{bb}--{req.config.preset}"
 
 
 def joint_model_config(preset: str, image_size: tuple[int, int]) -> ModelConfig:

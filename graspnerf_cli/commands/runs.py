@@ -1,0 +1,115 @@
+"""`graspnerf runs list`: every finished run under the runs folder, with its lineage and key metric."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from ..common.cli_support import console, err_console, handle_errors, print_json
+from ..common.errors import UsageError
+
+runs_app = typer.Typer(help="List the finished runs (pretrain, transfer, evaluate).", no_args_is_help=True)
+KINDS = {"backbone": "nerf", "grasp_model": "grasp", "eval": "eval"}
+
+
+def _age(seconds: float) -> str:
+    for unit, size in (("d", 86400), ("h", 3600), ("min", 60)):
+        if seconds >= size:
+            return f"{seconds / size:.0f} {unit}"
+    return f"{seconds:.0f} s"
+
+
+def _row(path: Path, root: Path, m: dict[str, Any], now: float) -> dict[str, Any] | None:
+    kind = KINDS.get(str(m.get("kind")))
+    if kind is None:
+        return None
+    if kind == "nerf":
+        lineage = "data " + ", ".join(Path(d.get("path", "?")).name if "ref" not in d else d["ref"]
+                                      for d in m.get("datasets", []))  # fmt: skip
+        psnr = (m.get("metrics") or {}).get("heldout_psnr")
+        metric = {"name": "heldout_psnr_db", "value": psnr}
+    elif kind == "grasp":
+        bb = (m.get("backbone") or {}).get("path")
+        ds = m.get("dataset") or {}
+        lineage = f"backbone {Path(bb).name if bb else 'none'}, data {ds.get('ref', ds.get('path', '?'))}"
+        metric = {"name": "heldout_top1", "value": (m.get("heldout") or {}).get("top1")}
+    else:
+        model = m.get("model") or {}
+        lineage = (
+            f"model {Path(model.get('path', '?')).name} ({model.get('head')} / {model.get('backbone')}), "
+            f"data {(m.get('dataset') or {}).get('ref')}, {m.get('method')} {m.get('views')}v"
+        )
+        steps = (m.get("summary") or {}).get("steps") or [{}]
+        metric = {"name": "best_success_mean_mm", "value": (steps[-1].get("best_success") or {}).get("mean_mm")}
+    age = now - (path / "manifest.json").stat().st_mtime
+    return {"kind": kind, "name": str(path.relative_to(root)), "path": str(path), "lineage": lineage,
+            "metric": metric, "age_s": round(age, 1)}  # fmt: skip
+
+
+def list_runs(root: Path) -> list[dict[str, Any]]:
+    """One row per folder under ``root`` holding a finished run's manifest.json, sorted by kind and name."""
+    now = time.time()
+    rows = []
+    for mf in sorted(root.rglob("manifest.json")):
+        if "checkpoints" in mf.parts:
+            continue
+        try:
+            m = json.loads(mf.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            continue
+        row = _row(mf.parent, root, m, now) if isinstance(m, dict) else None
+        if row is not None:
+            rows.append(row)
+    order = list(KINDS.values())
+    return sorted(rows, key=lambda r: (order.index(r["kind"]), r["name"]))
+
+
+def _fmt_metric(metric: dict[str, Any]) -> str:
+    v = metric["value"]
+    if v is None:
+        return "n/a"
+    return {"heldout_psnr_db": f"{v:.2f} dB PSNR", "heldout_top1": f"top-1 {v:.1%}",
+            "best_success_mean_mm": f"{v:.1f} mm best-success"}[metric["name"]]  # fmt: skip
+
+
+@runs_app.command("list")
+@handle_errors
+def list_cmd(
+    root: Path | None = typer.Option(None, "--dir", help="Runs folder. Default: $GRASPNERF_RUNS, else ./runs."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON rows instead of a table."),
+) -> None:
+    """List finished runs: kind (nerf, grasp, eval), name, lineage, key metric and age.
+
+    Key metrics: nerf = held-out PSNR, grasp = held-out top-1, eval = best-success mean (mm) at the
+    last recorded step.
+
+    [bold]Example[/]: GRASPNERF_RUNS=quickstart-out/runs graspnerf runs list --json
+    """
+    from ..common.runs import runs_root
+
+    root = Path(root) if root is not None else runs_root()
+    if not root.is_dir():
+        raise UsageError(f"runs folder {root} does not exist", hint="pass --dir or set GRASPNERF_RUNS")
+    rows = list_runs(root)
+    if as_json:
+        print_json(rows)
+        return
+    if not rows:
+        err_console.print(f"no finished runs in {root}")
+        return
+    from rich.table import Table
+
+    table = Table(title=f"runs in {root}")
+    for col in ("kind", "name", "lineage", "key metric", "age"):
+        table.add_column(col, justify="right" if col in ("key metric", "age") else "left")
+    for r in rows:
+        table.add_row(r["kind"], r["name"], r["lineage"], _fmt_metric(r["metric"]), _age(r["age_s"]))
+    console.print(table)
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(runs_app, name="runs")
