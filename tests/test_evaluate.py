@@ -114,7 +114,8 @@ def test_optimize_on_an_observation_from_files(grasp_run, single_dataset, tmp_pa
         images.append(p)
     low, high = single_dataset.workspace
     cam = tmp_path / "cameras.json"
-    cam.write_text(json.dumps({"intrinsics": scene.intrinsics.tolist(), "extrinsics": scene.extrinsics.tolist(),
+    cam.write_text(json.dumps({"intrinsics": scene.intrinsics.tolist(), "extrinsics": "world_to_camera",
+                               "poses": scene.extrinsics.tolist(),
                                "workspace": {"low": low.tolist(), "high": high.tolist()}}))  # fmt: skip
     obs = [a for p in [*images, cam] for a in ("--observation", str(p))]
     base = ["optimize", "--model", str(grasp_run), *obs, *FAST, "--seed", "0"]
@@ -129,7 +130,8 @@ def test_optimize_on_an_observation_from_files(grasp_run, single_dataset, tmp_pa
     np.testing.assert_allclose(from_files["best"]["x"], from_data["best"]["x"], atol=1e-5)
     one = ["--observation", str(images[0]), "--observation", str(tmp_path / "one.json")]
     (tmp_path / "one.json").write_text(json.dumps({"intrinsics": scene.intrinsics[0].tolist(),
-                                                   "extrinsics": scene.extrinsics[0].tolist(),
+                                                   "extrinsics": "world_to_camera",
+                                                   "poses": scene.extrinsics[0].tolist(),
                                                    "workspace": {"low": low.tolist(), "high": high.tolist()}}))  # fmt: skip
     res = runner.invoke(app, ["optimize", "--model", str(grasp_run), *one, *FAST, "--views", "3"])
     assert res.exit_code == 2 and "--views 3 needs 3 cameras" in res.output

@@ -1,4 +1,4 @@
-"""Loading an observation that is not in a dataset: PNG/JPG images + K/extrinsics as JSON or npz."""
+"""Loading an observation that is not in a dataset: images + a camera file whose geometry is checked."""
 
 from __future__ import annotations
 
@@ -12,89 +12,170 @@ import pytest
 from graspnerf_cli.common.errors import UsageError, ValidationError
 from graspnerf_cli.grasping.observation import load_observation
 
-K = np.array([[100.0, 0, 39.5], [0, 100.0, 31.5], [0, 0, 1]])
-E = np.eye(4)
-E[2, 3] = 1.0
+
+@pytest.fixture()
+def real(single_dataset):
+    """The calibration of a simulated scene: K (3,3,3), world-to-camera E (3,4,4), workspace, rgb."""
+    s = single_dataset[0]
+    low, high = single_dataset.workspace
+    return s.intrinsics.copy(), s.extrinsics.copy(), {"low": low.tolist(), "high": high.tolist()}, s.rgb.copy()
 
 
-def _images(tmp_path: Path, n: int = 3) -> tuple[list[Path], np.ndarray]:
-    rng = np.random.default_rng(0)
-    rgb = rng.integers(0, 256, size=(n, 64, 80, 3), dtype=np.uint8)
+def _write_images(tmp_path: Path, rgb: np.ndarray, names=("front.png", "left.png", "right.png")) -> list[Path]:
     paths = []
-    for i in range(n):
-        p = tmp_path / f"cam{i}.png"
-        cv2.imwrite(str(p), cv2.cvtColor(rgb[i], cv2.COLOR_RGB2BGR))
+    for img, name in zip(rgb, names, strict=False):
+        p = tmp_path / name
+        cv2.imwrite(str(p), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
         paths.append(p)
-    return paths, rgb
+    return paths
 
 
-def test_png_plus_json(tmp_path: Path) -> None:
-    paths, rgb = _images(tmp_path)
-    cam = tmp_path / "cameras.json"
-    cam.write_text(json.dumps({"intrinsics": [K.tolist()] * 3, "extrinsics": [E.tolist()] * 3,
-                               "workspace": {"low": [0.3, -0.2, 0.0], "high": [0.7, 0.2, 0.12]}}))  # fmt: skip
-    obs = load_observation([*paths, cam])
-    assert obs.views == 3
-    np.testing.assert_array_equal(obs.rgb, rgb)  # PNG is lossless and channels come back as RGB
-    np.testing.assert_allclose(obs.intrinsics[1], K)
-    np.testing.assert_allclose(obs.workspace[1], [0.7, 0.2, 0.12])
+def _cam(tmp_path: Path, **fields) -> Path:
+    p = tmp_path / "cameras.json"
+    p.write_text(json.dumps({k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in fields.items()}))
+    return p
 
 
-def test_one_jpg_with_unbatched_camera(tmp_path: Path) -> None:
-    rgb = np.zeros((64, 80, 3), np.uint8)
-    rgb[:, :40] = (220, 20, 20)  # red left half, blue right half: checks the BGR -> RGB order
-    rgb[:, 40:] = (20, 20, 220)
-    jpg = tmp_path / "front.jpg"
-    cv2.imwrite(str(jpg), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-    cam = tmp_path / "cam.json"
-    cam.write_text(json.dumps({"intrinsics": K.tolist(), "extrinsics": E.tolist()}))
-    obs = load_observation([jpg, cam])
-    assert obs.rgb.shape == (1, 64, 80, 3) and obs.intrinsics.shape == (1, 3, 3) and obs.workspace is None
-    assert np.abs(obs.rgb[0, 10, 10].astype(int) - [220, 20, 20]).max() < 15
-    assert np.abs(obs.rgb[0, 10, 70].astype(int) - [20, 20, 220]).max() < 15
+def _inverse(E: np.ndarray) -> np.ndarray:
+    return np.stack([np.linalg.inv(e) for e in E])
 
 
-def test_npz_with_images_inside(tmp_path: Path) -> None:
-    _, rgb = _images(tmp_path)
+def test_world_to_camera_and_camera_to_world_give_the_same_observation(tmp_path, real) -> None:
+    K, E, ws, rgb = real
+    imgs = _write_images(tmp_path, rgb)
+    a = load_observation([*imgs, _cam(tmp_path, intrinsics=K, extrinsics="world_to_camera", poses=E, workspace=ws)])
+    np.testing.assert_array_equal(a.rgb, rgb)  # PNG is lossless and channels come back as RGB
+    b = load_observation([*imgs, _cam(tmp_path, intrinsics=K, extrinsics="camera_to_world", poses=_inverse(E),
+                                      workspace=ws)])  # fmt: skip
+    np.testing.assert_allclose(a.extrinsics, E)
+    np.testing.assert_allclose(b.extrinsics, E, atol=1e-9)
+
+
+def test_the_convention_must_be_declared(tmp_path, real) -> None:
+    K, E, ws, rgb = real
+    imgs = _write_images(tmp_path, rgb)
+    with pytest.raises(ValidationError, match="'extrinsics' is missing"):
+        load_observation([*imgs, _cam(tmp_path, intrinsics=K, poses=E, workspace=ws)])
+    with pytest.raises(ValidationError, match="matrices go in 'poses'"):
+        load_observation([*imgs, _cam(tmp_path, intrinsics=K, extrinsics=E, workspace=ws)])  # the old format
+    with pytest.raises(ValidationError, match="world_to_camera"):
+        load_observation([*imgs, _cam(tmp_path, intrinsics=K, extrinsics="cam2world", poses=E, workspace=ws)])
+
+
+def test_the_wrong_convention_or_order_is_caught_by_the_geometry(tmp_path, real) -> None:
+    K, E, ws, rgb = real
+    imgs = _write_images(tmp_path, rgb)
+    # camera-to-world matrices (what ROS tf gives) declared as world-to-camera: exit 2, not a wrong grasp
+    cam = _cam(tmp_path, intrinsics=K, extrinsics="world_to_camera", poses=_inverse(E), workspace=ws)
+    with pytest.raises(ValidationError, match="camera 1 does not see the workspace: wrong extrinsics convention"):
+        load_observation([*imgs, cam])
+    # a workspace elsewhere (another frame): also not seen
+    far = {"low": [2.0, 2.0, 0.0], "high": [2.4, 2.4, 0.12]}
+    with pytest.raises(ValidationError, match="does not see the workspace"):
+        load_observation([*imgs, _cam(tmp_path, intrinsics=K, extrinsics="world_to_camera", poses=E, workspace=far)])
+    # the camera file can name the images: given in another order, they are put in its order
+    cam = _cam(tmp_path, intrinsics=K, extrinsics="world_to_camera", poses=E, workspace=ws,
+               images=["front.png", "left.png", "right.png"])  # fmt: skip
+    obs = load_observation([imgs[2], imgs[0], imgs[1], cam])
+    np.testing.assert_array_equal(obs.rgb, rgb)
+    with pytest.raises(UsageError, match="names images"):
+        load_observation([imgs[0], imgs[1], cam])
+
+
+def test_ros_camera_info_k_and_p(tmp_path, real) -> None:
+    K, E, ws, rgb = real
+    imgs = _write_images(tmp_path, rgb)
+    flat_k = K.reshape(3, 9)
+    obs = load_observation([*imgs, _cam(tmp_path, K=flat_k, extrinsics="world_to_camera", poses=E, workspace=ws)])
+    np.testing.assert_allclose(obs.intrinsics, K)
+    P = np.concatenate([K, np.zeros((3, 3, 1))], axis=2).reshape(3, 12)
+    obs = load_observation([*imgs, _cam(tmp_path, P=P, extrinsics="world_to_camera", poses=E, workspace=ws)])
+    np.testing.assert_allclose(obs.intrinsics, K)
+
+
+def test_bad_intrinsics_rotations_and_workspaces(tmp_path, real) -> None:
+    K, E, ws, rgb = real
+    imgs = _write_images(tmp_path, rgb)
+    bad = K.copy()
+    bad[0] = bad[0].T  # transposed K: not upper-triangular
+    bad[0] = K[0].T
+    with pytest.raises(ValidationError, match="not upper-triangular"):
+        load_observation([*imgs, _cam(tmp_path, intrinsics=bad, extrinsics="world_to_camera", poses=E, workspace=ws)])
+    neg = K.copy()
+    neg[1, 1, 1] = -neg[1, 1, 1]
+    with pytest.raises(ValidationError, match="camera 2's focal lengths must be positive"):
+        load_observation([*imgs, _cam(tmp_path, intrinsics=neg, extrinsics="world_to_camera", poses=E, workspace=ws)])
+    mirrored = E.copy()
+    mirrored[2, :3, 0] *= -1  # det -1
+    with pytest.raises(ValidationError, match="camera 3's rotation is not orthonormal with det"):
+        load_observation([*imgs, _cam(tmp_path, intrinsics=K, extrinsics="world_to_camera", poses=mirrored,
+                                      workspace=ws)])  # fmt: skip
+    nan = E.copy()
+    nan[0, 0, 3] = np.nan
+    cam = tmp_path / "nan.json"
+    cam.write_text(json.dumps({"intrinsics": K.tolist(), "extrinsics": "world_to_camera", "poses": nan.tolist(),
+                               "workspace": ws}).replace("NaN", "NaN"))  # fmt: skip
+    with pytest.raises(ValidationError, match="NaN or infinite"):
+        load_observation([*imgs, cam])
+    mm = {"low": [300.0, -200.0, 0.0], "high": [700.0, 200.0, 120.0]}  # millimetres by mistake
+    with pytest.raises(ValidationError, match="not a tabletop box"):
+        load_observation([*imgs, _cam(tmp_path, intrinsics=K, extrinsics="world_to_camera", poses=E, workspace=mm)])
+
+
+def test_other_resolutions_are_resized_and_k_scaled(tmp_path, real) -> None:
+    K, E, ws, rgb = real
+    h, w = rgb.shape[1:3]
+    big = np.stack([cv2.resize(im, (2 * w, 2 * h), interpolation=cv2.INTER_NEAREST) for im in rgb])
+    K2 = K.copy()
+    K2[:, :2, :2] *= 2
+    K2[:, :2, 2] = (K[:, :2, 2] + 0.5) * 2 - 0.5  # the same camera at twice the resolution
+    imgs = _write_images(tmp_path, big)
+    logs: list[str] = []
+    cam = _cam(tmp_path, intrinsics=K2, extrinsics="world_to_camera", poses=E, workspace=ws)
+    obs = load_observation([*imgs, cam], image_size=(h, w), log=logs.append)
+    assert obs.rgb.shape == rgb.shape
+    np.testing.assert_allclose(obs.intrinsics, K, atol=1e-9)
+    assert len(logs) == 1 and f"to the model's {w}x{h} px" in logs[0]
+
+
+def test_distortion_coefficients_undistort_the_images(tmp_path, real) -> None:
+    K, E, ws, rgb = real
+    imgs = _write_images(tmp_path, rgb)
+    zero = load_observation([*imgs, _cam(tmp_path, intrinsics=K, extrinsics="world_to_camera", poses=E,
+                                         workspace=ws, distortion=np.zeros((3, 5)))])  # fmt: skip
+    np.testing.assert_array_equal(zero.rgb, rgb)  # zero coefficients change nothing
+    d = np.tile([0.2, 0.0, 0.0, 0.0, 0.0], (3, 1))
+    logs: list[str] = []
+    bent = load_observation([*imgs, _cam(tmp_path, intrinsics=K, extrinsics="world_to_camera", poses=E,
+                                         workspace=ws, distortion=d)], log=logs.append)  # fmt: skip
+    assert not np.array_equal(bent.rgb, rgb) and "undistorted" in logs[0]
+
+
+def test_npz_with_images_inside(tmp_path, real) -> None:
+    K, E, ws, rgb = real
     z = tmp_path / "obs.npz"
-    np.savez(z, rgb=rgb, intrinsics=np.stack([K] * 3), extrinsics=np.stack([E] * 3),
-             workspace_low=np.array([0.3, -0.2, 0.0]), workspace_high=np.array([0.7, 0.2, 0.12]))  # fmt: skip
+    np.savez(z, rgb=rgb, intrinsics=K, extrinsics="camera_to_world", poses=_inverse(E),
+             workspace_low=np.array(ws["low"]), workspace_high=np.array(ws["high"]))  # fmt: skip
     obs = load_observation([z])
     np.testing.assert_array_equal(obs.rgb, rgb)
-    assert obs.extrinsics.shape == (3, 4, 4) and obs.workspace is not None
+    np.testing.assert_allclose(obs.extrinsics, E, atol=1e-9)
 
 
-def test_npz_cameras_with_png_images(tmp_path: Path) -> None:
-    paths, rgb = _images(tmp_path, 2)
-    z = tmp_path / "cams.npz"
-    np.savez(z, intrinsics=np.stack([K] * 2), extrinsics=np.stack([E] * 2))
-    obs = load_observation([*paths, z])
-    assert obs.views == 2
-    np.testing.assert_array_equal(obs.rgb, rgb)
-
-
-def test_bad_observations(tmp_path: Path) -> None:
-    paths, _ = _images(tmp_path)
-    cam = tmp_path / "cam.json"
-    cam.write_text(json.dumps({"intrinsics": [K.tolist()] * 2, "extrinsics": [E.tolist()] * 3}))
+def test_bad_files(tmp_path, real) -> None:
+    K, E, ws, rgb = real
+    imgs = _write_images(tmp_path, rgb)
+    cam = _cam(tmp_path, intrinsics=K[:2], extrinsics="world_to_camera", poses=E)
     with pytest.raises(ValidationError, match="'intrinsics' has shape"):
-        load_observation([*paths, cam])
+        load_observation([*imgs, cam])
     with pytest.raises(UsageError, match="exactly one camera file"):
-        load_observation(paths)
+        load_observation(imgs)
     with pytest.raises(UsageError, match="does not exist"):
         load_observation([tmp_path / "nope.png", cam])
-    cam.write_text(json.dumps({"intrinsics": [K.tolist()] * 3}))
-    with pytest.raises(ValidationError, match="'extrinsics' is missing"):
-        load_observation([*paths, cam])
     broken = tmp_path / "broken.png"
     broken.write_bytes(b"not a png")
-    cam.write_text(json.dumps({"intrinsics": K.tolist(), "extrinsics": E.tolist()}))
     with pytest.raises(UsageError, match="cannot read image"):
         load_observation([broken, cam])
-    cam.write_text(
-        json.dumps(
-            {"intrinsics": K.tolist(), "extrinsics": E.tolist(), "workspace": {"low": [0, 0, 0], "high": [0, 1, 1]}}
-        )
-    )
+    cam = _cam(tmp_path, intrinsics=K[0], extrinsics="world_to_camera", poses=E[0],
+               workspace={"low": [0, 0, 0], "high": [0, 1, 1]})  # fmt: skip
     with pytest.raises(ValidationError, match="low < high"):
-        load_observation([paths[0], cam])
+        load_observation([imgs[0], cam])

@@ -38,7 +38,7 @@ def optimize_grasps(
     lineage = read_lineage(model_dir)
     model_link = {"path": lineage.path, "fingerprint": lineage.fingerprint}
     if observation:
-        obs = load_observation(list(observation))
+        obs = load_observation(list(observation), image_size=_model_image_size(Path(model_dir)), log=log)
         check_views(cfg, obs.views, "--observation")
         if obs.workspace is None:
             raise UsageError(
@@ -90,6 +90,17 @@ def optimize_grasps(
     if out is not None:
         write_output(out, output)
     return output, "fresh"
+
+
+def _model_image_size(model_dir: Path) -> tuple[int, int] | None:
+    """The image size (H, W) the grasp model was trained at, from its manifest."""
+    import json
+
+    try:
+        size = json.loads((model_dir / "manifest.json").read_text(encoding="utf-8"))["model"]["image_size"]
+        return int(size[0]), int(size[1])
+    except (OSError, KeyError, TypeError, ValueError, IndexError):
+        return None
 
 
 def _read(path: Path) -> GraspsOutput:

@@ -1,16 +1,25 @@
 """An observation that is not in a dataset: what a user with a real robot runs `optimize` on.
 
-Given as files (``--observation`` repeated):
-- image files (.png/.jpg/.jpeg, read with OpenCV, any number of views, in camera order) plus one
-  camera file, .json or .npz, with ``intrinsics`` (V, 3, 3) and ``extrinsics`` (V, 4, 4)
-  world-to-camera (OpenCV convention, as in a dataset), and optionally ``workspace``
-  ({"low": [x, y, z], "high": [x, y, z]} in JSON; ``workspace_low``/``workspace_high`` in npz);
+Given as files (``--observation`` repeated); the whole path is documented in docs/OBSERVATION.md:
+- image files (.png/.jpg/.jpeg, read with OpenCV, any number of views, in camera order, or in the
+  order the camera file's ``images`` names them) plus one camera file, .json or .npz, with
+  ``extrinsics``: "world_to_camera" or "camera_to_world" (required: the convention of ``poses``),
+  ``poses`` (V, 4, 4), the intrinsics as ``intrinsics`` (V, 3, 3) or ROS CameraInfo's flat ``K``
+  (V, 9) or ``P`` (V, 12), optionally ``distortion`` (V, N) OpenCV coefficients (the images are then
+  undistorted with cv2.undistort), and ``workspace`` ({"low": [x, y, z], "high": [x, y, z]} in JSON;
+  ``workspace_low``/``workspace_high`` in npz);
 - or one .npz holding ``rgb`` (V, H, W, 3) uint8 as well.
+
+Before anything is optimised the geometry is checked: K upper-triangular with positive focal lengths,
+R orthonormal with det +1, a finite workspace of sane size, and every corner of the workspace box in
+front of every camera and inside its image. Images of another size than the model's are resized, K
+scaled to match.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +28,10 @@ import numpy as np
 from ..common.errors import UsageError, ValidationError
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg"}
+CONVENTIONS = ("world_to_camera", "camera_to_world")
+MAX_WORKSPACE_M = 5.0  # a tabletop workspace: anything larger is a unit error (mm?) or a typo
+MIN_WORKSPACE_M = 0.01
+IMAGE_TOLERANCE = 0.02  # a projected workspace corner may lie this share of the image size outside it
 CAMERA_SUFFIXES = {".json", ".npz"}
 
 
@@ -56,6 +69,9 @@ def _read_cameras(path: Path) -> dict[str, np.ndarray]:
             raise UsageError(f"cannot read {path}: {exc}", hint="give an .npz written by numpy.savez") from exc
         if "workspace_low" in data and "workspace_high" in data:
             data["workspace"] = np.stack([data.pop("workspace_low"), data.pop("workspace_high")])
+        for k in ("extrinsics", "images"):  # strings in an npz: 0-d / 1-d unicode arrays
+            if k in data and data[k].dtype.kind == "U":
+                data[k] = data[k].tolist()
         return data
     try:
         raw = json.loads(path.read_text(encoding="utf-8"))
@@ -63,7 +79,16 @@ def _read_cameras(path: Path) -> dict[str, np.ndarray]:
         raise UsageError(f"cannot read {path}: {exc}", hint="give a JSON file with intrinsics and extrinsics") from exc
     if not isinstance(raw, dict):
         raise ValidationError(f"{path}: expected a JSON object with 'intrinsics' and 'extrinsics'")
-    data = {k: np.asarray(raw[k], dtype=np.float64) for k in ("intrinsics", "extrinsics") if k in raw}
+    data: dict = {}
+    for k in ("intrinsics", "K", "P", "poses", "distortion"):
+        if k in raw:
+            try:
+                data[k] = np.asarray(raw[k], dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValidationError(f"{path}: field '{k}' is not an array of numbers") from exc
+    for k in ("extrinsics", "images"):
+        if k in raw:
+            data[k] = raw[k]
     ws = raw.get("workspace")
     if ws is not None:
         try:
@@ -85,8 +110,119 @@ def _check_shape(name: str, arr: np.ndarray, shape: tuple[int, ...], path: Path)
     return arr
 
 
-def load_observation(files: list[Path]) -> Observation:
-    """Images + one camera file (or one .npz with rgb) -> Observation; bad input is a one-line error."""
+def _intrinsics(data: dict, v: int, path: Path) -> np.ndarray:
+    """K (V, 3, 3) from ``intrinsics`` (V, 3, 3), ROS CameraInfo ``K`` (V, 9) or ``P`` (V, 12 / 3x4)."""
+    if "intrinsics" in data:
+        return _check_shape("intrinsics", data["intrinsics"], (v, 3, 3), path)
+    if "K" in data:
+        k = np.asarray(data["K"], dtype=np.float64)
+        return _check_shape("K", k.reshape(*k.shape[:-1], 3, 3) if k.shape[-1:] == (9,) else k, (v, 3, 3), path)
+    if "P" in data:
+        p = np.asarray(data["P"], dtype=np.float64)
+        p = _check_shape("P", p.reshape(*p.shape[:-1], 3, 4) if p.shape[-1:] == (12,) else p, (v, 3, 4), path)
+        return np.ascontiguousarray(p[:, :, :3])  # a monocular P = [K' | 0]: K' of the rectified image
+    raise ValidationError(
+        f"{path}: no intrinsics", hint="give 'intrinsics' (V,3,3), or ROS CameraInfo 'K' (9) or 'P' (12)"
+    )
+
+
+def _check_intrinsics(K: np.ndarray, path: Path) -> None:
+    for i, k in enumerate(K):
+        if abs(k[1, 0]) + abs(k[2, 0]) + abs(k[2, 1]) > 1e-9 or abs(k[2, 2] - 1) > 1e-6:
+            raise ValidationError(
+                f"{path}: camera {i + 1}'s K is not upper-triangular with K[2,2] = 1: {k.tolist()}",
+                hint="ROS K and P are row-major: [fx 0 cx, 0 fy cy, 0 0 1]",
+            )
+        if not (k[0, 0] > 0 and k[1, 1] > 0):
+            raise ValidationError(f"{path}: camera {i + 1}'s focal lengths must be positive, got {k[0, 0]}, {k[1, 1]}")
+
+
+def _world_to_camera(poses: np.ndarray, convention: object, path: Path) -> np.ndarray:
+    if convention not in CONVENTIONS:
+        raise ValidationError(
+            f"{path}: field 'extrinsics' must say the convention of 'poses': "
+            f'"world_to_camera" or "camera_to_world", got {convention!r}',
+            hint="ROS tf and hand-eye calibration give camera_to_world (the camera's pose in the world)",
+        )
+    for i, T in enumerate(poses):
+        R = T[:3, :3]
+        if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-6):
+            raise ValidationError(f"{path}: camera {i + 1}'s pose has last row {T[3].tolist()}, expected [0, 0, 0, 1]")
+        if np.abs(R @ R.T - np.eye(3)).max() > 1e-3 or np.linalg.det(R) < 0:
+            raise ValidationError(
+                f"{path}: camera {i + 1}'s rotation is not orthonormal with det +1 (det {np.linalg.det(R):.4f})",
+                hint="give a rigid transform in metres; a mirrored or scaled R is a calibration error",
+            )
+    if convention == "world_to_camera":
+        return poses
+    out = np.empty_like(poses)
+    for i, T in enumerate(poses):
+        R, t = T[:3, :3], T[:3, 3]
+        out[i] = np.eye(4)
+        out[i, :3, :3] = R.T
+        out[i, :3, 3] = -R.T @ t
+    return out
+
+
+def check_sees_workspace(K: np.ndarray, E: np.ndarray, image_size: tuple[int, int], workspace) -> None:
+    """Every corner of the workspace box must lie in front of every camera and inside its image
+    (within a 2 % tolerance); otherwise the calibration does not describe these images."""
+    low, high = (np.asarray(a, dtype=np.float64) for a in workspace)
+    corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
+    h, w = image_size
+    for i in range(len(K)):
+        cam = corners @ E[i, :3, :3].T + E[i, :3, 3]
+        ok = bool((cam[:, 2] > 1e-6).all())
+        if ok:
+            uv = cam @ K[i].T
+            uv = uv[:, :2] / uv[:, 2:]
+            tol = IMAGE_TOLERANCE * np.array([w, h])
+            ok = bool(((uv >= -0.5 - tol) & (uv <= np.array([w, h]) - 0.5 + tol)).all())
+        if not ok:
+            raise ValidationError(
+                f"camera {i + 1} does not see the workspace: wrong extrinsics convention or order?",
+                hint="every corner of the workspace box must project inside every image (docs/OBSERVATION.md)",
+            )
+
+
+def _resize(rgb: np.ndarray, K: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Images to (h, w) and K scaled to match (OpenCV pixel centres: c' = (c + 0.5) s - 0.5)."""
+    import cv2
+
+    h, w = size
+    H, W = rgb.shape[1:3]
+    sx, sy = w / W, h / H
+    out = np.stack([cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA) for img in rgb])
+    K = K.copy()
+    K[:, 0, 0] *= sx
+    K[:, 0, 1] *= sx
+    K[:, 1, 1] *= sy
+    K[:, 0, 2] = (K[:, 0, 2] + 0.5) * sx - 0.5
+    K[:, 1, 2] = (K[:, 1, 2] + 0.5) * sy - 0.5
+    return out, K
+
+
+def _order_images(images: list[Path], names: object, path: Path) -> list[Path]:
+    """The images in the order the camera file's ``images`` lists them (by file name)."""
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ValidationError(f"{path}: field 'images' must be a list of image file names, one per camera")
+    by_name = {f.name: f for f in images}
+    missing = [n for n in names if Path(n).name not in by_name]
+    if missing or len(names) != len(images):
+        raise UsageError(
+            f"the camera file names images {names} but --observation gave {[f.name for f in images]}",
+            hint="give exactly the images the camera file lists",
+        )
+    return [by_name[Path(n).name] for n in names]
+
+
+def load_observation(
+    files: list[Path], *, image_size: tuple[int, int] | None = None, log: Callable[[str], None] | None = None
+) -> Observation:
+    """Images + one camera file (or one .npz with rgb) -> Observation; bad input is a one-line error.
+
+    ``image_size`` (H, W): the model's; images of another size are resized to it (K scaled), and
+    ``log`` says so in one line."""
     files = [Path(f) for f in files]
     for f in files:
         if not f.is_file():
@@ -105,6 +241,8 @@ def load_observation(files: list[Path]) -> Observation:
         )
     cam_path = cams[0]
     data = _read_cameras(cam_path)
+    if images and "images" in data:
+        images = _order_images(images, data["images"], cam_path)
     if images:
         rgbs = [_read_image(f) for f in images]
         if len({r.shape for r in rgbs}) != 1:
@@ -119,18 +257,50 @@ def load_observation(files: list[Path]) -> Observation:
     else:
         raise UsageError("--observation gave no images", hint="add PNG/JPG files or an 'rgb' array to the .npz")
     v = rgb.shape[0]
-    for key in ("intrinsics", "extrinsics"):
+    if "extrinsics" in data and not isinstance(data["extrinsics"], str):
+        raise ValidationError(
+            f"{cam_path}: field 'extrinsics' must be \"world_to_camera\" or \"camera_to_world\"; the matrices go in 'poses'",
+            hint="see docs/OBSERVATION.md",
+        )
+    for key, hint in (
+        ("extrinsics", 'say "extrinsics": "world_to_camera" or "camera_to_world" (docs/OBSERVATION.md)'),
+        ("poses", "give each camera's 4x4 pose, in the convention 'extrinsics' names"),
+    ):
         if key not in data:
-            raise ValidationError(
-                f"{cam_path}: field '{key}' is missing", hint="give K (V,3,3) and world-to-camera (V,4,4)"
-            )
-    K = _check_shape("intrinsics", data["intrinsics"], (v, 3, 3), cam_path)
-    E = _check_shape("extrinsics", data["extrinsics"], (v, 4, 4), cam_path)
+            raise ValidationError(f"{cam_path}: field '{key}' is missing", hint=hint)
+    K = _intrinsics(data, v, cam_path)
+    _check_intrinsics(K, cam_path)
+    E = _world_to_camera(_check_shape("poses", data["poses"], (v, 4, 4), cam_path), data["extrinsics"], cam_path)
+    if "distortion" in data:
+        import cv2
+
+        D = np.asarray(data["distortion"], dtype=np.float64).reshape(v, -1)
+        if not np.all(np.isfinite(D)):
+            raise ValidationError(f"{cam_path}: field 'distortion' holds NaN or infinite values")
+        rgb = np.stack([cv2.undistort(rgb[i], K[i], D[i]) for i in range(v)])
+        if log is not None:
+            log(f"observation: undistorted {v} image(s) with the camera file's distortion coefficients")
     ws = None
     if "workspace" in data:
         w = np.asarray(data["workspace"], dtype=np.float64)
-        if w.shape != (2, 3) or not np.all(w[1] > w[0]):
-            raise ValidationError(f"{cam_path}: field 'workspace' must have low < high in x, y and z")
+        if w.shape != (2, 3) or not np.all(np.isfinite(w)) or not np.all(w[1] > w[0]):
+            raise ValidationError(f"{cam_path}: field 'workspace' must be finite with low < high in x, y and z")
+        ext = w[1] - w[0]
+        if ext.max() > MAX_WORKSPACE_M or ext.min() < MIN_WORKSPACE_M:
+            raise ValidationError(
+                f"{cam_path}: workspace extent {ext.round(4).tolist()} m is not a tabletop box "
+                f"({MIN_WORKSPACE_M}-{MAX_WORKSPACE_M} m per side)",
+                hint="the workspace is in metres, in the world frame",
+            )
         ws = (w[0], w[1])
+    if image_size is not None and tuple(rgb.shape[1:3]) != tuple(image_size):
+        H, W = rgb.shape[1:3]
+        rgb, K = _resize(rgb, K, image_size)
+        if log is not None:
+            log(
+                f"observation: resized {v} image(s) from {W}x{H} to the model's {image_size[1]}x{image_size[0]} px, K scaled to match"
+            )
+    if ws is not None:
+        check_sees_workspace(K, E, rgb.shape[1:3], ws)
     sources = tuple(str(f) for f in images) or (str(cam_path),)
     return Observation(rgb=rgb, intrinsics=K, extrinsics=E, workspace=ws, sources=sources)
