@@ -111,8 +111,8 @@ def optimize(
             f"d = ({b.d[0]:.0f}, {b.d[1]:.0f}, {b.d[2]:.0f}), Θ = {b.score:.3f}",
             highlight=False,
         )
-    if out is not None and status == "fresh":
-        console.print(f"wrote {out}")
+    if out is not None:  # the last line on stdout is the file written
+        typer.echo(str(out))
 
 
 @handle_errors
@@ -170,7 +170,7 @@ def evaluate(
         console.print("[yellow]skipped[/]: identical eval run exists (pass --force to redo it)")
     for line in summary_lines(manifest):
         console.print(line, highlight=False)
-    console.print(str(run_dir), highlight=False, soft_wrap=True)
+    typer.echo(str(run_dir))  # the last line on stdout is the eval run folder
 
 
 def register(app: typer.Typer) -> None:

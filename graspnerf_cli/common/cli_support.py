@@ -10,10 +10,13 @@ from typing import Any, TypeVar
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from .errors import GraspNerfError
 
-console = Console()
+# Piped or redirected output is for programs and files: never wrapped at 80 columns.
+_PIPED = not sys.stdout.isatty()
+console = Console(soft_wrap=_PIPED, width=240 if _PIPED else None)
 err_console = Console(stderr=True)
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -27,7 +30,7 @@ def handle_errors(func: F) -> F:
         try:
             return func(*args, **kwargs)
         except GraspNerfError as exc:
-            err_console.print(f"[bold red]error:[/] {exc.one_line()}", highlight=False, soft_wrap=True)
+            err_console.print(f"[bold red]error:[/] {escape(exc.one_line())}", highlight=False, soft_wrap=True)
             raise typer.Exit(code=exc.exit_code) from exc
         except KeyboardInterrupt:
             err_console.print("[bold red]interrupted[/]: nothing half-written was left; re-run to continue")
@@ -43,5 +46,7 @@ def print_json(obj: Any) -> None:
 
 
 def interactive() -> bool:
-    """Whether to draw rich progress bars (a terminal) or plain log lines (pipes, CI, --json)."""
-    return sys.stdout.isatty()
+    """Whether to draw rich progress bars (stderr is a terminal) or plain log lines (pipes, CI).
+
+    Bars go to stderr, so `gen-scenes ... > ref.txt` still shows one."""
+    return sys.stderr.isatty()

@@ -21,7 +21,7 @@ from ..common.atomic import fingerprint, write_text_atomic
 from ..common.errors import UsageError, ValidationError
 from ..common.precision import resolve_precision
 from ..common.progress import TrainingProgress
-from ..common.runs import RunDir
+from ..common.runs import RunDir, runs_root
 from .config import OptimizeConfig
 from .eval_manifest import (
     EVAL_SCHEMA,
@@ -275,9 +275,9 @@ def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force
 
 
 def default_eval_dir(model_dir: Path, info: DatasetInfo, cfg: OptimizeConfig) -> Path:
-    """runs/eval/<model folder>--<dataset ref>--<method>-<views>v (for people; labels come from manifests)."""
+    """$GRASPNERF_RUNS (default runs)/eval/<model folder>--<dataset ref>--<method>-<views>v (labels come from manifests)."""
     name = f"{Path(model_dir).resolve().name}--{info.ref.replace('@', '-')}--{cfg.method}-{cfg.views}v"
-    return Path("runs") / "eval" / name
+    return runs_root() / "eval" / name
 
 
 def summary_lines(m: EvalManifest) -> list[str]:
