@@ -80,15 +80,27 @@ class World:
             self._shapes[shape] = (col, vis)
         return self._shapes[shape]
 
-    def add(self, placement: Placement) -> int:
-        """Create the body of ``placement`` resting on the table; returns its pybullet body id."""
+    def add(self, placement: Placement, mass: float = 0.0) -> int:
+        """Create the body of ``placement`` resting on the table; returns its pybullet body id.
+
+        ``mass`` 0 (scene generation) makes it static; a positive mass (grasp execution, sim/physics.py)
+        makes it dynamic with its centre of mass at the footprint's area centroid, half-way up."""
         col, vis = self._shape_ids(placement.shape)
+        com = [0.0, 0.0, 0.0]
+        if mass > 0:
+            obj = CATALOG[placement.shape]
+            r = obj.rect_array
+            area = (r[:, 2] - r[:, 0]) * (r[:, 3] - r[:, 1])
+            cx = float(((r[:, 0] + r[:, 2]) / 2 * area).sum() / area.sum())
+            cy = float(((r[:, 1] + r[:, 3]) / 2 * area).sum() / area.sum())
+            com = [cx, cy, obj.height / 2]
         return p.createMultiBody(
-            0,
+            mass,
             col,
             vis,
             basePosition=[placement.x, placement.y, 0.0],
             baseOrientation=p.getQuaternionFromEuler([0.0, 0.0, placement.yaw]),
+            baseInertialFramePosition=com,
             physicsClientId=self.client,
         )
 
