@@ -13,6 +13,7 @@ import typer  # noqa: E402
 
 from . import __version__
 from .commands import data as data_commands
+from .commands import execute as execute_commands
 from .commands import grasp as grasp_commands
 from .commands import nerf as nerf_commands
 from .commands import optimize as optimize_commands
@@ -50,6 +51,7 @@ for module in (
     nerf_commands,
     grasp_commands,
     optimize_commands,
+    execute_commands,
     report_commands,
     schema_commands,
 ):

@@ -1,0 +1,109 @@
+"""`graspnerf execute` and `graspnerf declutter`: options -> graspnerf_cli.grasping.{execute_scene,declutter}."""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+
+import typer
+
+from ..common.cli_support import console, err_console, handle_errors, print_json
+from ..common.errors import UsageError
+from .data import SetChoice, parse_image_size
+from .optimize import PresetChoice, _config, _views
+
+
+class DeclutterMethod(str, Enum):
+    gradient = "gradient"
+    random = "random"
+    cem = "cem"
+    oracle = "oracle"
+
+
+@handle_errors
+def execute(
+    data: str = typer.Option(..., "--data", help="Dataset REF whose scene to rebuild (name, name@vK or folder)."),
+    scene: int = typer.Option(..., "--scene", help="Scene index in the dataset."),
+    grasp: tuple[float, float, float] = typer.Option(..., "--grasp", help="Grasp position X Y Z, world frame, m."),
+    direction: tuple[float, float, float] = typer.Option(
+        (0.0, 0.0, -1.0), "--direction", help="Unit approach direction DX DY DZ (paper: 0 0 -1)."
+    ),
+    json_out: bool = typer.Option(False, "--json", help="Print the outcome as one JSON document."),
+) -> None:
+    """Rebuild a dataset scene in pybullet and execute one suction grasp (guarded move, suction, lift)."""
+    from ..grasping.execute_scene import execute_on_scene
+    from ..sim.execute import REASON_TEXT
+
+    doc = execute_on_scene(data, scene, grasp, direction)
+    if json_out:
+        print_json(doc)
+        return
+    x = doc["grasp"]["x"]
+    head = f"scene {doc['scene']} of {doc['dataset']}, grasp ({x[0]:.4f}, {x[1]:.4f}, {x[2]:.4f}) m: "
+    if doc["success"]:
+        console.print(
+            head + f"[green]success[/]: lifted the {doc['object_name']} by {doc['rise']:.3f} m", highlight=False
+        )
+    else:
+        console.print(head + f"[red]failed[/]: {REASON_TEXT[doc['reason']]}", highlight=False)
+    if doc["contact_point"] is not None:
+        c = doc["contact_point"]
+        on = doc["object_name"] or "the table"
+        console.print(
+            f"  contact at ({c[0]:.4f}, {c[1]:.4f}, {c[2]:.4f}) m on {on}, normal {doc['normal_angle_deg']:.1f}° from -d",
+            highlight=False,
+        )
+
+
+@handle_errors
+def declutter(
+    model: Path | None = typer.Option(None, "--model", help="Grasp model run folder (not needed for the oracle)."),
+    object_set: SetChoice = typer.Option(..., "--set", help="Task: single (one object) or A, B, C (five objects)."),
+    episodes: int = typer.Option(..., "--episodes", help="Episodes: test episodes 0..N-1 of gen-scenes --seed S."),
+    seed: int = typer.Option(0, "--seed", help="Base seed of the episodes, as gen-scenes --split test --seed."),
+    method: DeclutterMethod = typer.Option(
+        DeclutterMethod.gradient, "--method", help="gradient, random, cem, or oracle (centre of a top face)."
+    ),
+    views: int = typer.Option(3, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i)."),
+    max_failures: int = typer.Option(2, "--max-failures", help="End an episode after this many failures in a row."),
+    image_size: str = typer.Option("128x160", "--image-size", help="Simulator image size HxW (the model's)."),
+    preset: PresetChoice = typer.Option(
+        PresetChoice.cpu, "--preset", help="Optimiser preset: smoke 256 candidates; cpu 2048; paper 8192."
+    ),
+    candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
+    steps: int | None = typer.Option(None, "--steps", help="Optimisation steps (paper: 16)."),
+    out: Path | None = typer.Option(
+        None, "--out", help="Run folder. Default: runs/declutter/<model>--<set>--<method>-<views>v."
+    ),
+    force: bool = typer.Option(False, "--force", help="Redo even if an identical run exists."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
+    json_out: bool = typer.Option(False, "--json", help="Print the manifest as JSON on stdout."),
+) -> None:
+    """Closed-loop clutter removal (VGN's protocol): render, optimise, execute the top-1 grasp, repeat."""
+    from ..grasping.declutter import declutter as run_declutter
+    from ..grasping.declutter import summary_lines
+
+    if method is not DeclutterMethod.oracle and model is None:
+        raise UsageError(f"--method {method.value} needs --model", hint="pass a grasp model run, or --method oracle")
+    opt = "gradient" if method is DeclutterMethod.oracle else method.value
+    cfg = _config(
+        preset.value, views=_views(views), method=opt, candidates=candidates, steps=steps, record=None, lr=None,
+        decay=None, seed=None,
+    )  # fmt: skip
+    log = (lambda msg: None) if json_out else (lambda msg: err_console.print(msg, highlight=False))
+    manifest, status = run_declutter(
+        model, object_set.value, episodes, method.value, cfg, seed=seed, max_failures=max_failures,
+        image_size=parse_image_size(image_size), out=out, preset=preset.value, force=force, device=device, log=log,
+    )  # fmt: skip
+    if json_out:
+        print_json({"status": "skipped" if status == "skip" else "done", **manifest.model_dump(mode="json")})
+        return
+    if status == "skip":
+        console.print("[yellow]skipped[/]: identical declutter run exists (pass --force to redo it)")
+    for line in summary_lines(manifest):
+        console.print(line, highlight=False)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("execute")(execute)
+    app.command("declutter")(declutter)

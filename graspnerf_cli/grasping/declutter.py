@@ -1,0 +1,299 @@
+"""`graspnerf declutter`: closed-loop clutter removal with executed suction grasps (VGN's protocol).
+
+Each episode spawns the objects of the task's first scene, drawn by the same generator and episode seeds
+as the test split of `gen-scenes` (so episode e is test episode e of `gen-scenes --split test --seed S`),
+as dynamic bodies. Then, until the table is clear or ``max_failures`` consecutive attempts failed:
+render the three cameras, choose a grasp (``optimize_observation``, the code `optimize` runs, top-1 of
+the last recorded step; or the oracle), execute it (sim/execute.py), remove the lifted object, and let
+the scene settle. The run folder holds attempts.jsonl (one AttemptRecord per grasp) and manifest.json
+(DeclutterManifest, written last).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..common.atomic import fingerprint, write_text_atomic
+from ..common.errors import UsageError
+from ..common.runs import RunDir
+from ..sim.config import SimConfig
+from ..sim.execute import GripperConfig, execute_grasp
+from ..sim.physics import PhysicsScene
+from .config import OptimizeConfig
+from .declutter_manifest import (
+    ATTEMPTS_FILE,
+    DECLUTTER_SCHEMA,
+    AttemptRecord,
+    DeclutterManifest,
+    DeclutterSummary,
+    EpisodeSummary,
+)
+from .lineage import TASK_LABELS, read_lineage
+from .metrics import MM, translation_error
+
+SETTLE_S = 0.5  # simulated seconds after every attempt, so released or pushed objects come to rest
+LOST_BELOW = -0.05  # an object whose centre of mass is this far below the table top has fallen off
+ATTEMPT_SEED_STRIDE = 1000  # optimiser seed of attempt k of episode e: config.seed + 1000 e + k
+
+
+def oracle_grasp(scene: PhysicsScene) -> np.ndarray:
+    """The centre of a top face: of the highest face on the table (largest area among equals)."""
+    quads = scene.all_top_faces()
+    centres = quads.mean(axis=1)
+    edges1, edges2 = quads[:, 1] - quads[:, 0], quads[:, 3] - quads[:, 0]
+    area = np.linalg.norm(np.cross(edges1, edges2), axis=-1)
+    best = max(range(len(quads)), key=lambda i: (round(float(centres[i, 2]), 6), float(area[i])))
+    return centres[best]
+
+
+def _workspace(sim_cfg: SimConfig):
+    from ..data.reader import Workspace
+
+    ws = sim_cfg.workspace
+    return Workspace(np.asarray(ws.low, dtype=np.float64), np.asarray(ws.high, dtype=np.float64))
+
+
+def default_declutter_dir(model_dir: Path | None, object_set: str, method: str, views: int) -> Path:
+    name = "oracle" if model_dir is None else Path(model_dir).resolve().name
+    return Path("runs") / "declutter" / f"{name}--{object_set}--{method}-{views}v"
+
+
+def declutter(
+    model_dir: Path | None,
+    object_set: str,
+    episodes: int,
+    method: str,
+    cfg: OptimizeConfig,
+    *,
+    seed: int = 0,
+    max_failures: int = 2,
+    image_size: tuple[int, int] = (128, 160),
+    out: Path | None = None,
+    preset: str = "cpu",
+    gripper: GripperConfig | None = None,
+    force: bool = False,
+    device: str = "auto",
+    log: Callable[[str], None] = print,
+) -> tuple[DeclutterManifest, str]:
+    """Run ``episodes`` clutter-removal episodes; returns (manifest, 'skip' | 'fresh')."""
+    import pydantic
+
+    from ..data.manifest import MAX_EPISODES
+    from ..data.seeds import episode_seed
+    from ..sim import Simulator
+    from ..sim.tasks import sample_episode
+
+    if episodes < 1 or episodes > MAX_EPISODES:
+        raise UsageError(f"--episodes must be in 1..{MAX_EPISODES}, got {episodes}")
+    if max_failures < 1:
+        raise UsageError(f"--max-failures must be at least 1, got {max_failures}")
+    if not 0 <= seed < 1 << 40:
+        raise UsageError(f"--seed must be in [0, 2^40), got {seed}")
+    oracle = method == "oracle"
+    if oracle:
+        cfg = None
+    elif model_dir is None:
+        raise UsageError(f"--method {method} needs --model", hint="pass a grasp model run, or --method oracle")
+    else:
+        cfg = cfg.model_copy(update={"method": method})
+    try:
+        sim_cfg = SimConfig.for_set(object_set, image_size=tuple(image_size))
+    except pydantic.ValidationError as exc:
+        raise UsageError(f"--image-size/--set: {exc.errors()[0]['msg']}") from exc
+    gripper = gripper or GripperConfig()
+    lineage = None if oracle else read_lineage(Path(model_dir))
+    seeds = [episode_seed("test", seed, e) for e in range(episodes)]
+    views = 3 if cfg is None else cfg.views
+    out = (
+        Path(out)
+        if out is not None
+        else default_declutter_dir(model_dir if not oracle else None, object_set, method, views)
+    )
+    fp = fingerprint(
+        {
+            "schema": DECLUTTER_SCHEMA,
+            "model": None if lineage is None else lineage.fingerprint,
+            "method": method,
+            "set": object_set,
+            "episode_seeds": seeds,
+            "max_failures": max_failures,
+            "config": None if cfg is None else cfg.model_dump(mode="json"),
+            "sim": sim_cfg.model_dump(mode="json"),
+            "gripper": gripper.model_dump(mode="json"),
+        }
+    )
+    run = RunDir(out)
+    if run.prepare(fp, force=force, resume=False) == "skip":
+        log(f"declutter: {out} is up to date (same model, method, config and seeds); skipped (--force redoes it)")
+        return run.load_manifest(DeclutterManifest), "skip"  # type: ignore[return-value]
+
+    choose, dev = _chooser(model_dir, cfg, sim_cfg, device)
+    d = np.asarray((0.0, 0.0, -1.0) if cfg is None else cfg.direction, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    t_run = time.perf_counter()
+    records: list[AttemptRecord] = []
+    per_episode: list[EpisodeSummary] = []
+    with Simulator(sim_cfg) as sim:
+        for e, ep_seed in enumerate(seeds):
+            placements = sample_episode(sim_cfg, ep_seed, e)[0].placements
+            ep = _run_episode(sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failures, log)
+            records.extend(ep[0])
+            per_episode.append(ep[1])
+    write_text_atomic(out / ATTEMPTS_FILE, "".join(r.model_dump_json() + "\n" for r in records))
+    manifest = DeclutterManifest(
+        graspnerf_version=__version__,
+        fingerprint=fp,
+        created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        model=lineage,
+        method=method,
+        views=views,
+        preset=preset,
+        task_label=TASK_LABELS[object_set],
+        object_set=object_set,
+        seed=seed,
+        episodes=episodes,
+        episode_seeds=seeds,
+        max_failures=max_failures,
+        config=cfg,
+        sim=sim_cfg,
+        gripper=gripper,
+        summary=summarise(records, per_episode),
+        device=dev,
+        wall_time_s=time.perf_counter() - t_run,
+    )
+    run.write_manifest(manifest)
+    return manifest, "fresh"
+
+
+def _chooser(model_dir, cfg, sim_cfg: SimConfig, device: str):
+    """(choose(scene, rgb, seed) -> (x, score), device name): the oracle, or the model's optimiser."""
+    if cfg is None:
+        return (lambda scene, rgb, seed: (oracle_grasp(scene), None)), "cpu"
+    from ..common.torch_utils import pick_device
+    from ..sim import Simulator
+    from ..training.load import load_grasp_model
+    from .predict import check_views, optimize_observation
+
+    dev = pick_device(device)
+    model, _ = load_grasp_model(Path(model_dir), dev)
+    h, w = model.nerf.cfg.image_size
+    if (h, w) != tuple(sim_cfg.image_size):
+        raise UsageError(
+            f"the model was trained on {h}x{w} images but the simulator renders "
+            f"{sim_cfg.image_size[0]}x{sim_cfg.image_size[1]}",
+            hint=f"pass --image-size {h}x{w}",
+        )
+    check_views(cfg, len(sim_cfg.cameras), "the simulator")
+    with Simulator(sim_cfg) as probe:  # calibration only; the world is not used
+        K, E = probe.intrinsics, probe.extrinsics
+    workspace = _workspace(sim_cfg)
+
+    def choose(scene, rgb, seed):
+        res = optimize_observation(model, rgb, K, E, workspace, cfg, seed=seed)
+        top = res.records[cfg.record[-1]]
+        return np.asarray(top.positions[0], dtype=np.float64), float(top.scores[0])
+
+    return choose, str(dev)
+
+
+def _run_episode(sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failures, log):
+    scene = PhysicsScene(sim, placements)
+    records: list[AttemptRecord] = []
+    failures = removed = successes = lost_total = 0
+    attempt = 0
+    while scene.bodies and failures < max_failures:
+        t0 = time.perf_counter()
+        rgb = scene.render_rgb()
+        quads = scene.all_top_faces()
+        att_seed = None if cfg is None else cfg.seed + ATTEMPT_SEED_STRIDE * e + attempt
+        x, score = choose(scene, rgb, att_seed)
+        err = float(translation_error(x[None], quads)[0] * MM)
+        t1 = time.perf_counter()
+        left = len(scene.bodies)
+        outcome = execute_grasp(scene, x, d, gripper)
+        shape = None
+        if outcome.object_slot is not None:
+            touched = next(b for b in scene.bodies if b.slot == outcome.object_slot)
+            shape = touched.placement.shape
+            if outcome.success:
+                scene.remove(touched)
+        scene.step(SETTLE_S)
+        lost = [b.slot for b in list(scene.bodies) if scene.com_height(b.body) < LOST_BELOW]
+        for b in [b for b in scene.bodies if b.slot in lost]:
+            scene.remove(b)
+        lost_total += len(lost)
+        if outcome.success:
+            successes += 1
+            removed += 1
+            failures = 0
+        else:
+            failures += 1
+        records.append(
+            AttemptRecord(
+                episode=e, attempt=attempt, objects_left=left, seed=att_seed, x=x.tolist(), d=d.tolist(),
+                score=score, translation_error_mm=err, outcome=outcome, object_shape=shape, lost=lost,
+                optimize_s=t1 - t0, execute_s=time.perf_counter() - t1,
+            )
+        )  # fmt: skip
+        what = "success" if outcome.success else f"failed: {outcome.reason}"
+        log(f"declutter: episode {e} attempt {attempt}: {what} (error {err:.1f} mm, {left} object(s) on the table)")
+        attempt += 1
+    summary = EpisodeSummary(
+        episode=e, seed=ep_seed, spawned=len(placements), removed=removed, attempts=attempt, successes=successes,
+        lost=lost_total,
+    )  # fmt: skip
+    return records, summary
+
+
+def summarise(records: list[AttemptRecord], episodes: list[EpisodeSummary]) -> DeclutterSummary:
+    attempts = len(records)
+    successes = sum(r.outcome.success for r in records)
+    spawned = sum(e.spawned for e in episodes)
+    removed = sum(e.removed for e in episodes)
+
+    def mean(values) -> float:
+        values = list(values)
+        return float(np.mean(values)) if values else 0.0
+
+    return DeclutterSummary(
+        episodes=len(episodes),
+        objects_spawned=spawned,
+        objects_removed=removed,
+        attempts=attempts,
+        successes=successes,
+        grasp_success_rate=successes / attempts if attempts else 0.0,
+        declutter_rate=removed / spawned if spawned else 0.0,
+        attempts_per_object=attempts / removed if removed else None,
+        failures=dict(sorted(Counter(r.outcome.reason for r in records if not r.outcome.success).items())),
+        mean_translation_error_mm=mean(r.translation_error_mm for r in records) if records else float("nan"),
+        seconds_per_attempt=mean(r.optimize_s + r.execute_s for r in records),
+        optimize_seconds_per_attempt=mean(r.optimize_s for r in records),
+        execute_seconds_per_attempt=mean(r.execute_s for r in records),
+        per_episode=episodes,
+    )
+
+
+def read_attempts(run_dir: Path) -> list[AttemptRecord]:
+    path = Path(run_dir) / ATTEMPTS_FILE
+    return [AttemptRecord.model_validate_json(line) for line in path.read_text(encoding="utf-8").splitlines() if line]
+
+
+def summary_lines(m: DeclutterManifest) -> list[str]:
+    s = m.summary
+    who = "oracle" if m.model is None else f"{m.model.head} / {m.model.backbone}"
+    apo = "-" if s.attempts_per_object is None else f"{s.attempts_per_object:.2f}"
+    fails = ", ".join(f"{k} {v}" for k, v in s.failures.items()) or "none"
+    return [
+        f"{m.task_label} | {who} | {m.method} | {m.views}-view(s) | {m.episodes} episode(s), seed {m.seed}",
+        f"  GSR {s.grasp_success_rate:.1%} ({s.successes}/{s.attempts}) | DR {s.declutter_rate:.1%} "
+        f"({s.objects_removed}/{s.objects_spawned}) | attempts per object {apo}",
+        f"  failures: {fails} | mean translation error {s.mean_translation_error_mm:.1f} mm | "
+        f"{s.seconds_per_attempt:.2f} s per attempt ({s.optimize_seconds_per_attempt:.2f} s choosing)",
+    ]

@@ -1,0 +1,51 @@
+"""`graspnerf execute`: rebuild one stored scene in pybullet and execute one suction grasp in it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..common.errors import UsageError
+from ..sim.execute import GraspOutcome, GripperConfig, check_direction, execute_grasp
+
+
+def execute_on_scene(
+    data_ref: str,
+    scene_index: int,
+    x,
+    d=(0.0, 0.0, -1.0),
+    *,
+    gripper: GripperConfig | None = None,
+    store: Path | None = None,
+) -> dict[str, Any]:
+    """Rebuild scene ``scene_index`` of dataset ``data_ref`` with dynamic objects and execute g = (x, d).
+
+    Returns one JSON-friendly document: the inputs, the outcome (GraspOutcome fields) and the object
+    touched (its catalogue shape)."""
+    from ..data import open_dataset
+    from ..sim import Simulator
+    from ..sim.physics import PhysicsScene, scene_placements
+
+    x = np.asarray(x, dtype=np.float64).reshape(-1)
+    if x.shape != (3,) or not np.all(np.isfinite(x)):
+        raise UsageError(f"--grasp must be three finite numbers X Y Z, got {x.tolist()}")
+    d = check_direction(d)
+    with open_dataset(data_ref, store=store) as ds:
+        n = len(ds)
+        if not 0 <= scene_index < n:
+            raise UsageError(f"--scene {scene_index} is outside the dataset's 0..{n - 1}", hint=f"{ds.ref}")
+        scene = ds[scene_index]
+        ref, sim_cfg = str(ds.ref), ds.manifest.config.sim
+    placements = scene_placements(scene)
+    with Simulator(sim_cfg) as sim:
+        outcome: GraspOutcome = execute_grasp(PhysicsScene(sim, placements), x, d, gripper)
+    doc: dict[str, Any] = {
+        "dataset": ref,
+        "scene": int(scene_index),
+        "grasp": {"x": x.tolist(), "d": d.tolist()},
+        **outcome.model_dump(mode="json"),
+    }
+    doc["object_shape"] = None if outcome.object_slot is None else placements[outcome.object_slot].shape
+    return doc
