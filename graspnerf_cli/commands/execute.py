@@ -45,13 +45,14 @@ def execute(
             head + f"[green]success[/]: lifted the {doc['object_name']} by {doc['rise']:.3f} m", highlight=False
         )
     else:
-        console.print(head + f"[red]failed[/]: {REASON_TEXT[doc['reason']]}", highlight=False)
+        console.print(head + f"[red]failed[/]: {REASON_TEXT[doc['reason']]}", highlight=False, soft_wrap=True)
     if doc["contact_point"] is not None:
         c = doc["contact_point"]
         on = doc["object_name"] or "the table"
         console.print(
             f"  contact at ({c[0]:.4f}, {c[1]:.4f}, {c[2]:.4f}) m on {on}, normal {doc['normal_angle_deg']:.1f}° from -d",
             highlight=False,
+            soft_wrap=True,
         )
 
 
@@ -101,7 +102,7 @@ def declutter(
     if status == "skip":
         console.print("[yellow]skipped[/]: identical declutter run exists (pass --force to redo it)")
     for line in summary_lines(manifest):
-        console.print(line, highlight=False)
+        console.print(line, highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:
