@@ -29,6 +29,10 @@ def manifest_models() -> dict[str, type[BaseModel]]:
     from ..training.backbone_manifest import BackboneManifest
 
     models["backbone_manifest"] = BackboneManifest
+    from ..grasping.declutter_manifest import AttemptRecord, DeclutterManifest
+
+    models["declutter_manifest"] = DeclutterManifest
+    models["declutter_attempt"] = AttemptRecord
     return models
 
 
