@@ -238,3 +238,29 @@ def test_declutter_with_a_model(smoke_grasp_model, tmp_path):
         ok = [a.outcome.success for a in ep]
         assert ok[-1] or ok[-2:] == [False, False]
         assert all(a.score is not None and a.seed is not None for a in ep)
+
+
+def test_report_prints_the_declutter_table_next_to_table_1(tmp_path):
+    from test_report import make_eval_run
+
+    runs = tmp_path / "runs"
+    res = invoke(
+        "declutter", "--method", "oracle", "--set", "single", "--episodes", 2, "--image-size", "64x80",
+        "--out", runs / "declutter-oracle",
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    alone = invoke("report", runs / "declutter-oracle", "--format", "markdown")
+    assert alone.exit_code == 0, alone.output
+    assert "| so | oracle | oracle | 3 | 2 | 100.0 % | 100.0 % | 1.00 |" in alone.stdout
+    make_eval_run(runs / "eval", "e1", task="so", head="single-grasp", backbone="single-NeRF", errors=[3.0, 5.0])
+    both = invoke("report", runs, "--format", "json")
+    assert both.exit_code == 0, both.output
+    doc = json.loads(both.stdout)
+    assert doc["table1"][0]["blocks"]["best-success"]["so"]["single-grasp/single-NeRF"]["mean_mm"] == 4.0
+    (row,) = doc["declutter"]
+    assert (row["task"], row["method"], row["GSR"], row["DR"], row["objects_spawned"]) == ("so", "oracle", 1.0, 1.0, 2)
+    rich = invoke("report", runs)
+    assert rich.exit_code == 0 and "Table 1" in rich.stdout and "GSR" in rich.stdout
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert invoke("report", empty).exit_code == 2

@@ -20,33 +20,51 @@ class FormatChoice(str, Enum):
 
 @handle_errors
 def report(
-    runs: list[Path] = typer.Argument(..., help="Eval run folders, or folders holding eval runs."),
+    runs: list[Path] = typer.Argument(..., help="Eval or declutter run folders, or folders holding them."),
     fmt: FormatChoice = typer.Option(FormatChoice.table, "--format", help="table (rich), markdown, csv or json."),
     step: int | None = typer.Option(None, "--step", help="Recorded step to tabulate (default: the last, 16)."),
     out: Path | None = typer.Option(None, "--out", help="Also write the table (in --format) to this file."),
     figures: Path | None = typer.Option(None, "--figures", help="Write PNG figures (Fig. 4, 5, 6) into this folder."),
     scene: int | None = typer.Option(None, "--scene", help="Scene for the trajectory figure (default: the first)."),
 ) -> None:
-    """Print Table 1 (best-success and lowest-from-5, mean mm; best of each row in bold)."""
+    """Print Table 1 (best-success and lowest-from-5, mean mm; best of each row in bold) from eval runs,
+    and the GSR/DR table from declutter runs."""
     from ..common.atomic import write_text_atomic
+    from ..reporting import declutter as declutter_report
     from ..reporting.runs import load_eval_runs
     from ..reporting.table import build_tables, render, to_markdown
 
-    loaded = load_eval_runs(runs)
-    tables = build_tables(loaded, step=step)
-    rendered = render(tables, fmt.value)
-    if isinstance(rendered, str):
-        sys.stdout.write(rendered)
-        sys.stdout.flush()
-    else:
-        from rich.console import Console
+    eval_paths, declutter_runs = declutter_report.split_runs(runs)
+    loaded = load_eval_runs(eval_paths) if eval_paths or not declutter_runs else []
+    tables = build_tables(loaded, step=step) if loaded else []
+    rendered = render(tables, fmt.value) if loaded else None
+    extra = declutter_report.render(declutter_runs, fmt.value) if declutter_runs else None
+    if fmt is FormatChoice.json and loaded and declutter_runs:
+        import json
 
-        wide = Console(width=max(console.width, 132))  # eight columns of numbers: never truncate the labels
-        for t in rendered:
-            wide.print(t)
+        doc = {"table1": json.loads(rendered), "declutter": json.loads(extra)}
+        rendered, extra = json.dumps(doc, indent=2) + "\n", None
+    from rich.console import Console
+
+    wide = Console(width=max(console.width, 132))  # eight columns of numbers: never truncate the labels
+    text_parts = []
+    for part in (rendered, extra):
+        if part is None:
+            continue
+        if isinstance(part, str):
+            sys.stdout.write(part)
+            sys.stdout.flush()
+            text_parts.append(part)
+        else:
+            for t in part if isinstance(part, list) else [part]:
+                wide.print(t)
     if out is not None:
-        write_text_atomic(out, rendered if isinstance(rendered, str) else to_markdown(tables))
-    if figures is not None:
+        if fmt is FormatChoice.table:
+            text_parts = [to_markdown(tables)] if loaded else []
+            if declutter_runs:
+                text_parts.append(declutter_report.to_markdown(declutter_runs))
+        write_text_atomic(out, "\n".join(text_parts))
+    if figures is not None and loaded:
         from ..reporting.figures import write_figures
 
         for path in write_figures(loaded, figures, scene=scene):

@@ -1,0 +1,138 @@
+"""Clutter-removal results for the report: one row per declutter run (task, grasp model, method) with
+the grasp success rate (GSR) and declutter rate (DR), printed next to Table 1."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..common.runs import MANIFEST, RunDir
+from ..grasping.declutter_manifest import DeclutterManifest
+from .table import ROWS
+
+METHOD_ORDER = {"gradient": 0, "cem": 1, "random": 2, "oracle": 3}
+HEADER = ("task", "grasp model", "method", "views", "episodes", "GSR", "DR", "attempts/object", "s/attempt")
+
+
+@dataclass(frozen=True)
+class DeclutterRun:
+    path: Path
+    manifest: DeclutterManifest
+
+    @property
+    def model_label(self) -> str:
+        m = self.manifest.model
+        return "oracle" if m is None else f"{m.head} / {m.backbone}"
+
+
+def _kind(path: Path) -> str | None:
+    run = RunDir(path)
+    if not run.is_complete():
+        return None
+    try:
+        return run.read_manifest_json().get("kind")
+    except Exception:  # an unreadable manifest is not a declutter run; the eval loader reports it
+        return None
+
+
+def split_runs(paths: list[Path]) -> tuple[list[Path], list[DeclutterRun]]:
+    """(paths to hand to the eval-run loader, declutter runs found). A folder holding both kinds is kept
+    for the eval loader too; a folder holding neither is passed on so that its error names it."""
+    eval_paths: list[Path] = []
+    runs: list[DeclutterRun] = []
+    for p in map(Path, paths):
+        if (p / MANIFEST).is_file():
+            found = [p] if _kind(p) == "declutter" else []
+            holds_eval = not found
+        else:
+            manifests = sorted(m.parent for m in p.rglob(MANIFEST)) if p.is_dir() else []
+            found = [m for m in manifests if _kind(m) == "declutter"]
+            holds_eval = any(_kind(m) == "eval" for m in manifests) or not found
+        runs += [DeclutterRun(f, RunDir(f).load_manifest(DeclutterManifest)) for f in found]  # type: ignore[arg-type]
+        if holds_eval:
+            eval_paths.append(p)
+    return eval_paths, runs
+
+
+def rows(runs: list[DeclutterRun]) -> list[dict]:
+    def key(r: DeclutterRun):
+        m = r.manifest
+        task = ROWS.index(m.task_label) if m.task_label in ROWS else len(ROWS)
+        return task, r.model_label, METHOD_ORDER.get(m.method, 9), -m.views, str(r.path)
+
+    out = []
+    for r in sorted(runs, key=key):
+        m, s = r.manifest, r.manifest.summary
+        out.append(
+            {
+                "task": m.task_label,
+                "grasp model": r.model_label,
+                "method": m.method,
+                "views": m.views,
+                "episodes": m.episodes,
+                "GSR": s.grasp_success_rate,
+                "DR": s.declutter_rate,
+                "attempts/object": s.attempts_per_object,
+                "s/attempt": s.seconds_per_attempt,
+                "successes": s.successes,
+                "attempts": s.attempts,
+                "objects_removed": s.objects_removed,
+                "objects_spawned": s.objects_spawned,
+                "run": str(r.path),
+            }
+        )
+    return out
+
+
+def _cell(key: str, v) -> str:
+    if v is None:
+        return "-"
+    if key in ("GSR", "DR"):
+        return f"{100 * v:.1f} %"
+    if key in ("attempts/object", "s/attempt"):
+        return f"{v:.2f}"
+    return str(v)
+
+
+TITLE = "Clutter removal: grasp success rate (GSR) and declutter rate (DR), executed grasps in pybullet"
+
+
+def to_markdown(runs: list[DeclutterRun]) -> str:
+    lines = [f"### {TITLE}\n", "| " + " | ".join(HEADER) + " |", "|---|---|---|" + "---:|" * (len(HEADER) - 3)]
+    for r in rows(runs):
+        lines.append("| " + " | ".join(_cell(k, r[k]) for k in HEADER) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def to_csv(runs: list[DeclutterRun]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(HEADER)
+    for r in rows(runs):
+        w.writerow(["" if r[k] is None else r[k] for k in HEADER])
+    return buf.getvalue()
+
+
+def to_json(runs: list[DeclutterRun]) -> list[dict]:
+    return rows(runs)
+
+
+def to_rich(runs: list[DeclutterRun]):
+    from rich.table import Table
+
+    t = Table(title=TITLE, title_justify="left")
+    for i, h in enumerate(HEADER):
+        t.add_column(h, justify="left" if i < 3 else "right")
+    for r in rows(runs):
+        t.add_row(*(_cell(k, r[k]) for k in HEADER))
+    return t
+
+
+def render(runs: list[DeclutterRun], fmt: str):
+    """A string (markdown, csv, json) or a rich Table (table)."""
+    if fmt == "json":
+        return json.dumps(to_json(runs), indent=2) + "\n"
+    return {"markdown": to_markdown, "csv": to_csv, "table": to_rich}[fmt](runs)
