@@ -218,6 +218,7 @@ def test_declutter_with_a_model(smoke_grasp_model, tmp_path):
     # The smoke model was trained on 64x80 images; the simulator's default is 128x160.
     bad = invoke("declutter", "--model", smoke_grasp_model, "--set", "single", "--episodes", 1, "--out", tmp_path / "x")
     assert bad.exit_code == 2 and "64x80" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()  # refused before the run folder was made
     no_model = invoke("declutter", "--set", "single", "--episodes", 1, "--out", tmp_path / "y")
     assert no_model.exit_code == 2 and "--model" in no_model.stderr
     out = tmp_path / "random"

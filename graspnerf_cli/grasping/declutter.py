@@ -97,6 +97,7 @@ def declutter(
     if not 0 <= seed < 1 << 40:
         raise UsageError(f"--seed must be in [0, 2^40), got {seed}")
     oracle = method == "oracle"
+    views = cfg.views
     if oracle:
         cfg = None
     elif model_dir is None:
@@ -110,7 +111,6 @@ def declutter(
     gripper = gripper or GripperConfig()
     lineage = None if oracle else read_lineage(Path(model_dir))
     seeds = [episode_seed("test", seed, e) for e in range(episodes)]
-    views = 3 if cfg is None else cfg.views
     out = (
         Path(out)
         if out is not None
@@ -121,6 +121,7 @@ def declutter(
             "schema": DECLUTTER_SCHEMA,
             "model": None if lineage is None else lineage.fingerprint,
             "method": method,
+            "views": views,
             "set": object_set,
             "episode_seeds": seeds,
             "max_failures": max_failures,
@@ -130,22 +131,23 @@ def declutter(
         }
     )
     run = RunDir(out)
-    if run.prepare(fp, force=force, resume=False) == "skip":
-        log(f"declutter: {out} is up to date (same model, method, config and seeds); skipped (--force redoes it)")
-        return run.load_manifest(DeclutterManifest), "skip"  # type: ignore[return-value]
-
-    choose, dev = _chooser(model_dir, cfg, sim_cfg, device)
-    d = np.asarray((0.0, 0.0, -1.0) if cfg is None else cfg.direction, dtype=np.float64)
-    d = d / np.linalg.norm(d)
-    t_run = time.perf_counter()
-    records: list[AttemptRecord] = []
-    per_episode: list[EpisodeSummary] = []
     with Simulator(sim_cfg) as sim:
+        choose, dev = _chooser(model_dir, cfg, sim, device)  # a model that does not fit fails here
+        if run.prepare(fp, force=force, resume=False) == "skip":
+            log(f"declutter: {out} is up to date (same model, method, config and seeds); skipped (--force redoes it)")
+            return run.load_manifest(DeclutterManifest), "skip"  # type: ignore[return-value]
+        d = np.asarray((0.0, 0.0, -1.0) if cfg is None else cfg.direction, dtype=np.float64)
+        d = d / np.linalg.norm(d)
+        t_run = time.perf_counter()
+        records: list[AttemptRecord] = []
+        per_episode: list[EpisodeSummary] = []
         for e, ep_seed in enumerate(seeds):
             placements = sample_episode(sim_cfg, ep_seed, e)[0].placements
-            ep = _run_episode(sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failures, log)
-            records.extend(ep[0])
-            per_episode.append(ep[1])
+            ep_records, ep_summary = _run_episode(
+                sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failures, log
+            )
+            records.extend(ep_records)
+            per_episode.append(ep_summary)
     write_text_atomic(out / ATTEMPTS_FILE, "".join(r.model_dump_json() + "\n" for r in records))
     manifest = DeclutterManifest(
         graspnerf_version=__version__,
@@ -172,17 +174,18 @@ def declutter(
     return manifest, "fresh"
 
 
-def _chooser(model_dir, cfg, sim_cfg: SimConfig, device: str):
-    """(choose(scene, rgb, seed) -> (x, score), device name): the oracle, or the model's optimiser."""
+def _chooser(model_dir, cfg, sim, device: str):
+    """(choose(scene, rgb, seed) -> (x, score), device name): the oracle, or the model's optimiser on
+    the simulator's calibration and workspace. A model of another image size is refused here."""
     if cfg is None:
         return (lambda scene, rgb, seed: (oracle_grasp(scene), None)), "cpu"
     from ..common.torch_utils import pick_device
-    from ..sim import Simulator
     from ..training.load import load_grasp_model
     from .predict import check_views, optimize_observation
 
     dev = pick_device(device)
     model, _ = load_grasp_model(Path(model_dir), dev)
+    sim_cfg = sim.config
     h, w = model.nerf.cfg.image_size
     if (h, w) != tuple(sim_cfg.image_size):
         raise UsageError(
@@ -191,8 +194,7 @@ def _chooser(model_dir, cfg, sim_cfg: SimConfig, device: str):
             hint=f"pass --image-size {h}x{w}",
         )
     check_views(cfg, len(sim_cfg.cameras), "the simulator")
-    with Simulator(sim_cfg) as probe:  # calibration only; the world is not used
-        K, E = probe.intrinsics, probe.extrinsics
+    K, E = sim.intrinsics, sim.extrinsics
     workspace = _workspace(sim_cfg)
 
     def choose(scene, rgb, seed):

@@ -9,6 +9,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..common.errors import GraspNerfError
 from ..common.runs import MANIFEST, RunDir
 from ..grasping.declutter_manifest import DeclutterManifest
 from .table import ROWS
@@ -34,7 +35,7 @@ def _kind(path: Path) -> str | None:
         return None
     try:
         return run.read_manifest_json().get("kind")
-    except Exception:  # an unreadable manifest is not a declutter run; the eval loader reports it
+    except GraspNerfError:  # unreadable: not a declutter run; the eval-run loader reports it
         return None
 
 
