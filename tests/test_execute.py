@@ -262,6 +262,20 @@ def test_report_prints_the_declutter_table_next_to_table_1(tmp_path):
     assert (row["task"], row["method"], row["GSR"], row["DR"], row["objects_spawned"]) == ("so", "oracle", 1.0, 1.0, 2)
     rich = invoke("report", runs)
     assert rich.exit_code == 0 and "Table 1" in rich.stdout and "GSR" in rich.stdout
+    figs = invoke("report", runs / "declutter-oracle", "--figures", tmp_path / "figs")
+    assert figs.exit_code == 0, figs.output
+    png = tmp_path / "figs" / "declutter-success-vs-error.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     empty = tmp_path / "empty"
     empty.mkdir()
     assert invoke("report", empty).exit_code == 2
+
+
+def test_success_by_error_bins():
+    from graspnerf_cli.reporting.declutter import success_by_error
+
+    cells = success_by_error([0.0, 1.0, 3.0, 60.0, 70.0], [True, False, True, False, False])
+    assert cells[0] == ("0–2", 2, 0.5)
+    assert cells[1] == ("2–5", 1, 1.0)
+    assert cells[2] == ("5–10", 0, None)
+    assert cells[-1] == ("≥50", 2, 0.0)

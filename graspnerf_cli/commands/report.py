@@ -69,6 +69,9 @@ def report(
 
         for path in write_figures(loaded, figures, scene=scene):
             print(f"wrote {path}", file=sys.stderr)
+    if figures is not None and declutter_runs:
+        path = declutter_report.success_figure(declutter_runs, figures)
+        print(f"wrote {path}", file=sys.stderr)
 
 
 def register(app: typer.Typer) -> None:

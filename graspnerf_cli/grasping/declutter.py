@@ -217,6 +217,9 @@ def _run_episode(sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failu
         att_seed = None if cfg is None else cfg.seed + ATTEMPT_SEED_STRIDE * e + attempt
         x, score = choose(scene, rgb, att_seed)
         err = float(translation_error(x[None], quads)[0] * MM)
+        flat = quads.copy()
+        flat[..., 2] = 0.0
+        xy_err = float(translation_error(np.array([[x[0], x[1], 0.0]]), flat)[0] * MM)
         t1 = time.perf_counter()
         left = len(scene.bodies)
         outcome = execute_grasp(scene, x, d, gripper)
@@ -240,7 +243,7 @@ def _run_episode(sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failu
         records.append(
             AttemptRecord(
                 episode=e, attempt=attempt, objects_left=left, seed=att_seed, x=x.tolist(), d=d.tolist(),
-                score=score, translation_error_mm=err, outcome=outcome, object_shape=shape, lost=lost,
+                score=score, translation_error_mm=err, xy_error_mm=xy_err, outcome=outcome, object_shape=shape, lost=lost,
                 optimize_s=t1 - t0, execute_s=time.perf_counter() - t1,
             )
         )  # fmt: skip

@@ -29,6 +29,7 @@ class AttemptRecord(BaseModel):
     d: list[float] = Field(description="approach direction")
     score: float | None = Field(None, description="Θ of the executed grasp (None: oracle)")
     translation_error_mm: float = Field(description="distance from x to the top faces on the table at that moment")
+    xy_error_mm: float = Field(description="the same distance in x-y only (top faces projected onto the table)")
     outcome: GraspOutcome
     object_shape: int | None = Field(None, description="catalogue index of the object touched")
     lost: list[int] = Field(default_factory=list, description="slots of objects that fell off the table")

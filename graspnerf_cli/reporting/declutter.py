@@ -9,6 +9,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ..common.errors import GraspNerfError
 from ..common.runs import MANIFEST, RunDir
 from ..grasping.declutter_manifest import DeclutterManifest
@@ -137,3 +139,47 @@ def render(runs: list[DeclutterRun], fmt: str):
     if fmt == "json":
         return json.dumps(to_json(runs), indent=2) + "\n"
     return {"markdown": to_markdown, "csv": to_csv, "table": to_rich}[fmt](runs)
+
+
+ERROR_BINS_MM = (0.0, 2.0, 5.0, 10.0, 20.0, 50.0, float("inf"))
+
+
+def success_by_error(errors_mm, success, bins=ERROR_BINS_MM) -> list[tuple[str, int, float | None]]:
+    """(bin label, attempts in the bin, success rate or None) for each error bin."""
+    e, ok = np.asarray(errors_mm, dtype=np.float64), np.asarray(success, dtype=bool)
+    out = []
+    for lo, hi in zip(bins[:-1], bins[1:], strict=True):
+        inside = (e >= lo) & (e < hi)
+        label = f"≥{lo:g}" if hi == float("inf") else f"{lo:g}–{hi:g}"
+        out.append((label, int(inside.sum()), float(ok[inside].mean()) if inside.any() else None))
+    return out
+
+
+def success_figure(runs: list[DeclutterRun], out: Path) -> Path:
+    """declutter-success-vs-error.png: success rate of the executed grasps against the translation error
+    and against the x-y error at the moment of the attempt, one line per run."""
+    from ..grasping.declutter import read_attempts
+    from .figures import _plt, _save
+
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for r in runs:
+        attempts = read_attempts(r.path)
+        ok = [a.outcome.success for a in attempts]
+        label = f"{r.manifest.task_label} {r.model_label} {r.manifest.method}"
+        for ax, errors in zip(
+            axes, ([a.translation_error_mm for a in attempts], [a.xy_error_mm for a in attempts]), strict=True
+        ):
+            cells = success_by_error(errors, ok)
+            xs = [i for i, (_, n, _) in enumerate(cells) if n]
+            ax.plot(xs, [cells[i][2] for i in xs], marker="o", label=label)
+    names = [c[0] for c in success_by_error([], [])]
+    for ax, what in zip(axes, ("translation error (mm)", "x-y error (mm)"), strict=True):
+        ax.set_xticks(range(len(names)), names)
+        ax.set_xlabel(what)
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("grasp success rate")
+    axes[1].legend(fontsize=7, loc="best")
+    fig.suptitle("Executed grasps: success against the error of the grasp position")
+    return _save(fig, Path(out) / "declutter-success-vs-error.png")
