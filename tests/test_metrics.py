@@ -108,3 +108,13 @@ def test_no_top_faces_is_a_validation_error() -> None:
 
 def test_best_and_lowest() -> None:
     assert best_and_lowest(np.array([0.004, 0.001, 0.009])) == (0.004, 0.001)
+
+
+def test_signed_height_is_above_or_below_the_nearest_face() -> None:
+    from graspnerf_cli.grasping.metrics import signed_height
+
+    low = np.array([[[0, 0, 0.02], [0.05, 0, 0.02], [0.05, 0.05, 0.02], [0, 0.05, 0.02]]], dtype=np.float64)
+    high = low + [0.2, 0, 0.06]  # a second face 8 cm high, 20 cm away in x
+    quads = np.concatenate([low, high])
+    pts = np.array([[0.02, 0.02, 0.025], [0.22, 0.02, 0.07], [0.23, 0.01, 0.09]])
+    np.testing.assert_allclose(signed_height(pts, quads), [0.005, -0.01, 0.01], atol=1e-12)

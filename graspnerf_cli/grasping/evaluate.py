@@ -35,7 +35,7 @@ from .eval_manifest import (
     StepSummary,
 )
 from .lineage import DatasetInfo, read_lineage
-from .metrics import MM, best_and_lowest, scene_quads, translation_error
+from .metrics import MM, best_and_lowest, scene_quads, signed_height, translation_error
 from .predict import check_views, optimize_observation
 from .result import OptimizationResult
 
@@ -71,6 +71,7 @@ def scene_result(index: int, scene, quads: np.ndarray, res: OptimizationResult) 
             errors_mm=err.tolist(),
             best_success_mm=best,
             lowest_from_5_mm=low,
+            best_height_mm=float(signed_height(rec.positions[:1], quads)[0] * MM),
         )
     uniform = float(translation_error(res.initial, quads).mean() * MM) if res.initial is not None else float("nan")
     return SceneResult(
@@ -87,12 +88,18 @@ def scene_result(index: int, scene, quads: np.ndarray, res: OptimizationResult) 
     )
 
 
+def _mean(values: Sequence[float]) -> float:
+    return float(np.mean(values)) if len(values) else float("nan")
+
+
 def summarise(results: list[SceneResult], cfg: OptimizeConfig, seconds: Sequence[float]) -> EvalSummary:
     steps = [
         StepSummary(
             step=s,
             best_success=error_stats([r.records[str(s)].best_success_mm for r in results]),
             lowest_from_5=error_stats([r.records[str(s)].lowest_from_5_mm for r in results]),
+            best_height_mean_mm=_mean([r.records[str(s)].best_height_mm for r in results]),
+            best_height_abs_mm=_mean([abs(r.records[str(s)].best_height_mm) for r in results]),
         )
         for s in cfg.record
     ]
@@ -290,7 +297,7 @@ def summary_lines(m: EvalManifest) -> list[str]:
         lines.append(
             f"  step {s.step:>3}: best-success mean {s.best_success.mean_mm:7.2f} mm "
             f"(median {s.best_success.median_mm:.2f}, <5mm {s.best_success.under_5mm:.0%}) | "
-            f"lowest-from-5 mean {s.lowest_from_5.mean_mm:7.2f} mm"
+            f"lowest-from-5 mean {s.lowest_from_5.mean_mm:7.2f} mm | top-1 height {s.best_height_mean_mm:+.2f} mm"
         )
     lines.append(f"  uniformly random candidate: mean {m.summary.random_candidate.mean_mm:.2f} mm")
     return lines

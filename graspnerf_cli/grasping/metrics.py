@@ -82,6 +82,14 @@ def translation_error(points: np.ndarray, quads: np.ndarray) -> np.ndarray:
     return polygon_distance(points, quads).min(axis=1)
 
 
+def signed_height(points: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    """points (N, 3), quads (Q, 4, 3) -> (N,) metres: the point's height above (+) or below (-) the
+    plane of its nearest top face, the part of the error that the paper's Fig. 4 shows along d."""
+    quads = np.asarray(quads, dtype=np.float64)
+    nearest = polygon_distance(points, quads).argmin(axis=1)
+    return np.asarray(points, dtype=np.float64).reshape(-1, 3)[:, 2] - quads[nearest, :, 2].mean(axis=1)
+
+
 def best_and_lowest(errors_top: np.ndarray) -> tuple[float, float]:
     """errors of the top-k candidates, best first -> (best-success, lowest-from-k), same units."""
     errors_top = np.asarray(errors_top, dtype=np.float64)
