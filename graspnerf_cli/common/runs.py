@@ -1,13 +1,16 @@
 """Run folders shared by pretrain, transfer and evaluate.
 
 A run folder holds ``manifest.json`` (written last: its presence means the run is complete),
-``weights.safetensors``, ``metrics.jsonl`` and ``checkpoints/ckpt-<step>.pt``. Checkpoints hold only
+``weights.safetensors``, ``metrics.jsonl`` and ``checkpoints/ckpt-<step>.pt``, plus ``.graspnerf-run.json``
+(the run marker: which stage's run this is) and ``.lock`` (held while a stage writes the folder). A stage
+deletes only a folder that carries its own kind's marker or manifest (see ``RunDir.prepare``). Checkpoints hold only
 tensors, numbers, strings and containers, so they load with ``torch.load(weights_only=True)``.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -15,13 +18,17 @@ from typing import Any
 from pydantic import BaseModel
 from pydantic import ValidationError as PydanticValidationError
 
-from .atomic import atomic_path, ensure_writable_dir, write_text_atomic
+from .atomic import atomic_path, ensure_writable_dir, write_json_atomic, write_text_atomic
 from .errors import UsageError, ValidationError
+from .locks import LOCK_NAME, FolderLock
 
 MANIFEST = "manifest.json"
+RUN_MARKER = ".graspnerf-run.json"  # written when a stage starts a fresh run: {"kind": ..., "fingerprint": ...}
 WEIGHTS = "weights.safetensors"
 METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
+
+_STAGE = {"backbone": "pretrain", "grasp_model": "transfer", "eval": "evaluate"}
 
 
 class RunDir:
@@ -29,6 +36,7 @@ class RunDir:
 
     def __init__(self, path: Path):
         self.path = Path(path)
+        self._lock: FolderLock | None = None
 
     @property
     def manifest_path(self) -> Path:
@@ -71,40 +79,119 @@ class RunDir:
                 hint=f"expected a {model.__name__}",
             ) from exc
 
-    def prepare(self, fingerprint: str, *, force: bool, resume: bool) -> str:
-        """Decide what to do with the folder: 'skip' (identical finished run), 'resume' or 'fresh'.
+    def prepare(self, fingerprint: str, *, kind: str, force: bool, resume: bool) -> str:
+        """Lock the folder and decide what to do with it: 'skip' (identical finished run), 'resume' or 'fresh'.
 
-        A finished run with the same fingerprint is reused unless ``force``; one with another
-        fingerprint is never overwritten silently.
+        Only a folder that is a run of ``kind`` (its manifest, its run marker, or the checkpoints of an
+        unfinished run) is ever cleared; a missing or empty folder is used as is; anything else is a
+        UsageError naming it. A finished run with the same fingerprint is reused unless ``force``; one
+        with another fingerprint is never overwritten silently. The lock is held until ``release()``
+        (or the process ends): a second stage on the same folder fails at once with exit 2.
         """
-        ensure_writable_dir(self.path.parent)
-        if self.is_complete() and not force:
-            existing = self.read_manifest_json().get("fingerprint")
-            if existing == fingerprint:
-                return "skip"
-            raise UsageError(
-                f"{self.path} already holds a finished run with a different config or inputs",
-                hint="choose another --out, or pass --force to replace it",
-            )
-        if force and self.path.exists():
-            shutil.rmtree(self.path)
-        if resume and self.latest_checkpoint_path() is not None:
-            return "resume"
-        if not force and not resume and self.latest_checkpoint_path() is not None:
+        self._check_ours(kind)  # before creating anything: a refused folder is left untouched
+        ensure_writable_dir(self.path)
+        self._lock = FolderLock(self.path, f"run folder (--out) of {_STAGE.get(kind, kind)}")
+        self._lock.acquire()
+        try:
+            return self._decide(fingerprint, kind, force=force, resume=resume)
+        except BaseException:
+            self.release()
+            raise
+
+    def release(self) -> None:
+        """Drop the folder lock taken by ``prepare`` (closing the process does too)."""
+        lock = getattr(self, "_lock", None)
+        if lock is not None:
+            lock.release()
+            self._lock = None
+
+    def _decide(self, fingerprint: str, kind: str, *, force: bool, resume: bool) -> str:
+        self._check_ours(kind)  # again under the lock
+        if self.is_complete():
+            if not force:
+                existing = self.read_manifest_json().get("fingerprint")
+                if existing == fingerprint:
+                    return "skip"
+                raise UsageError(
+                    f"{self.path} already holds a finished run with a different config or inputs",
+                    hint="choose another --out, or pass --force to replace it",
+                )
+        elif self.latest_checkpoint_path() is not None and not force:
+            if resume:
+                return "resume"
             raise UsageError(
                 f"{self.path} holds an unfinished run",
                 hint="pass --resume to continue it, or --force to start over",
             )
-        if self.path.exists() and not resume:
-            shutil.rmtree(self.path)
-        self.path.mkdir(parents=True, exist_ok=True)
+        self._clear()
+        write_json_atomic(self.path / RUN_MARKER, {"kind": kind, "fingerprint": fingerprint})
         return "fresh"
+
+    def _clear(self) -> None:
+        """Empty the folder (a run of this stage's kind, checked by _check_ours), keeping the lock file."""
+        for child in self.path.iterdir():
+            if child.name == LOCK_NAME:
+                continue
+            if child.is_dir() and not child.is_symlink():
+                shutil.rmtree(child)
+            else:
+                child.unlink()
+
+    def _check_ours(self, kind: str) -> None:
+        """UsageError unless the folder is missing, empty, or a run of ``kind``."""
+        stage = _STAGE.get(kind, kind)
+        if not self.path.exists():
+            if self.path.is_symlink():
+                raise UsageError(f"--out {self.path} is a dangling symbolic link", hint="choose another --out")
+            return
+        if not self.path.is_dir():
+            raise UsageError(f"--out {self.path} is a file, not a run folder", hint="choose a folder for --out")
+        names = {c.name for c in self.path.iterdir()} - {LOCK_NAME}
+        if not names:
+            return
+        if MANIFEST in names:
+            try:
+                found = json.loads(self.manifest_path.read_text(encoding="utf-8")).get("kind")
+            except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+                found = None
+            if found != kind:
+                what = f"a '{found}' manifest" if isinstance(found, str) else "a manifest.json that is not a run's"
+                raise UsageError(
+                    f"--out {self.path} holds {what}, not a {stage} run; refusing to overwrite it",
+                    hint="choose a new or empty folder for --out",
+                )
+            return
+        marker = self._marker_kind()
+        if marker == kind:
+            return
+        if marker is None and self._legacy_unfinished(names):
+            return
+        what = f"a {_STAGE.get(marker, marker)} run" if marker else f"{len(names)} entries that are not a {stage} run"
+        raise UsageError(
+            f"--out {self.path} is not empty: it holds {what}; refusing to delete or overwrite it",
+            hint="choose a new or empty folder for --out",
+        )
+
+    def _marker_kind(self) -> str | None:
+        try:
+            data = json.loads((self.path / RUN_MARKER).read_text(encoding="utf-8"))
+            return data.get("kind") if isinstance(data, dict) else None
+        except (OSError, UnicodeDecodeError, ValueError):
+            return None
+
+    def _legacy_unfinished(self, names: set[str]) -> bool:
+        """An unfinished run written before run markers existed: only run files, and checkpoints."""
+        known = {WEIGHTS, METRICS, CHECKPOINTS, "results.jsonl"}
+        return self.latest_checkpoint_path() is not None and all(
+            n in known or (n.startswith(".") and n.endswith(".tmp")) for n in names
+        )
 
     # -- checkpoints ---------------------------------------------------------------------------
     def checkpoint_paths(self) -> list[Path]:
         if not self.checkpoint_dir.is_dir():
             return []
-        return sorted(self.checkpoint_dir.glob("ckpt-*.pt"), key=lambda p: int(p.stem.split("-")[1]))
+        found = [p for p in self.checkpoint_dir.glob("ckpt-*.pt") if re.fullmatch(r"ckpt-\d+\.pt", p.name)]
+        return sorted(found, key=lambda p: int(p.stem.split("-")[1]))
 
     def latest_checkpoint_path(self) -> Path | None:
         paths = self.checkpoint_paths()

@@ -7,6 +7,7 @@ run folder holds manifest.json (EvalManifest, written last) and results.jsonl (S
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -130,13 +131,18 @@ def evaluate(
 
     Returns (manifest, 'skip' | 'fresh'). An eval run with the same fingerprint is reused.
     """
+    lineage = read_lineage(model_dir)  # broken lineage fails here, before any work
+    with contextlib.ExitStack() as stack:
+        return _evaluate(stack, lineage, model_dir, data_ref, out, cfg, preset, scenes, force, device, store, log)
+
+
+def _evaluate(stack, lineage, model_dir, data_ref, out, cfg, preset, scenes, force, device, store, log):
     import torch
 
     from ..common.torch_utils import pick_device
     from ..data import open_dataset
     from ..training.load import load_grasp_model
 
-    lineage = read_lineage(model_dir)  # broken lineage fails here, before any work
     with open_dataset(data_ref, store=store) as ds:
         c = ds.manifest.config
         info = DatasetInfo(
@@ -160,7 +166,8 @@ def evaluate(
             }
         )
         run = RunDir(out)
-        if run.prepare(fp, force=force, resume=False) == "skip":
+        stack.callback(run.release)
+        if run.prepare(fp, kind="eval", force=force, resume=False) == "skip":
             log(f"evaluate: {out} is up to date (same model, dataset and config); skipped (--force redoes it)")
             return run.load_manifest(EvalManifest), "skip"  # type: ignore[return-value]
         # Ground truth first: a dataset without top faces fails before any optimisation.

@@ -247,146 +247,152 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
         warnings.simplefilter("always")
         vit = init_vit(model.encoder, cfg.model, file=req.vit_weights, pretrained=req.vit_pretrained)
     fp = run_fingerprint(inputs, val_inputs, cfg, vit)
-    status = run.prepare(fp, force=req.force, resume=req.resume) if info.is_main else ""
-    ddp.barrier(info)  # the other processes follow the main one's decision, read from the folder
-    if not info.is_main:
-        if run.is_complete() and run.read_manifest_json().get("fingerprint") == fp:
-            status = "skip"
+    try:
+        status = run.prepare(fp, kind="backbone", force=req.force, resume=req.resume) if info.is_main else ""
+        ddp.barrier(info)  # the other processes follow the main one's decision, read from the folder
+        if not info.is_main:
+            if run.is_complete() and run.read_manifest_json().get("fingerprint") == fp:
+                status = "skip"
+            else:
+                status = "resume" if req.resume and run.latest_checkpoint_path() is not None else "fresh"
+        if status == "skip":
+            manifest = run.load_manifest(BackboneManifest)
+            return PretrainResult("skipped", run.path, manifest, info.is_main)  # type: ignore[arg-type]
+
+        views = load_views(datasets)
+        if val_datasets:
+            train_idx = np.arange(len(views))
+            val_views = load_views(val_datasets)
+            val_idx, heldout = np.arange(len(val_views)), "all scenes of --val-data"
         else:
-            status = "resume" if req.resume and run.latest_checkpoint_path() is not None else "fresh"
-    if status == "skip":
-        manifest = run.load_manifest(BackboneManifest)
-        return PretrainResult("skipped", run.path, manifest, info.is_main)  # type: ignore[arg-type]
+            train_idx, val_idx = heldout_split(views, cfg.val_scenes)
+            val_views, heldout = views, f"the last whole episodes of the training data ({len(val_idx)} scenes)"
+        mean_image = views.rgb[train_idx].astype(np.float32).mean(axis=0) / 255.0  # (V, H, W, 3) per camera
+        evalset = _EvalSet(val_views, val_idx, cfg, box_low, box_high, mean_image) if info.is_main else None
 
-    views = load_views(datasets)
-    if val_datasets:
-        train_idx = np.arange(len(views))
-        val_views = load_views(val_datasets)
-        val_idx, heldout = np.arange(len(val_views)), "all scenes of --val-data"
-    else:
-        train_idx, val_idx = heldout_split(views, cfg.val_scenes)
-        val_views, heldout = views, f"the last whole episodes of the training data ({len(val_idx)} scenes)"
-    mean_image = views.rgb[train_idx].astype(np.float32).mean(axis=0) / 255.0  # (V, H, W, 3) per camera
-    evalset = _EvalSet(val_views, val_idx, cfg, box_low, box_high, mean_image) if info.is_main else None
-
-    model.to(device).train()
-    step_module = RenderStep(model, cfg.render)
-    trained = ddp.wrap(step_module, info, device)
-    enc_params = [p for p in model.encoder.parameters() if p.requires_grad]
-    opt = torch.optim.Adam([{"params": enc_params, "lr": 0.0}, {"params": list(model.mlp.parameters()), "lr": 0.0}])
-    start = 0
-    if status == "resume":
-        ckpt = run.load_checkpoint()
-        if ckpt.get("fingerprint") != fp:
-            raise ValidationError(
-                f"checkpoint {run.latest_checkpoint_path()} belongs to another config or inputs",
-                hint="resume with the same options, or pass --force to start over",
-            )
-        try:
-            model.load_state_dict(ckpt["model"])
-            opt.load_state_dict(ckpt["optimizer"])
-        except (KeyError, RuntimeError, ValueError) as exc:
-            raise ValidationError(f"checkpoint {run.latest_checkpoint_path()} does not fit the model: {exc}") from exc
-        start = int(ckpt["step"])
-        if info.is_main:
-            run.truncate_metrics(start)
-
-    amp = cfg.amp == "bf16"
-    window: list[tuple[float, float]] = []
-    last_eval: tuple[float | None, float | None] = (None, None)
-    rays_per_s = 0.0
-    t_loop = time.perf_counter()
-    t_last = t_loop
-    with TrainingProgress(cfg.steps, "pretrain", plain=req.plain) as progress:
-        if info.is_main:
-            for w in caught:
-                progress.log(f"warning: {w.message}")
-            progress.log(f"{status} run in {run.path}: {len(train_idx)} train scenes, held out: {heldout}")
-        for step in range(start, cfg.steps):
-            _set_lr(opt, cfg, step)
-            batch, gt, gen = _draw(views, train_idx, cfg, step, info.rank, box_low, box_high, device)
-            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
-                out = trained(**batch, perturb=True, generator=gen)
-            mse_c = F.mse_loss(out.rgb_coarse.float(), gt)
-            mse_f = F.mse_loss(out.rgb_fine.float(), gt)
-            loss = mse_c + mse_f
-            mean_loss = ddp.mean_over_ranks(loss.detach(), info)
-            if not torch.isfinite(mean_loss):
-                last = run.latest_checkpoint_path()
-                raise TrainingDivergedError(
-                    f"pretrain loss became {mean_loss.item()} at step {step}",
-                    hint=f"last good checkpoint: {last or 'none'}; lower --lr-omega/--lr-phi, then --resume",
+        model.to(device).train()
+        step_module = RenderStep(model, cfg.render)
+        trained = ddp.wrap(step_module, info, device)
+        enc_params = [p for p in model.encoder.parameters() if p.requires_grad]
+        opt = torch.optim.Adam([{"params": enc_params, "lr": 0.0}, {"params": list(model.mlp.parameters()), "lr": 0.0}])
+        start = 0
+        if status == "resume":
+            ckpt = run.load_checkpoint()
+            if ckpt.get("fingerprint") != fp:
+                raise ValidationError(
+                    f"checkpoint {run.latest_checkpoint_path()} belongs to another config or inputs",
+                    hint="resume with the same options, or pass --force to start over",
                 )
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            window.append((float(mean_loss), psnr(float(ddp.mean_over_ranks(mse_f.detach(), info)))))
-            window = window[-cfg.log_every :]
-            done = step + 1
-            if done % cfg.log_every == 0 or done == cfg.steps:
-                now = time.perf_counter()
-                n_steps = len(window)
-                rays_per_s = n_steps * cfg.rays_per_step * info.world_size / max(now - t_last, 1e-9)
-                t_last = now
-                rec = dict(
-                    step=done,
-                    loss=float(np.mean([w[0] for w in window])),
-                    psnr=float(np.mean([w[1] for w in window])),
-                    lr_omega=opt.param_groups[0]["lr"],
-                    lr_phi=opt.param_groups[1]["lr"],
-                    rays_per_s=rays_per_s,
-                )
-                if info.is_main:
-                    run.log_metrics(rec)
-                progress.update(done, loss=rec["loss"], psnr=rec["psnr"], rays_s=round(rays_per_s))
-            if evalset is not None and (done % cfg.eval_every == 0 or done == cfg.steps):
-                last_eval = evalset.evaluate(step_module, val_views, device, amp)
-                if last_eval[0] is not None:
-                    run.log_metrics(
-                        dict(
-                            step=done,
-                            heldout_psnr=last_eval[0],
-                            heldout_same_view_psnr=last_eval[1],
-                            baseline_psnr=evalset.baseline_psnr,
+            try:
+                model.load_state_dict(ckpt["model"])
+                opt.load_state_dict(ckpt["optimizer"])
+            except (KeyError, RuntimeError, ValueError) as exc:
+                raise ValidationError(
+                    f"checkpoint {run.latest_checkpoint_path()} does not fit the model: {exc}"
+                ) from exc
+            start = int(ckpt["step"])
+            if info.is_main:
+                run.truncate_metrics(start)
+
+        amp = cfg.amp == "bf16"
+        window: list[tuple[float, float]] = []
+        last_eval: tuple[float | None, float | None] = (None, None)
+        rays_per_s = 0.0
+        t_loop = time.perf_counter()
+        t_last = t_loop
+        with TrainingProgress(cfg.steps, "pretrain", plain=req.plain) as progress:
+            if info.is_main:
+                for w in caught:
+                    progress.log(f"warning: {w.message}")
+                progress.log(f"{status} run in {run.path}: {len(train_idx)} train scenes, held out: {heldout}")
+            for step in range(start, cfg.steps):
+                _set_lr(opt, cfg, step)
+                batch, gt, gen = _draw(views, train_idx, cfg, step, info.rank, box_low, box_high, device)
+                with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
+                    out = trained(**batch, perturb=True, generator=gen)
+                mse_c = F.mse_loss(out.rgb_coarse.float(), gt)
+                mse_f = F.mse_loss(out.rgb_fine.float(), gt)
+                loss = mse_c + mse_f
+                mean_loss = ddp.mean_over_ranks(loss.detach(), info)
+                if not torch.isfinite(mean_loss):
+                    last = run.latest_checkpoint_path()
+                    raise TrainingDivergedError(
+                        f"pretrain loss became {mean_loss.item()} at step {step}",
+                        hint=f"last good checkpoint: {last or 'none'}; lower --lr-omega/--lr-phi, then --resume",
+                    )
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                window.append((float(mean_loss), psnr(float(ddp.mean_over_ranks(mse_f.detach(), info)))))
+                window = window[-cfg.log_every :]
+                done = step + 1
+                if done % cfg.log_every == 0 or done == cfg.steps:
+                    now = time.perf_counter()
+                    n_steps = len(window)
+                    rays_per_s = n_steps * cfg.rays_per_step * info.world_size / max(now - t_last, 1e-9)
+                    t_last = now
+                    rec = dict(
+                        step=done,
+                        loss=float(np.mean([w[0] for w in window])),
+                        psnr=float(np.mean([w[1] for w in window])),
+                        lr_omega=opt.param_groups[0]["lr"],
+                        lr_phi=opt.param_groups[1]["lr"],
+                        rays_per_s=rays_per_s,
+                    )
+                    if info.is_main:
+                        run.log_metrics(rec)
+                    progress.update(done, loss=rec["loss"], psnr=rec["psnr"], rays_s=round(rays_per_s))
+                if evalset is not None and (done % cfg.eval_every == 0 or done == cfg.steps):
+                    last_eval = evalset.evaluate(step_module, val_views, device, amp)
+                    if last_eval[0] is not None:
+                        run.log_metrics(
+                            dict(
+                                step=done,
+                                heldout_psnr=last_eval[0],
+                                heldout_same_view_psnr=last_eval[1],
+                                baseline_psnr=evalset.baseline_psnr,
+                            )
                         )
+                        progress.log(
+                            f"step {done}: held-out PSNR {last_eval[0]:.2f} dB (same view {last_eval[1]:.2f}), "
+                            f"mean-image baseline {evalset.baseline_psnr:.2f} dB"
+                        )
+                if info.is_main and (done % cfg.checkpoint_every == 0 or done == cfg.steps):
+                    run.save_checkpoint(
+                        done,
+                        {"step": done, "model": model.state_dict(), "optimizer": opt.state_dict(), "fingerprint": fp},
                     )
-                    progress.log(
-                        f"step {done}: held-out PSNR {last_eval[0]:.2f} dB (same view {last_eval[1]:.2f}), "
-                        f"mean-image baseline {evalset.baseline_psnr:.2f} dB"
-                    )
-            if info.is_main and (done % cfg.checkpoint_every == 0 or done == cfg.steps):
-                run.save_checkpoint(
-                    done, {"step": done, "model": model.state_dict(), "optimizer": opt.state_dict(), "fingerprint": fp}
-                )
-    seconds = time.perf_counter() - t_loop
-    metrics = BackboneMetrics(
-        steps=cfg.steps,
-        final_loss=float(np.mean([w[0] for w in window])) if window else float("nan"),
-        train_psnr=float(np.mean([w[1] for w in window])) if window else float("nan"),
-        heldout_psnr=last_eval[0],
-        heldout_same_view_psnr=last_eval[1],
-        baseline_psnr=evalset.baseline_psnr if evalset is not None else None,
-        heldout_scenes=min(len(val_idx), cfg.eval_scenes),
-        train_scenes=len(train_idx),
-        seconds=seconds,
-        rays_per_s=rays_per_s,
-    )
-    manifest = BackboneManifest(
-        fingerprint=fp,
-        datasets=inputs,
-        val_datasets=val_inputs,
-        heldout=heldout,
-        workspace_low=tuple(float(v) for v in low),
-        workspace_high=tuple(float(v) for v in high),
-        config=cfg,
-        code_version=__version__,
-        vit_init=vit,
-        world_size=info.world_size,
-        device=str(device),
-        metrics=metrics,
-    )
-    if info.is_main:
-        run.write_weights(model.state_dict(), metadata={"fingerprint": fp, "kind": "backbone"})
-        run.write_manifest(manifest)
-    ddp.barrier(info)
-    return PretrainResult("resumed" if status == "resume" else "trained", run.path, manifest, info.is_main)
+        seconds = time.perf_counter() - t_loop
+        metrics = BackboneMetrics(
+            steps=cfg.steps,
+            final_loss=float(np.mean([w[0] for w in window])) if window else float("nan"),
+            train_psnr=float(np.mean([w[1] for w in window])) if window else float("nan"),
+            heldout_psnr=last_eval[0],
+            heldout_same_view_psnr=last_eval[1],
+            baseline_psnr=evalset.baseline_psnr if evalset is not None else None,
+            heldout_scenes=min(len(val_idx), cfg.eval_scenes),
+            train_scenes=len(train_idx),
+            seconds=seconds,
+            rays_per_s=rays_per_s,
+        )
+        manifest = BackboneManifest(
+            fingerprint=fp,
+            datasets=inputs,
+            val_datasets=val_inputs,
+            heldout=heldout,
+            workspace_low=tuple(float(v) for v in low),
+            workspace_high=tuple(float(v) for v in high),
+            config=cfg,
+            code_version=__version__,
+            vit_init=vit,
+            world_size=info.world_size,
+            device=str(device),
+            metrics=metrics,
+        )
+        if info.is_main:
+            run.write_weights(model.state_dict(), metadata={"fingerprint": fp, "kind": "backbone"})
+            run.write_manifest(manifest)
+        ddp.barrier(info)
+        return PretrainResult("resumed" if status == "resume" else "trained", run.path, manifest, info.is_main)
+    finally:
+        run.release()

@@ -353,101 +353,104 @@ def execute(tr: TransferTrainer) -> dict[str, Any]:
     fp = tr.fingerprint()
     out = Path(req.out) if req.out is not None else default_out(req, tr.ds.ref)
     run = RunDir(out)
-    action = run.prepare(fp, force=req.force, resume=req.resume)
-    if action == "skip":
-        manifest = run.load_manifest(GraspModelManifest)
-        return {"status": "skipped", "reason": "identical run exists", "run": str(run.path), **_summary(manifest)}
+    try:
+        action = run.prepare(fp, kind="grasp_model", force=req.force, resume=req.resume)
+        if action == "skip":
+            manifest = run.load_manifest(GraspModelManifest)
+            return {"status": "skipped", "reason": "identical run exists", "run": str(run.path), **_summary(manifest)}
 
-    step = 0
-    if action == "resume":
-        ckpt = run.load_checkpoint()
-        if ckpt.get("fingerprint") != fp:
-            raise UsageError(
-                f"the checkpoint in {run.path} belongs to another config or other inputs",
-                hint="resume with the same options, or pass --force to start over",
-            )
-        tr.load_trainable_state(ckpt["trainable"])
-        tr.optim.load_state_dict(ckpt["optim"])
-        step = int(ckpt["step"])
-        run.truncate_metrics(step)
-
-    t0 = time.perf_counter()
-    tr.build_caches()
-    held: HeldoutMetrics | None = None
-    loss = float("nan")
-    desc = "transfer" if tr.frozen else "transfer (joint, no-NeRF)"
-    with TrainingProgress(tr.total_steps, desc, plain=req.plain) as progress:
-        if tr.cache is not None:
-            progress.log(
-                f"cached Ω features of {tr.train.observations} training observations "
-                f"({tr.cache.nbytes / 2**20:.0f} MiB, {tr.encoder_seconds:.1f} s)"
-            )
+        step = 0
         if action == "resume":
-            progress.log(f"resuming from step {step}")
-        while step < tr.total_steps:
-            epoch, b = divmod(step, tr.steps_per_epoch)
-            perm = np.random.default_rng([tr.cfg.seed, epoch]).permutation(tr.train.observations)
-            loss = tr.train_step(epoch, b, perm)
-            step += 1
-            record: dict[str, Any] = {"step": step, "epoch": epoch + 1, "loss": loss}
-            epoch_done = step % tr.steps_per_epoch == 0
-            if epoch_done and ((epoch + 1) % tr.cfg.eval_every_epochs == 0 or step == tr.total_steps):
-                held = tr.heldout()
-                if held is not None:
-                    record.update(heldout_top1=held.top1, heldout_mean_rank=held.mean_rank)
-            run.log_metrics(record)
-            progress.update(step, epoch=epoch + 1, loss=loss, **({"top1": held.top1} if held else {}))
-            if step % tr.cfg.checkpoint_every_steps == 0 or step == tr.total_steps:
-                state = {
-                    "step": step,
-                    "trainable": tr.trainable_state(),
-                    "optim": tr.optim.state_dict(),
-                    "fingerprint": fp,
-                }
-                run.save_checkpoint(step, state)
-    if held is None:
-        held = tr.heldout()
-    if not math.isfinite(loss):
-        loss = _last_loss(run)
+            ckpt = run.load_checkpoint()
+            if ckpt.get("fingerprint") != fp:
+                raise UsageError(
+                    f"the checkpoint in {run.path} belongs to another config or other inputs",
+                    hint="resume with the same options, or pass --force to start over",
+                )
+            tr.load_trainable_state(ckpt["trainable"])
+            tr.optim.load_state_dict(ckpt["optim"])
+            step = int(ckpt["step"])
+            run.truncate_metrics(step)
 
-    weights = (
-        tr.model.state_dict() if not tr.frozen else {f"head.{k}": v for k, v in tr.model.head.state_dict().items()}
-    )
-    contents = "head" if tr.frozen else "full"
-    meta = {"contents": contents, "fingerprint": fp}
-    if tr.backbone_manifest is not None:
-        meta["backbone_fingerprint"] = tr.backbone_manifest.fingerprint
-    run.write_weights(weights, metadata=meta)
-    bm = tr.backbone_manifest
-    manifest = GraspModelManifest(
-        graspnerf_version=__version__,
-        fingerprint=fp,
-        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        backbone_mode="frozen" if tr.frozen else "joint",
-        backbone=BackboneLink(
-            path=str(Path(req.backbone).resolve()),
-            fingerprint=bm.fingerprint,
-            datasets=_backbone_datasets(bm),
+        t0 = time.perf_counter()
+        tr.build_caches()
+        held: HeldoutMetrics | None = None
+        loss = float("nan")
+        desc = "transfer" if tr.frozen else "transfer (joint, no-NeRF)"
+        with TrainingProgress(tr.total_steps, desc, plain=req.plain) as progress:
+            if tr.cache is not None:
+                progress.log(
+                    f"cached Ω features of {tr.train.observations} training observations "
+                    f"({tr.cache.nbytes / 2**20:.0f} MiB, {tr.encoder_seconds:.1f} s)"
+                )
+            if action == "resume":
+                progress.log(f"resuming from step {step}")
+            while step < tr.total_steps:
+                epoch, b = divmod(step, tr.steps_per_epoch)
+                perm = np.random.default_rng([tr.cfg.seed, epoch]).permutation(tr.train.observations)
+                loss = tr.train_step(epoch, b, perm)
+                step += 1
+                record: dict[str, Any] = {"step": step, "epoch": epoch + 1, "loss": loss}
+                epoch_done = step % tr.steps_per_epoch == 0
+                if epoch_done and ((epoch + 1) % tr.cfg.eval_every_epochs == 0 or step == tr.total_steps):
+                    held = tr.heldout()
+                    if held is not None:
+                        record.update(heldout_top1=held.top1, heldout_mean_rank=held.mean_rank)
+                run.log_metrics(record)
+                progress.update(step, epoch=epoch + 1, loss=loss, **({"top1": held.top1} if held else {}))
+                if step % tr.cfg.checkpoint_every_steps == 0 or step == tr.total_steps:
+                    state = {
+                        "step": step,
+                        "trainable": tr.trainable_state(),
+                        "optim": tr.optim.state_dict(),
+                        "fingerprint": fp,
+                    }
+                    run.save_checkpoint(step, state)
+        if held is None:
+            held = tr.heldout()
+        if not math.isfinite(loss):
+            loss = _last_loss(run)
+
+        weights = (
+            tr.model.state_dict() if not tr.frozen else {f"head.{k}": v for k, v in tr.model.head.state_dict().items()}
         )
-        if bm is not None
-        else None,
-        vit_init=tr.vit_init,
-        model=tr.model.nerf.cfg,
-        dataset=_link(tr.ds),
-        val_dataset=_link(tr.val_ds) if tr.val_ds is not None else None,
-        heldout_scenes=tr.heldout_scenes,
-        config=tr.cfg,
-        weights_contents=contents,
-        steps=step,
-        epochs=tr.cfg.epochs,
-        train_observations=tr.train.observations,
-        wall_time_s=time.perf_counter() - t0,
-        final_loss=loss,
-        heldout=held,
-        extra={"encoder_cache_seconds": tr.encoder_seconds, "device": str(tr.device)},
-    )
-    run.write_manifest(manifest)
-    return {"status": "trained", "run": str(run.path), **_summary(manifest)}
+        contents = "head" if tr.frozen else "full"
+        meta = {"contents": contents, "fingerprint": fp}
+        if tr.backbone_manifest is not None:
+            meta["backbone_fingerprint"] = tr.backbone_manifest.fingerprint
+        run.write_weights(weights, metadata=meta)
+        bm = tr.backbone_manifest
+        manifest = GraspModelManifest(
+            graspnerf_version=__version__,
+            fingerprint=fp,
+            created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            backbone_mode="frozen" if tr.frozen else "joint",
+            backbone=BackboneLink(
+                path=str(Path(req.backbone).resolve()),
+                fingerprint=bm.fingerprint,
+                datasets=_backbone_datasets(bm),
+            )
+            if bm is not None
+            else None,
+            vit_init=tr.vit_init,
+            model=tr.model.nerf.cfg,
+            dataset=_link(tr.ds),
+            val_dataset=_link(tr.val_ds) if tr.val_ds is not None else None,
+            heldout_scenes=tr.heldout_scenes,
+            config=tr.cfg,
+            weights_contents=contents,
+            steps=step,
+            epochs=tr.cfg.epochs,
+            train_observations=tr.train.observations,
+            wall_time_s=time.perf_counter() - t0,
+            final_loss=loss,
+            heldout=held,
+            extra={"encoder_cache_seconds": tr.encoder_seconds, "device": str(tr.device)},
+        )
+        run.write_manifest(manifest)
+        return {"status": "trained", "run": str(run.path), **_summary(manifest)}
+    finally:
+        run.release()
 
 
 def _backbone_datasets(bm: Any) -> list[str]:
