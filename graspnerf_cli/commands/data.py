@@ -184,7 +184,7 @@ def list_cmd(
 def show_cmd(
     ref: str = typer.Argument(..., help="name@vK, name (latest version) or a version folder path."),
     out: Path | None = typer.Option(None, "--out", help=_OUT_HELP),
-    scene: int | None = typer.Option(None, "--scene", help="Also summarise scene I (0-based)."),
+    scene: int | None = typer.Option(None, "--scene", min=0, help="Also summarise scene I (0-based)."),
     png: Path | None = typer.Option(None, "--png", help="Write the three camera images of --scene (default 0) here."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of tables."),
 ) -> None:

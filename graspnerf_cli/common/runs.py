@@ -259,6 +259,14 @@ class RunDir:
         write_text_atomic(self.manifest_path, manifest.model_dump_json(indent=2) + "\n")
 
 
+def run_path(base: Path, name: str) -> Path:
+    """``base / name`` for a default run folder: ``name`` must be one plain folder name (no separator,
+    not '.' or '..', no leading '.'), so a default output never lands outside ``base``."""
+    if not name or "/" in name or "\\" in name or "\0" in name or name.startswith(".") or len(name) > 255:
+        raise UsageError(f"cannot build an output folder name from {name[:80]!r}", hint="pass --out explicitly")
+    return Path(base) / name
+
+
 def load_safetensors(path: Path) -> dict[str, Any]:
     from safetensors import SafetensorError
     from safetensors.torch import load_file

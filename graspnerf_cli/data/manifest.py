@@ -13,6 +13,7 @@ from ..common.atomic import fingerprint
 from ..common.errors import ValidationError
 from ..sim import SimConfig
 from .layout import IMAGE_COMPRESSION, IMAGE_COMPRESSION_LEVEL, SHARD_SCHEMA_VERSION
+from .store import NAME_MAX, NAME_PATTERN, SHARD_PATTERN
 
 Task = Literal["single", "multi"]
 ObjectSet = Literal["single", "A", "B", "C"]
@@ -27,7 +28,11 @@ class GenerationConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    name: str = Field(description="Dataset name: the folder under the store, e.g. multi-B-train.")
+    name: str = Field(
+        pattern=NAME_PATTERN,
+        max_length=NAME_MAX,
+        description="Dataset name: the folder under the store, e.g. multi-B-train (letters, digits, '._-').",
+    )
     task: Task = Field(description="single: one object per scene; multi: 5-scene removal episodes.")
     set: ObjectSet = Field(description="Object set of the paper: single, A, B or C.")
     split: Split = Field(description="train or test; the split salts the episode seeds (never overlap).")
@@ -98,7 +103,7 @@ def current_catalog() -> list[CatalogEntry]:
 class ShardEntry(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    file: str = Field(description="File name inside the version folder, e.g. shard-00000.h5.")
+    file: str = Field(pattern=SHARD_PATTERN, description="File name inside the version folder, e.g. shard-00000.h5.")
     scenes: int = Field(ge=1, description="Scenes in this shard.")
     bytes: int = Field(ge=1, description="File size in bytes.")
     sha256: str = Field(pattern=r"^[0-9a-f]{64}$", description="sha256 of the file's bytes.")
@@ -120,7 +125,7 @@ class DatasetManifest(BaseModel):
     kind: Literal["dataset"] = "dataset"
     schema_version: int = Field(description="Shard schema version (SHARD_SCHEMA_VERSION); shards carry it too.")
     generator_version: str = Field(description="graspnerf package version that wrote the shards.")
-    name: str
+    name: str = Field(pattern=NAME_PATTERN, max_length=NAME_MAX, description="Dataset name (equals config.name).")
     version: int = Field(ge=1, description="k of v<k>.")
     config_fingerprint: str = Field(description="GenerationConfig.fingerprint(); equal -> version is reused.")
     config: GenerationConfig
@@ -164,9 +169,17 @@ def load_manifest(path: Path) -> DatasetManifest:
         raise ValidationError(f"{path}: manifest.json is missing", hint="not a complete dataset version") from exc
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValidationError(f"{path}: not valid JSON ({exc})", hint="regenerate the dataset") from exc
-    if isinstance(raw, dict) and "schema_version" in raw and raw["schema_version"] != SHARD_SCHEMA_VERSION:
+    if not isinstance(raw, dict):
+        raise ValidationError(f"{path}: the manifest is not a JSON object", hint="the manifest is malformed")
+    version = raw.get("schema_version")
+    if "schema_version" in raw and (type(version) is not int):
         raise ValidationError(
-            f"{path}: schema version {raw['schema_version']} but this graspnerf reads {SHARD_SCHEMA_VERSION}",
+            f"{path}: field schema_version must be an integer, got {json.dumps(version)[:40]}",
+            hint="the manifest is malformed",
+        )
+    if "schema_version" in raw and version != SHARD_SCHEMA_VERSION:
+        raise ValidationError(
+            f"{path}: schema version {version} but this graspnerf reads {SHARD_SCHEMA_VERSION}",
             hint="regenerate the dataset with this version of graspnerf",
         )
     try:

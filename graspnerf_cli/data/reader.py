@@ -16,7 +16,7 @@ from ..common.errors import DataCorruptionError, ValidationError
 from .layout import ATTR_SCHEMA, FIELDS, SCALAR_FIELDS, SHARD_SCHEMA_VERSION
 from .manifest import DatasetManifest, load_manifest
 from .shardio import H5_READ_ERRORS, structure_problems
-from .store import MANIFEST_NAME, DatasetRef, resolve_ref
+from .store import MANIFEST_NAME, DatasetRef, resolve_ref, shard_path
 
 
 class Workspace(NamedTuple):
@@ -144,7 +144,7 @@ class Dataset:
         handles = []
         try:
             for entry in self.manifest.shards:
-                handles.append(_open_shard(self.path / entry.file, entry.scenes, self.image_size))
+                handles.append(_open_shard(shard_path(self.path, entry.file), entry.scenes, self.image_size))
         except BaseException:
             for h in handles:
                 h.close()
@@ -207,13 +207,20 @@ def _open_shard(path: Path, scenes: int, image_size: tuple[int, int]) -> h5py.Fi
     return h5
 
 
-def open_dataset(ref: str | os.PathLike[str], store: Path | None = None) -> Dataset:
+def open_dataset(ref: str | os.PathLike[str], store: Path | None = None, *, verify_bytes: bool = False) -> Dataset:
     """Open REF (``name@vK``, ``name`` for the latest version, or a version folder path).
 
-    ``store`` is the dataset store folder; default $GRASPNERF_DATASETS or ./datasets."""
+    ``store`` is the dataset store folder; default $GRASPNERF_DATASETS or ./datasets. With
+    ``verify_bytes`` (the training and evaluation stages), every shard's sha256 is checked against the
+    manifest first, once per shard file (data/integrity.py caches the result): DataCorruptionError (exit 3)
+    naming the shard on a mismatch."""
     resolved = resolve_ref(ref, store)
     manifest = load_manifest(resolved.path / MANIFEST_NAME)
     check_matches_folder(manifest, resolved)
+    if verify_bytes:
+        from .integrity import verify_shard_bytes
+
+        verify_shard_bytes(resolved, manifest)
     return Dataset(resolved, manifest)
 
 

@@ -117,9 +117,14 @@ def _structure_problems(h5: h5py.File, scenes: int, image_size: tuple[int, int])
         if f.name not in names:
             problems.append(f"dataset {f.name!r} missing")
             continue
+        if not isinstance(h5.get(f.name, getlink=True), h5py.HardLink):
+            problems.append(f"{f.name!r} is a link (shards hold their own data, nothing outside the file)")
+            continue
         ds = h5[f.name]
         shape = (scenes, *f.scene_shape(h, w))
-        if not isinstance(ds, h5py.Dataset):
+        if isinstance(ds, h5py.Dataset) and (ds.external or ds.is_virtual):
+            problems.append(f"dataset {f.name!r} stores its data outside the shard file")
+        elif not isinstance(ds, h5py.Dataset):
             problems.append(f"{f.name!r} is not a dataset")
         elif ds.shape != shape:
             problems.append(f"dataset {f.name!r} has shape {ds.shape}, expected {shape}")

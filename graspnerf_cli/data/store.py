@@ -16,7 +16,13 @@ from ..common.errors import UsageError
 
 STORE_ENV = "GRASPNERF_DATASETS"
 MANIFEST_NAME = "manifest.json"
-NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]*$"
+"""A dataset name: letters, digits, '.', '_', '-', not starting with '.'; no separators, so it is one folder."""
+NAME_MAX = 128
+NAME_RE = re.compile(NAME_PATTERN)
+SHARD_PATTERN = r"^shard-\d{5}\.h5$"
+"""A shard's file name in a manifest: a bare name inside its version folder."""
+SHARD_RE = re.compile(SHARD_PATTERN)
 _VERSION_RE = re.compile(r"^v(\d+)$")
 _PARTIAL_RE = re.compile(r"^\.v(\d+)\.partial$")
 _REF_RE = re.compile(r"^(?P<name>[A-Za-z0-9][A-Za-z0-9._-]*)(?:@v(?P<version>\d+))?$")
@@ -40,11 +46,33 @@ class DatasetRef:
 
 
 def check_name(name: str) -> str:
-    if not NAME_RE.match(name):
+    if not isinstance(name, str) or not NAME_RE.match(name) or len(name) > NAME_MAX:
         raise UsageError(
             f"invalid dataset name {name!r}", hint="use letters, digits, '.', '_' and '-', not starting with '.'"
         )
     return name
+
+
+def shard_path(folder: Path, file: str) -> Path:
+    """The shard ``file`` of the version folder ``folder``, confined to it: a bare shard-NNNNN.h5 name, and
+    not a symbolic link that leads out of the folder. Errors name the shard, never the outside file."""
+    from ..common.errors import DataCorruptionError
+
+    folder = Path(folder)
+    if not isinstance(file, str) or not SHARD_RE.match(file):
+        raise DataCorruptionError(
+            f"{folder / MANIFEST_NAME}: shard name {str(file)[:80]!r} is not a bare shard-NNNNN.h5 file name",
+            hint="the manifest was edited; regenerate the dataset",
+        )
+    path = folder / file
+    if path.is_symlink():
+        real, base = os.path.realpath(path), os.path.realpath(folder)
+        if os.path.dirname(real) != base:
+            raise DataCorruptionError(
+                f"shard {path} is a symbolic link that leads out of its version folder",
+                hint="shards must be files inside the version folder; regenerate the dataset",
+            )
+    return path
 
 
 def version_dir(store: Path, name: str, version: int) -> Path:
@@ -84,7 +112,7 @@ def dataset_names(store: Path) -> list[str]:
 
 def resolve_ref(ref: str | os.PathLike[str], store: Path | None = None) -> DatasetRef:
     """Turn REF into a DatasetRef; raise UsageError naming what was not found."""
-    store = Path(store) if store is not None else default_store()
+    store = (Path(store) if store is not None else default_store()).absolute()
     text = os.fspath(ref)
     m = _REF_RE.match(text)
     # A bare name is looked up in the store first; anything else (or a name absent there) as a path.
@@ -121,7 +149,7 @@ def _from_path(path: Path) -> DatasetRef:
         # A folder may have been copied or renamed: its manifest says which name and version it is.
         from .manifest import load_manifest
 
-        man = load_manifest(path / MANIFEST_NAME)
+        man = load_manifest(path / MANIFEST_NAME)  # validates the name: it never reaches a path unchecked
         return DatasetRef(man.name, man.version, path)
     versions = complete_versions(path.parent, path.name)
     if versions:

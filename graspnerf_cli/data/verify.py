@@ -14,7 +14,7 @@ from .layout import ATTR_SCHEMA, SHARD_SCHEMA_VERSION
 from .manifest import DatasetManifest, ShardEntry, load_manifest
 from .reader import check_matches_folder
 from .shardio import H5_READ_ERRORS, structure_problems
-from .store import MANIFEST_NAME, DatasetRef, resolve_ref
+from .store import MANIFEST_NAME, DatasetRef, resolve_ref, shard_path
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,10 @@ class VerifyReport:
 
 
 def check_shard(folder: Path, entry: ShardEntry, image_size: tuple[int, int]) -> ShardCheck:
-    path = folder / entry.file
+    try:
+        path = shard_path(folder, entry.file)
+    except DataCorruptionError as exc:  # outside the version folder: nothing of it is read or reported
+        return ShardCheck(entry.file, (str(exc).split(": ", 1)[-1],))
     if not path.is_file():
         return ShardCheck(entry.file, ("shard file is missing",))
     problems = []

@@ -19,7 +19,8 @@ import numpy as np
 from .. import __version__
 from ..common.atomic import fingerprint, write_text_atomic
 from ..common.errors import UsageError, ValidationError
-from ..common.runs import RunDir
+from ..common.runs import RunDir, run_path
+from ..data.store import check_name
 from .config import OptimizeConfig
 from .eval_manifest import (
     EVAL_SCHEMA,
@@ -143,7 +144,7 @@ def _evaluate(stack, lineage, model_dir, data_ref, out, cfg, preset, scenes, for
     from ..data import open_dataset
     from ..training.load import load_grasp_model
 
-    with open_dataset(data_ref, store=store) as ds:
+    with open_dataset(data_ref, store=store, verify_bytes=True) as ds:
         c = ds.manifest.config
         info = DatasetInfo(
             ref=str(ds.ref),
@@ -226,8 +227,9 @@ def _evaluate(stack, lineage, model_dir, data_ref, out, cfg, preset, scenes, for
 
 def default_eval_dir(model_dir: Path, info: DatasetInfo, cfg: OptimizeConfig) -> Path:
     """runs/eval/<model folder>--<dataset ref>--<method>-<views>v (for people; labels come from manifests)."""
-    name = f"{Path(model_dir).resolve().name}--{info.ref.replace('@', '-')}--{cfg.method}-{cfg.views}v"
-    return Path("runs") / "eval" / name
+    ds_name, _, version = info.ref.partition("@")
+    name = f"{Path(model_dir).resolve().name}--{check_name(ds_name)}-{version}--{cfg.method}-{cfg.views}v"
+    return run_path(Path("runs") / "eval", name)
 
 
 def summary_lines(m: EvalManifest) -> list[str]:

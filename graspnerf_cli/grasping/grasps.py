@@ -54,7 +54,7 @@ def optimize_grasps(
         }
     else:
         obs = None
-    ds = open_dataset(data_ref, store=store) if data_ref is not None else None
+    ds = open_dataset(data_ref, store=store, verify_bytes=True) if data_ref is not None else None
     try:
         if ds is not None:
             chosen = list(range(len(ds))) if scenes is None else list(scenes)

@@ -24,8 +24,9 @@ from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.progress import TrainingProgress
-from ..common.runs import RunDir
+from ..common.runs import RunDir, run_path
 from ..common.torch_utils import pick_device, seed_everything
+from ..data.store import check_name
 from ..model.config import RenderConfig
 from ..model.render import RenderOutput, render_rays
 from ..model.visionnerf import VisionNeRF
@@ -75,8 +76,8 @@ class PretrainResult:
 
 
 def default_out(refs: list[str], preset: str) -> Path:
-    names = "+".join(r.split("@")[0].replace("/", "_") for r in refs)
-    return Path("runs") / "nerf" / f"{names}--{preset}"
+    names = "+".join(check_name(r.split("@")[0]) for r in refs)
+    return run_path(Path("runs") / "nerf", f"{names}--{preset}")
 
 
 def _open(refs: list[str], flag: str):
@@ -86,7 +87,7 @@ def _open(refs: list[str], flag: str):
         raise UsageError("no training data", hint="pass --data REF (e.g. multi-A-train)")
     out = []
     for ref in refs:
-        ds = open_dataset(ref)
+        ds = open_dataset(ref, verify_bytes=True)
         if len(ds) == 0:
             raise ValidationError(f"{flag} {ds.ref} has no scenes", hint="generate scenes with `graspnerf gen-scenes`")
         out.append(ds)

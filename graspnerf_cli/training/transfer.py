@@ -28,8 +28,9 @@ from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.progress import TrainingProgress
-from ..common.runs import RunDir
+from ..common.runs import RunDir, run_path
 from ..common.torch_utils import pick_device, seed_everything
+from ..data.store import check_name
 from ..model.config import ModelConfig
 from ..model.grasp_head import GraspSuccessModel, images_to_tensor
 from ..model.visionnerf import VisionNeRF
@@ -147,8 +148,9 @@ class TransferRequest:
 
 
 def default_out(req: TransferRequest, data_ref: str) -> Path:
-    bb = req.backbone.name if req.backbone is not None else "none"
-    return Path("runs") / "grasp" / f"{data_ref.replace('@', '-')}--{bb}--{req.config.preset}"
+    bb = Path(req.backbone).absolute().name if req.backbone is not None else "none"
+    name, _, version = data_ref.partition("@")
+    return run_path(Path("runs") / "grasp", f"{check_name(name)}-{version}--{bb}--{req.config.preset}")
 
 
 def joint_model_config(preset: str, image_size: tuple[int, int]) -> ModelConfig:
@@ -175,10 +177,10 @@ class TransferTrainer:
         self.cfg = req.config
         self.device = pick_device(req.device)
         seed_everything(self.cfg.seed)
-        self.ds = open_dataset(req.data)
+        self.ds = open_dataset(req.data, verify_bytes=True)
         if len(self.ds) == 0:
             raise ValidationError(f"dataset {self.ds.ref} is empty", hint="generate scenes with `graspnerf gen-scenes`")
-        self.val_ds = open_dataset(req.val_data) if req.val_data else None
+        self.val_ds = open_dataset(req.val_data, verify_bytes=True) if req.val_data else None
         if self.val_ds is not None and len(self.val_ds) == 0:
             raise ValidationError(f"--val-data {self.val_ds.ref} is empty", hint="pass a dataset with scenes")
 

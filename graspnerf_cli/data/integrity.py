@@ -1,0 +1,86 @@
+"""sha256 of every shard, checked when a stage opens a dataset for training or evaluation.
+
+Hashing is done once per shard file: a successful check is recorded in ``<store>/.verified-shards.json``
+under the shard's absolute path with its (size, mtime_ns, ctime_ns, inode) and the sha256 it matched. A later open
+whose stat and manifest hash are the same skips the hash; any change to the file (a rewrite, a copy, a
+touch) changes the stat and the shard is hashed again. The cache is an optimisation only: when it cannot
+be read or written (a read-only store) every open hashes, and nothing fails because of it.
+Cost: docs/RELIABILITY.md.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from ..common.atomic import sha256_file, write_json_atomic
+from ..common.errors import DataCorruptionError
+from .manifest import DatasetManifest
+from .store import DatasetRef, shard_path
+
+CACHE_NAME = ".verified-shards.json"
+_CACHE_VERSION = 1
+
+
+def cache_path(version_folder: Path) -> Path:
+    """The cache file of the store that holds ``version_folder`` (``<store>/<name>/v<k>``)."""
+    return Path(version_folder).absolute().parent.parent / CACHE_NAME
+
+
+def _stat_key(st: os.stat_result) -> dict[str, int]:
+    # ctime too: unlike mtime it cannot be set back by hand, so an in-place edit is always re-hashed
+    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "ctime_ns": st.st_ctime_ns, "inode": st.st_ino}
+
+
+def _read_cache(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return {}
+    if not isinstance(data, dict) or data.get("version") != _CACHE_VERSION or not isinstance(data.get("shards"), dict):
+        return {}
+    return data["shards"]
+
+
+def verify_shard_bytes(ref: DatasetRef, manifest: DatasetManifest) -> int:
+    """Check every shard's size and sha256 against the manifest; returns how many were hashed (not cached)."""
+    cpath = cache_path(ref.path)
+    cache = _read_cache(cpath)
+    hashed = 0
+    for entry in manifest.shards:
+        path = shard_path(ref.path, entry.file)
+        try:
+            st = path.stat()
+        except FileNotFoundError:
+            raise DataCorruptionError(
+                f"shard {path} is missing", hint="the dataset version is incomplete; regenerate it"
+            ) from None
+        key = str(path.absolute())
+        seen = cache.get(key)
+        if isinstance(seen, dict) and seen == {**_stat_key(st), "sha256": entry.sha256}:
+            continue
+        if st.st_size != entry.bytes:
+            raise DataCorruptionError(
+                f"shard {path} has {st.st_size} bytes but its manifest says {entry.bytes} (truncated or replaced)",
+                hint=f"regenerate {ref.name} (gen-scenes with the same options)",
+            )
+        if sha256_file(path) != entry.sha256:
+            raise DataCorruptionError(
+                f"shard {path} does not match the sha256 in its manifest (its bytes changed after gen-scenes wrote it)",
+                hint=f"run `graspnerf datasets verify {ref}`, then regenerate {ref.name} (gen-scenes, same options)",
+            )
+        hashed += 1
+        cache[key] = {**_stat_key(path.stat()), "sha256": entry.sha256}
+    if hashed:
+        _write_cache(cpath, cache)
+    return hashed
+
+
+def _write_cache(path: Path, cache: dict[str, Any]) -> None:
+    kept = {k: v for k, v in cache.items() if os.path.exists(k)}
+    try:
+        write_json_atomic(path, {"version": _CACHE_VERSION, "shards": dict(sorted(kept.items()))})
+    except OSError:
+        pass  # a read-only store: the check was done; it is simply not remembered
