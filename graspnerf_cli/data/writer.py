@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import atexit
 import concurrent.futures as cf
+import ctypes
 import datetime as dt
 import multiprocessing as mp
 import os
 import queue
 import shutil
+import signal
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -29,6 +32,7 @@ import h5py
 from .. import __version__
 from ..common.atomic import ensure_writable_dir, sha256_file, write_json_atomic
 from ..common.errors import ValidationError
+from ..common.locks import FolderLock
 from .layout import ATTR_FINGERPRINT, SHARD_SCHEMA_VERSION, shard_name
 from .manifest import DatasetManifest, GenerationConfig, ShardEntry, Totals, current_catalog, load_manifest
 from .seeds import episode_seed
@@ -43,6 +47,7 @@ from .store import (
     version_dir,
 )
 
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
 PENDING_CONFIG = "generation.json"  # inside a .partial folder: which config it is being written for
 
 
@@ -81,11 +86,11 @@ def shard_scene_range(cfg: GenerationConfig, index: int) -> tuple[int, int]:
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_init(sim_json: str, progress_queue: Any) -> None:
+def _worker_init(sim_json: str, progress_queue: Any, parent_pid: int | None = None) -> None:
     """Pool initializer: one Simulator per process, reused for all its shards."""
     from ..sim import SimConfig, Simulator
 
-    _exit_with_parent()
+    _exit_with_parent(parent_pid if parent_pid is not None else os.getppid())
     sim = Simulator(SimConfig.model_validate_json(sim_json))
     sim.__enter__()
     atexit.register(sim.__exit__, None, None, None)
@@ -93,12 +98,29 @@ def _worker_init(sim_json: str, progress_queue: Any) -> None:
     _WORKER["queue"] = progress_queue
 
 
-def _exit_with_parent() -> None:
-    """If the parent dies (kill -9), stop too instead of lingering as an orphan: its partial folder stays
-    hidden and the next run redoes whatever this worker had not finished."""
-    parent = os.getppid()
+def set_parent_death_signal(sig: int = signal.SIGKILL) -> bool:
+    """Linux: have the kernel send ``sig`` to this process when its parent dies (prctl PR_SET_PDEATHSIG).
+    Returns False where that is not available (then only the watchdog thread of _exit_with_parent acts)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, ctypes.c_ulong(sig), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
 
-    def watch() -> None:
+
+def _exit_with_parent(parent: int) -> None:
+    """If the parent dies (kill -9), stop too instead of lingering as an orphan: its partial folder stays
+    hidden and the next run redoes whatever this worker had not finished.
+
+    ``parent`` is the pid the pool was created by, passed in: if it died before this initializer ran,
+    os.getppid() is already another process (init), so comparing with it would never fire."""
+    set_parent_death_signal()
+    if os.getppid() != parent:  # died before the prctl took effect
+        os._exit(1)
+
+    def watch() -> None:  # a second line of defence, and the only one off Linux
         while os.getppid() == parent:
             time.sleep(0.5)
         os._exit(1)
@@ -204,12 +226,20 @@ def generate_dataset(
     store = ensure_writable_dir(Path(store))
     progress = progress or (lambda n: None)
 
-    existing = find_identical(store, cfg)
-    if existing is not None:
-        man = load_manifest(existing.path / MANIFEST_NAME)
-        progress(man.totals.scenes)
-        return GenerationResult(existing, man, True, 0, time.perf_counter() - t0)
+    existing = find_identical(store, cfg)  # complete versions are immutable: reuse needs no lock
+    if existing is None:
+        name_dir = ensure_writable_dir(store / cfg.name)
+        # One writer per dataset name: the version number and the partial folder are chosen under it.
+        with FolderLock(name_dir, "dataset"):
+            existing = find_identical(store, cfg)  # finished by the previous holder
+            if existing is None:
+                return _generate_locked(cfg, store, workers, progress, on_shard_written, t0)
+    man = load_manifest(existing.path / MANIFEST_NAME)
+    progress(man.totals.scenes)
+    return GenerationResult(existing, man, True, 0, time.perf_counter() - t0)
 
+
+def _generate_locked(cfg, store, workers, progress, on_shard_written, t0) -> GenerationResult:
     k, folder = _claim_partial(store, cfg)
     for stale in folder.glob(".*.tmp"):  # temporaries of a killed run (atomic_path could not clean up)
         stale.unlink()
@@ -254,7 +284,7 @@ def _run_pool(cfg, folder, todo, workers, progress, on_shard_written) -> None:
     q = ctx.Queue()
     cfg_json = cfg.model_dump_json()
     with cf.ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_worker_init, initargs=(cfg.sim.model_dump_json(), q)
+        workers, mp_context=ctx, initializer=_worker_init, initargs=(cfg.sim.model_dump_json(), q, os.getpid())
     ) as pool:
         pending = {pool.submit(_worker_shard, cfg_json, i, str(folder / shard_name(i))) for i in todo}
         try:
