@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 # Before torch loads its OpenMP runtime: spinning worker threads make torch several times slower
 # whenever another process shares the cores (measured in docs/EVALUATION.md); passive waiting
@@ -57,7 +58,16 @@ for module in (
 
 
 def main() -> None:
-    app()
+    try:
+        app()
+    except SystemExit as exc:
+        shardio = sys.modules.get("graspnerf_cli.data.shardio")
+        if shardio is not None and shardio.HDF5_WRITE_FAILED:
+            # The error line is printed; skip HDF5's exit handler, which crashes on the failed file.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(exc.code if isinstance(exc.code, int) else 1)
+        raise
 
 
 if __name__ == "__main__":

@@ -10,8 +10,9 @@ from typing import Any, TypeVar
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
-from .errors import GraspNerfError
+from .errors import GraspNerfError, storage_failure
 
 console = Console()
 err_console = Console(stderr=True)
@@ -27,13 +28,25 @@ def handle_errors(func: F) -> F:
         try:
             return func(*args, **kwargs)
         except GraspNerfError as exc:
-            err_console.print(f"[bold red]error:[/] {exc.one_line()}", highlight=False, soft_wrap=True)
+            _print_error(exc)
             raise typer.Exit(code=exc.exit_code) from exc
+        except OSError as exc:
+            full = storage_failure(exc, getattr(exc, "filename", None) or "an output file")
+            if full is None:
+                raise
+            _print_error(full)
+            raise typer.Exit(code=full.exit_code) from exc
         except KeyboardInterrupt:
             err_console.print("[bold red]interrupted[/]: nothing half-written was left; re-run to continue")
             raise typer.Exit(code=130) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def _print_error(exc: GraspNerfError) -> None:
+    # The message is plain text: escape it, or rich eats anything in [brackets] as markup.
+    text = escape(exc.one_line()).replace("\n", " ")
+    err_console.print(f"[bold red]error:[/] {text}", highlight=False, soft_wrap=True)
 
 
 def print_json(obj: Any) -> None:

@@ -19,7 +19,7 @@ from pydantic import BaseModel
 from pydantic import ValidationError as PydanticValidationError
 
 from .atomic import atomic_path, ensure_writable_dir, write_json_atomic, write_text_atomic
-from .errors import UsageError, ValidationError
+from .errors import StorageError, UsageError, ValidationError, one_line, storage_failure
 from .locks import LOCK_NAME, FolderLock
 
 MANIFEST = "manifest.json"
@@ -202,7 +202,13 @@ class RunDir:
 
         path = self.checkpoint_dir / f"ckpt-{step:08d}.pt"
         with atomic_path(path) as tmp:
-            torch.save(state, tmp)
+            try:
+                torch.save(state, tmp)
+            except (OSError, RuntimeError) as exc:  # torch's writer reports a full disk without errno
+                raise StorageError(
+                    f"cannot write checkpoint {path}: {one_line(exc)[:160]}",
+                    hint="free disk space or choose another --out; the previous checkpoint is kept",
+                ) from exc
         for old in self.checkpoint_paths()[:-keep]:
             old.unlink(missing_ok=True)
         return path
@@ -226,8 +232,14 @@ class RunDir:
     # -- metrics and outputs -------------------------------------------------------------------
     def log_metrics(self, record: dict[str, Any]) -> None:
         self.path.mkdir(parents=True, exist_ok=True)
-        with open(self.metrics_path, "a", encoding="utf-8") as f:
-            f.write(json.dumps(record, default=float) + "\n")
+        try:
+            with open(self.metrics_path, "a", encoding="utf-8") as f:
+                f.write(json.dumps(record, default=float) + "\n")
+        except OSError as exc:
+            full = storage_failure(exc, self.metrics_path)
+            if full is not None:
+                raise full from exc
+            raise
 
     def truncate_metrics(self, after_step: int) -> None:
         """Drop metric lines logged after ``after_step`` (they are redone on resume)."""

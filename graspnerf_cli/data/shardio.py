@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import io
 import os
-from collections.abc import Mapping, Sequence
+import sys
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +15,7 @@ import h5py
 import numpy as np
 
 from ..common.atomic import atomic_path
+from ..common.errors import StorageError, storage_failure
 from .layout import (
     ATTR_COUNT,
     ATTR_FINGERPRINT,
@@ -60,7 +65,7 @@ def write_shard(
     """Write the shard atomically. The bytes depend only on the arrays and these arguments:
     no timestamps (track_times=False), a pinned libver, and attributes written in a fixed order."""
     n = len(arrays["rgb"])
-    with atomic_path(path) as tmp:
+    with _quiet_storage_failures(path), atomic_path(path) as tmp:
         with h5py.File(tmp, "w", libver=HDF5_LIBVER, track_order=False) as h5:
             h5.attrs[ATTR_SCHEMA] = np.int64(SHARD_SCHEMA_VERSION)
             h5.attrs[ATTR_FINGERPRINT] = config_fingerprint
@@ -84,6 +89,35 @@ def write_shard(
                     # Small per-scene metadata: contiguous, read whole on first access.
                     h5.create_dataset(f.name, data=data, track_times=False)
         os.chmod(tmp, 0o644)  # mkstemp makes 0600; datasets are shared read-only files
+
+
+HDF5_WRITE_FAILED = False
+"""Set once a shard write failed for lack of space: the HDF5 library may then crash in its own exit
+handler (it retries the failed flush), so the CLI's main() ends such a process with os._exit."""
+
+
+@contextlib.contextmanager
+def _quiet_storage_failures(path: Path) -> Iterator[None]:
+    """h5py reports a full disk once as an exception (which atomic_path turns into a StorageError) and
+    then again, as a printed traceback, from every HDF5 object it frees while unwinding. Those prints are
+    held back; they are shown only if the write failed for another reason (or printed on success)."""
+    held = io.StringIO()
+    failed: BaseException | None = None
+    try:
+        with contextlib.redirect_stderr(held):
+            try:
+                yield
+            except BaseException as exc:
+                failed = exc
+                gc.collect()  # free the HDF5 objects of the failed write while stderr is still held
+                raise
+    finally:
+        quiet = failed is not None and (isinstance(failed, StorageError) or storage_failure(failed, path) is not None)
+        if quiet:
+            global HDF5_WRITE_FAILED
+            HDF5_WRITE_FAILED = True
+        if held.getvalue() and not quiet:
+            sys.stderr.write(held.getvalue())
 
 
 # What h5py raises on damaged bytes: OSError for unreadable data, RuntimeError for bad metadata checksums.

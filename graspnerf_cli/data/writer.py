@@ -31,7 +31,7 @@ import h5py
 
 from .. import __version__
 from ..common.atomic import ensure_writable_dir, sha256_file, write_json_atomic
-from ..common.errors import ValidationError
+from ..common.errors import GraspNerfError, ValidationError
 from ..common.locks import FolderLock
 from .layout import ATTR_FINGERPRINT, SHARD_SCHEMA_VERSION, shard_name
 from .manifest import DatasetManifest, GenerationConfig, ShardEntry, Totals, current_catalog, load_manifest
@@ -292,7 +292,13 @@ def _run_pool(cfg, folder, todo, workers, progress, on_shard_written) -> None:
                 done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
                 _drain(q, progress)
                 for fut in done:
-                    index = fut.result()  # re-raises a worker's exception here
+                    try:
+                        index = fut.result()  # re-raises a worker's exception here
+                    except cf.process.BrokenProcessPool as exc:
+                        raise GraspNerfError(
+                            "a gen-scenes worker process died (killed, or out of memory)",
+                            hint="run the same command again: finished shards are kept",
+                        ) from exc
                     if on_shard_written:
                         on_shard_written(index)
         except BaseException:

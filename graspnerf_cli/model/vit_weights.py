@@ -15,9 +15,20 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict
 
 from ..common.atomic import sha256_file
-from ..common.errors import UsageError, ValidationError
+from ..common.errors import UsageError, ValidationError, one_line
 from .config import ModelConfig
 from .encoder import Encoder, create_vit
+
+
+def _unreadable() -> tuple[type[BaseException], ...]:
+    import pickle
+
+    from safetensors import SafetensorError
+
+    return (RuntimeError, KeyError, ValueError, TypeError, EOFError, OSError, pickle.UnpicklingError, SafetensorError)
+
+
+_UNREADABLE = _unreadable()
 
 
 class VitInit(BaseModel):
@@ -64,12 +75,19 @@ def init_vit(encoder: Encoder, cfg: ModelConfig, *, file: Path | None = None, pr
         file = Path(file)
         if not file.is_file():
             raise UsageError(f"--vit-weights {file} does not exist", hint="pass a local .safetensors or .pth file")
-        overlay = dict(file=str(file), custom_load=False, num_classes=_head_classes(file), input_size=(3, h, w))
+        try:
+            classes = _head_classes(file)
+        except _UNREADABLE as exc:
+            raise ValidationError(
+                f"--vit-weights {file} is not a readable weights-only checkpoint: {one_line(exc)[:200]}",
+                hint="pass a complete .safetensors file, or a .pth that holds only tensors",
+            ) from exc
+        overlay = dict(file=str(file), custom_load=False, num_classes=classes, input_size=(3, h, w))
         try:
             vit = create_vit(cfg, pretrained=True, pretrained_cfg_overlay=overlay)
-        except (RuntimeError, KeyError, ValueError) as exc:
+        except _UNREADABLE as exc:
             raise ValidationError(
-                f"--vit-weights {file} does not fit {cfg.vit_name}: {str(exc).splitlines()[0]}",
+                f"--vit-weights {file} does not fit {cfg.vit_name}: {one_line(exc)[:200]}",
                 hint="pass weights of the same ViT architecture (vit_name in the config)",
             ) from exc
         source, digest = "file", sha256_file(file)

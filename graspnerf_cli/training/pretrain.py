@@ -22,7 +22,7 @@ from torch import nn
 
 from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
-from ..common.errors import TrainingDivergedError, UsageError, ValidationError
+from ..common.errors import TrainingDivergedError, UsageError, ValidationError, one_line
 from ..common.progress import TrainingProgress
 from ..common.runs import RunDir, run_path
 from ..common.torch_utils import pick_device, seed_everything
@@ -287,11 +287,15 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
             try:
                 model.load_state_dict(ckpt["model"])
                 opt.load_state_dict(ckpt["optimizer"])
-            except (KeyError, RuntimeError, ValueError) as exc:
+                start = int(ckpt["step"])
+                if not 0 <= start <= cfg.steps:
+                    raise ValueError(f"step {start} is outside 0..{cfg.steps}")
+            except (KeyError, RuntimeError, ValueError, TypeError) as exc:
+                what = f"field {exc} is missing" if isinstance(exc, KeyError) else one_line(exc)
                 raise ValidationError(
-                    f"checkpoint {run.latest_checkpoint_path()} does not fit the model: {exc}"
+                    f"checkpoint {run.latest_checkpoint_path()} does not fit the model: {what}",
+                    hint="delete it to fall back to the previous one, or start over with --force",
                 ) from exc
-            start = int(ckpt["step"])
             if info.is_main:
                 run.truncate_metrics(start)
 
@@ -319,7 +323,9 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
                     last = run.latest_checkpoint_path()
                     raise TrainingDivergedError(
                         f"pretrain loss became {mean_loss.item()} at step {step}",
-                        hint=f"last good checkpoint: {last or 'none'}; lower --lr-omega/--lr-phi, then --resume",
+                        hint=f"last good checkpoint: {last}; lower --lr-omega/--lr-phi, then --resume"
+                        if last is not None
+                        else "no checkpoint was written yet; lower --lr-omega/--lr-phi and start again with --force",
                     )
                 opt.zero_grad(set_to_none=True)
                 loss.backward()

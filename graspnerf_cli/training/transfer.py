@@ -26,7 +26,7 @@ import torch.nn.functional as F
 
 from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
-from ..common.errors import TrainingDivergedError, UsageError, ValidationError
+from ..common.errors import TrainingDivergedError, UsageError, ValidationError, one_line
 from ..common.progress import TrainingProgress
 from ..common.runs import RunDir, run_path
 from ..common.torch_utils import pick_device, seed_everything
@@ -300,7 +300,7 @@ class TransferTrainer:
         if not torch.isfinite(loss):
             raise TrainingDivergedError(
                 f"transfer loss became {loss.item()} at epoch {epoch} batch {b}",
-                hint="the last good checkpoint is kept; lower --set lr=... and --resume",
+                hint="lower --set lr=..., then --resume from the last checkpoint (or --force if there is none)",
             )
         self.optim.zero_grad(set_to_none=True)
         loss.backward()
@@ -369,9 +369,18 @@ def execute(tr: TransferTrainer) -> dict[str, Any]:
                     f"the checkpoint in {run.path} belongs to another config or other inputs",
                     hint="resume with the same options, or pass --force to start over",
                 )
-            tr.load_trainable_state(ckpt["trainable"])
-            tr.optim.load_state_dict(ckpt["optim"])
-            step = int(ckpt["step"])
+            try:
+                tr.load_trainable_state(ckpt["trainable"])
+                tr.optim.load_state_dict(ckpt["optim"])
+                step = int(ckpt["step"])
+                if not 0 <= step <= tr.total_steps:
+                    raise ValueError(f"step {step} is outside 0..{tr.total_steps}")
+            except (KeyError, RuntimeError, ValueError, TypeError) as exc:
+                what = f"field {exc} is missing" if isinstance(exc, KeyError) else one_line(exc)
+                raise ValidationError(
+                    f"checkpoint {run.latest_checkpoint_path()} does not fit this run: {what}",
+                    hint="delete it to fall back to the previous one, or start over with --force",
+                ) from exc
             run.truncate_metrics(step)
 
         t0 = time.perf_counter()

@@ -47,7 +47,7 @@ class TransferConfig(BaseModel):
     near_distance: tuple[float, float] = Field(
         (0.005, 0.03), description="metres from the positive, [min, max], of the near negatives"
     )
-    seed: int = 0
+    seed: int = Field(0, ge=0, lt=1 << 63, description="seed of the candidates and the batch order")
 
     @model_validator(mode="after")
     def _check_near(self) -> TransferConfig:
@@ -100,8 +100,14 @@ def resolve_transfer_config(preset: str = "cpu", overrides: list[str] | None = N
             raise UsageError(f"override '{item}' is not key=value", hint="e.g. --set epochs=10")
         target = data
         parts = key.split(".")
-        for part in parts[:-1]:
+        for depth, part in enumerate(parts[:-1]):
             target = target.setdefault(part, {})
+            if not isinstance(target, dict):
+                group = ".".join(parts[: depth + 1])
+                raise UsageError(
+                    f"override '{item}': '{group}' was set to a value, so it has no field '{parts[depth + 1]}'",
+                    hint=f"set {group} as a whole or only its fields",
+                )
         target[parts[-1]] = _coerce(value)
     try:
         return TransferConfig.model_validate(data)
