@@ -15,19 +15,19 @@ Method = Literal["gradient", "random", "cem"]
 class OptimizeConfig(BaseModel):
     """Gradient ascent on Θ (paper §3.2) and the baselines that share its budget."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     method: Method = Field("gradient", description="gradient: Adam on x; random: best initial candidate; cem")
     views: Literal[1, 3] = Field(3, description="objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i)")
     candidates: int = Field(8192, ge=1, le=1 << 22, description="initial candidates, uniform in the workspace")
     steps: int = Field(16, ge=0, le=1000, description="optimisation steps (CEM: iterations after the first)")
     record: tuple[int, ...] = Field((8, 12, 16), description="steps after which the top-k are kept")
-    top_k: int = Field(5, ge=1, description="candidates kept per recorded step (lowest-from-5: 5)")
-    lr: float = Field(0.05, gt=0, description="Adam learning rate at step 0, metres")
+    top_k: int = Field(5, ge=1, le=1024, description="candidates kept per recorded step (lowest-from-5: 5)")
+    lr: float = Field(0.05, gt=0, le=1.0, description="Adam learning rate at step 0, metres (at most 1)")
     decay: float = Field(0.8, gt=0, le=1, description="learning rate factor after each step")
     direction: tuple[float, float, float] = Field((0.0, 0.0, -1.0), description="fixed approach direction d")
-    seed: int = Field(0, ge=0, description="seed of the initial candidates (per scene: seed + scene index)")
-    chunk: int = Field(4096, ge=1, description="candidates per forward/backward pass (bounds memory)")
+    seed: int = Field(0, ge=0, lt=1 << 62, description="seed of the initial candidates (per scene: seed + scene index)")
+    chunk: int = Field(4096, ge=1, le=1 << 22, description="candidates per forward/backward pass (bounds memory)")
     cem_elite: float = Field(1 / 64, gt=0, lt=1, description="CEM: share of the population kept as elite")
     cem_smoothing: float = Field(0.3, ge=0, lt=1, description="CEM: weight of the old mean/std in each update")
 
@@ -44,8 +44,8 @@ class OptimizeConfig(BaseModel):
             raise ValueError(f"--record step {self.record[-1]} is beyond --steps {self.steps}")
         if self.top_k > self.candidates:
             raise ValueError(f"--candidates {self.candidates} is fewer than the top {self.top_k} kept")
-        if sum(c * c for c in self.direction) < 1e-12:
-            raise ValueError("direction must be non-zero")
+        if sum(c * c for c in self.direction) < 1e-12 or max(abs(c) for c in self.direction) > 1e6:
+            raise ValueError("direction must be non-zero and finite")
         return self
 
     @property

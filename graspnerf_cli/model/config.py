@@ -10,7 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 class ModelConfig(BaseModel):
     """Shapes of the VisionNeRF. Two runs with equal configs have weights of equal shapes."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     # Ω, global branch: a timm ViT at the dataset's image size.
     vit_name: str = Field("vit_tiny_patch16_224", description="timm model name of the ViT (patch 16).")
@@ -26,7 +26,7 @@ class ModelConfig(BaseModel):
     # Φ
     pe_freqs: int = Field(6, ge=0, description="M: frequencies of the positional encoding of x.")
     pe_freqs_dir: int = Field(4, ge=0, description="Frequencies of the positional encoding of d.")
-    pe_scale: float = Field(2.0, gt=0, description="x (metres, camera frame) is multiplied by this before γ.")
+    pe_scale: float = Field(2.0, gt=0, le=1000, description="x (metres, camera frame) is multiplied by this before γ.")
     mlp_width: int = Field(256, gt=0, description="Width of Φ's ResNet MLP blocks.")
     mlp_blocks: int = Field(4, gt=0, description="Number of pre-activation ResNet MLP blocks in Φ.")
     density_activation: Literal["softplus", "relu"] = Field("softplus", description="Activation of the density.")
@@ -47,12 +47,12 @@ class ModelConfig(BaseModel):
 class RenderConfig(BaseModel):
     """How rays are sampled and composited. Not part of the weights' shapes, but stored with them."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     n_coarse: int = Field(32, gt=0, description="Stratified samples per ray between box entry and exit.")
     n_fine: int = Field(32, ge=0, description="Importance samples per ray drawn from the coarse weights.")
     box_margin: float = Field(
-        0.02, ge=0, description="Metres added around the workspace box so the table top (z=0) is inside it."
+        0.02, ge=0, le=1.0, description="Metres added around the workspace box so the table top (z=0) is inside it."
     )
     background: Literal["white", "black"] = Field(
         "black", description="Colour composited behind the box; rays end on the table inside the box anyway."

@@ -18,7 +18,7 @@ PresetName = Literal["smoke", "cpu", "paper"]
 class PretrainConfig(BaseModel):
     """Everything that determines a pretraining run (with the inputs and the code version)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     preset: PresetName = Field("cpu", description="The preset these values started from.")
     model: ModelConfig = Field(default_factory=ModelConfig)
@@ -41,7 +41,7 @@ class PretrainConfig(BaseModel):
         0.05, ge=0.0, le=1.0, description="With lr_decay=cosine: the rates at the last step, as a share of the peak."
     )
     amp: Literal["none", "bf16"] = Field("none", description="bf16 autocast for Ω and Φ (CPU AMX, GPU).")
-    seed: int = Field(0, ge=0, description="Seed of the initialisation and of every step's sampling.")
+    seed: int = Field(0, ge=0, lt=1 << 62, description="Seed of the initialisation and of every step's sampling.")
     val_scenes: int = Field(
         50, ge=0, description="Held-out scenes (whole episodes, the last ones) when no --val-data is given."
     )

@@ -325,7 +325,7 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
                         f"pretrain loss became {mean_loss.item()} at step {step}",
                         hint=f"last good checkpoint: {last}; lower --lr-omega/--lr-phi, then --resume"
                         if last is not None
-                        else "no checkpoint was written yet; lower --lr-omega/--lr-phi and start again with --force",
+                        else "no checkpoint was written yet; lower --lr-omega/--lr-phi and run again",
                     )
                 opt.zero_grad(set_to_none=True)
                 loss.backward()

@@ -22,13 +22,13 @@ PresetName = Literal["smoke", "cpu", "paper"]
 class TransferConfig(BaseModel):
     """Everything that decides a transfer run's result (it is part of the run's fingerprint)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     preset: PresetName = "cpu"
-    candidates: int = Field(2048, ge=2, description="candidates per observation: 1 positive + negatives")
+    candidates: int = Field(2048, ge=2, le=1 << 20, description="candidates per observation: 1 positive + negatives")
     lr: float = Field(1e-4, gt=0, description="Adam learning rate (Ψ; and Ω, Φ with --backbone none)")
-    epochs: int = Field(40, ge=1, description="passes over all training observations (3 per scene)")
-    obs_per_step: int = Field(3, ge=1, description="observations per optimiser step (the batch)")
+    epochs: int = Field(40, ge=1, le=1_000_000, description="passes over all training observations (3 per scene)")
+    obs_per_step: int = Field(3, ge=1, le=1 << 16, description="observations per optimiser step (the batch)")
     head: GraspHeadConfig = Field(default_factory=GraspHeadConfig)
     heldout_fraction: float = Field(
         0.1, ge=0, lt=1, description="share of episodes held out for the test metric when no --val-data"
@@ -52,8 +52,8 @@ class TransferConfig(BaseModel):
     @model_validator(mode="after")
     def _check_near(self) -> TransferConfig:
         lo, hi = self.near_distance
-        if not 0 < lo <= hi:
-            raise ValueError("near_distance must be [min, max] with 0 < min <= max")
+        if not 0 < lo <= hi <= 1.0:
+            raise ValueError("near_distance must be [min, max] in metres with 0 < min <= max <= 1")
         if self.near_negatives >= self.candidates:
             raise ValueError("near_negatives must be fewer than candidates (one candidate is the positive)")
         return self
