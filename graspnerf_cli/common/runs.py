@@ -271,6 +271,14 @@ class RunDir:
         write_text_atomic(self.manifest_path, manifest.model_dump_json(indent=2) + "\n")
 
 
+def recorded_path(value: str | Path, manifest_dir: Path) -> Path:
+    """A path recorded in a manifest, as every reader resolves it: absolute as written, or relative to
+    the folder of the manifest that records it (never to the working directory). Writers record absolute
+    paths."""
+    p = Path(value)
+    return p if p.is_absolute() else (Path(manifest_dir).absolute() / p).resolve()
+
+
 def run_path(base: Path, name: str) -> Path:
     """``base / name`` for a default run folder: ``name`` must be one plain folder name (no separator,
     not '.' or '..', no leading '.'), so a default output never lands outside ``base``."""

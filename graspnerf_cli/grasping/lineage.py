@@ -13,7 +13,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..common.errors import UsageError, ValidationError
-from ..common.runs import RunDir
+from ..common.runs import RunDir, recorded_path
 
 TASK_LABELS = {"single": "so", "A": "mo-A", "B": "mo-B", "C": "mo-C"}
 """Table 1's row label of a test dataset, by object set."""
@@ -51,15 +51,19 @@ class ModelLineage(BaseModel):
     grasp_dataset: DatasetInfo
 
 
-def dataset_info(path_or_ref: str, *, expected_fingerprint: str | None = None) -> DatasetInfo:
-    """Read a dataset version's manifest (by folder path, or by REF through the store)."""
+def dataset_info(
+    path_or_ref: str | Path, *, expected_fingerprint: str | None = None, ref: str | None = None
+) -> DatasetInfo:
+    """Read a dataset version's manifest (by folder path, or by REF through the store). A recorded
+    path that no longer holds the dataset falls back to its recorded ``ref`` in the store."""
     from ..data.manifest import load_manifest
     from ..data.store import resolve_ref
 
     p = Path(path_or_ref)
     if (p / "manifest.json").is_file():
-        folder = p
+        folder = p.absolute()
     else:
+        path_or_ref = ref or str(path_or_ref)
         try:
             folder = Path(resolve_ref(path_or_ref).path)
         except Exception as exc:  # the store's own error names the problem
@@ -85,7 +89,7 @@ def dataset_info(path_or_ref: str, *, expected_fingerprint: str | None = None) -
     )
 
 
-def _backbone_datasets(manifest: dict[str, Any], refs: list[str]) -> list[DatasetInfo]:
+def _backbone_datasets(manifest: dict[str, Any], refs: list[str], manifest_dir: Path) -> list[DatasetInfo]:
     """The datasets a backbone run names: dict links (with path/fingerprint) or plain REFs."""
     entries = manifest.get("datasets") or manifest.get("dataset") or refs
     if isinstance(entries, dict):
@@ -93,7 +97,8 @@ def _backbone_datasets(manifest: dict[str, Any], refs: list[str]) -> list[Datase
     infos = []
     for e in entries:
         if isinstance(e, dict):
-            infos.append(dataset_info(e.get("path") or e["ref"], expected_fingerprint=e.get("fingerprint")))
+            where = recorded_path(e["path"], manifest_dir) if e.get("path") else e["ref"]
+            infos.append(dataset_info(where, expected_fingerprint=e.get("fingerprint"), ref=e.get("ref")))
         else:
             infos.append(dataset_info(str(e)))
     return infos
@@ -110,7 +115,7 @@ def _nerf_label(datasets: list[DatasetInfo]) -> str:
 
 def read_lineage(run_dir: Path) -> ModelLineage:
     """Check a grasp-model run's lineage (backbone present, fingerprint unchanged) and label it."""
-    run = RunDir(Path(run_dir))
+    run = RunDir(Path(run_dir).absolute())
     if not run.path.is_dir():
         raise UsageError(
             f"grasp model run {run.path} does not exist", hint="pass a folder written by `graspnerf transfer`"
@@ -123,7 +128,8 @@ def read_lineage(run_dir: Path) -> ModelLineage:
         )
     try:
         ds = m["dataset"]
-        grasp_ds = dataset_info(ds.get("path") or ds["ref"], expected_fingerprint=ds.get("fingerprint"))
+        where = recorded_path(ds["path"], run.path) if ds.get("path") else ds["ref"]
+        grasp_ds = dataset_info(where, expected_fingerprint=ds.get("fingerprint"), ref=ds.get("ref"))
         link = m.get("backbone")
         mode = m.get("backbone_mode")
     except (KeyError, TypeError, AttributeError) as exc:
@@ -135,7 +141,7 @@ def read_lineage(run_dir: Path) -> ModelLineage:
         return ModelLineage(
             path=str(run.path), fingerprint=m["fingerprint"], backbone="no-NeRF", head=head, grasp_dataset=grasp_ds
         )
-    bb = RunDir(Path(link["path"]))
+    bb = RunDir(recorded_path(link["path"], run.path))
     if not bb.is_complete():
         raise ValidationError(
             f"backbone run {bb.path} named by {run.manifest_path} is missing",
@@ -148,7 +154,7 @@ def read_lineage(run_dir: Path) -> ModelLineage:
             f"(fingerprint {str(bm.get('fingerprint'))[:12]} != {link['fingerprint'][:12]})",
             hint="re-run `graspnerf transfer` on the current backbone",
         )
-    bds = _backbone_datasets(bm, list(link.get("datasets") or []))
+    bds = _backbone_datasets(bm, list(link.get("datasets") or []), bb.path)
     return ModelLineage(
         path=str(run.path),
         fingerprint=m["fingerprint"],

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from ..common.errors import UsageError, ValidationError
-from ..common.runs import RunDir
+from ..common.runs import RunDir, recorded_path
 from ..model.grasp_head import GraspSuccessModel, images_to_tensor
 from ..model.visionnerf import VisionNeRF
 from .grasp_manifest import GraspModelManifest
@@ -80,7 +80,7 @@ def load_grasp_model(run_dir: Path, device: torch.device | str = "cpu") -> tuple
     if manifest.weights_contents == "head":
         if manifest.backbone is None:
             raise ValidationError(f"{run.manifest_path}: weights hold Ψ only but no backbone run is named")
-        nerf, bb = load_backbone(Path(manifest.backbone.path), device)
+        nerf, bb = load_backbone(recorded_path(manifest.backbone.path, run.path), device)
         if bb.fingerprint != manifest.backbone.fingerprint:
             raise ValidationError(
                 f"backbone run {manifest.backbone.path} changed since this grasp model was trained "
