@@ -18,7 +18,7 @@ from typing import Any
 from pydantic import BaseModel
 from pydantic import ValidationError as PydanticValidationError
 
-from .atomic import atomic_path, ensure_writable_dir, write_json_atomic, write_text_atomic
+from .atomic import atomic_path, ensure_writable_dir, write_bytes_atomic, write_json_atomic, write_text_atomic
 from .errors import StorageError, UsageError, ValidationError, one_line, storage_failure
 from .locks import LOCK_NAME, FolderLock
 
@@ -258,11 +258,8 @@ class RunDir:
         return [json.loads(line) for line in self.metrics_path.read_text(encoding="utf-8").splitlines() if line]
 
     def write_weights(self, state_dict: dict[str, Any], metadata: dict[str, str] | None = None) -> None:
-        from safetensors.torch import save_file
-
         tensors = {k: v.detach().contiguous().cpu() for k, v in state_dict.items()}
-        with atomic_path(self.weights_path) as tmp:
-            save_file(tensors, str(tmp), metadata=metadata)
+        write_bytes_atomic(self.weights_path, safetensors_bytes(tensors, metadata))
 
     def load_weights(self) -> dict[str, Any]:
         return load_safetensors(self.weights_path)
@@ -285,6 +282,23 @@ def run_path(base: Path, name: str) -> Path:
     if not name or "/" in name or "\\" in name or "\0" in name or name.startswith(".") or len(name) > 255:
         raise UsageError(f"cannot build an output folder name from {name[:80]!r}", hint="pass --out explicitly")
     return Path(base) / name
+
+
+def safetensors_bytes(tensors: dict[str, Any], metadata: dict[str, str] | None = None) -> bytes:
+    """The safetensors file of ``tensors``, byte-reproducible: safetensors writes its JSON header (the
+    metadata in particular) in hash-map order, so the header is rewritten with sorted keys, padded with
+    spaces to a multiple of 8 bytes as the format asks. Tensor offsets are relative to the data, so they
+    do not change."""
+    import struct
+
+    from safetensors.torch import save
+
+    raw = save(tensors, metadata=dict(sorted((metadata or {}).items())) or None)
+    (n,) = struct.unpack("<Q", raw[:8])
+    header = json.loads(raw[8 : 8 + n])
+    text = json.dumps(header, sort_keys=True, separators=(",", ":")).encode("utf-8")
+    text += b" " * (-len(text) % 8)
+    return struct.pack("<Q", len(text)) + text + raw[8 + n :]
 
 
 def load_safetensors(path: Path) -> dict[str, Any]:
