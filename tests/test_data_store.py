@@ -59,7 +59,7 @@ def test_interrupted_run_leaves_nothing_visible_and_rerun_completes(tmp_path, ma
         generate_dataset(cfg, tmp_path / "store", on_shard_written=stop_after_first)
     name_dir = tmp_path / "store" / cfg.name
     assert not (name_dir / "v1").exists()
-    assert [p.name for p in name_dir.iterdir()] == [".v1.partial"]
+    assert sorted(p.name for p in name_dir.iterdir()) == [".lock", ".v1.partial"]  # .lock: one writer per name
     partial = name_dir / ".v1.partial"
     assert sorted(p.name for p in partial.glob("*.h5")) == ["shard-00000.h5"]
     assert not list(partial.glob("*.tmp"))
@@ -68,7 +68,7 @@ def test_interrupted_run_leaves_nothing_visible_and_rerun_completes(tmp_path, ma
 
     done = generate_dataset(cfg, tmp_path / "store")
     assert str(done.ref) == "multi-B-train@v1" and done.resumed_shards == 1 and not done.reused
-    assert [p.name for p in name_dir.iterdir()] == ["v1"]
+    assert sorted(p.name for p in name_dir.iterdir()) == [".lock", "v1"]
     reference = generate_dataset(cfg, tmp_path / "fresh")
     assert _hashes(done.ref.path) == _hashes(reference.ref.path)
 

@@ -185,3 +185,13 @@ def test_lineage_paths_are_absolute_whatever_the_cwd(copy_store, monkeypatch):
     monkeypatch.chdir(copy_store.parent)
     ref = resolve_ref("multi-B-train", Path("store"))
     assert ref.path.is_absolute() and ref.path == _version(copy_store)
+
+
+def test_version_folder_outside_a_store_is_hashed_without_a_cache(copy_store, tmp_path):
+    loose = tmp_path / "loose-copy"
+    shutil.copytree(_version(copy_store), loose)
+    ref = resolve_ref(str(loose))
+    man = load_manifest(loose / "manifest.json")
+    assert verify_shard_bytes(ref, man) == 3
+    assert verify_shard_bytes(ref, man) == 3
+    assert not (tmp_path / CACHE_NAME).exists() and not (loose.parent.parent / CACHE_NAME).exists()

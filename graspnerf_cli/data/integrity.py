@@ -1,6 +1,7 @@
 """sha256 of every shard, checked when a stage opens a dataset for training or evaluation.
 
 Hashing is done once per shard file: a successful check is recorded in ``<store>/.verified-shards.json``
+(for a version folder inside a store, ``<store>/<name>/v<k>``)
 under the shard's absolute path with its (size, mtime_ns, ctime_ns, inode) and the sha256 it matched. A later open
 whose stat and manifest hash are the same skips the hash; any change to the file (a rewrite, a copy, a
 touch) changes the stat and the shard is hashed again. The cache is an optimisation only: when it cannot
@@ -24,9 +25,13 @@ CACHE_NAME = ".verified-shards.json"
 _CACHE_VERSION = 1
 
 
-def cache_path(version_folder: Path) -> Path:
-    """The cache file of the store that holds ``version_folder`` (``<store>/<name>/v<k>``)."""
-    return Path(version_folder).absolute().parent.parent / CACHE_NAME
+def cache_path(ref: DatasetRef) -> Path | None:
+    """The cache file of the store that holds the version (``<store>/<name>/v<k>``); None for a version
+    folder that does not sit in a store's layout (copied elsewhere): it is hashed on every open."""
+    folder = Path(ref.path).absolute()
+    if folder.name != f"v{ref.version}" or folder.parent.name != ref.name:
+        return None
+    return folder.parent.parent / CACHE_NAME
 
 
 def _stat_key(st: os.stat_result) -> dict[str, int]:
@@ -46,8 +51,8 @@ def _read_cache(path: Path) -> dict[str, Any]:
 
 def verify_shard_bytes(ref: DatasetRef, manifest: DatasetManifest) -> int:
     """Check every shard's size and sha256 against the manifest; returns how many were hashed (not cached)."""
-    cpath = cache_path(ref.path)
-    cache = _read_cache(cpath)
+    cpath = cache_path(ref)
+    cache = _read_cache(cpath) if cpath is not None else {}
     hashed = 0
     for entry in manifest.shards:
         path = shard_path(ref.path, entry.file)
@@ -73,7 +78,7 @@ def verify_shard_bytes(ref: DatasetRef, manifest: DatasetManifest) -> int:
             )
         hashed += 1
         cache[key] = {**_stat_key(path.stat()), "sha256": entry.sha256}
-    if hashed:
+    if hashed and cpath is not None:
         _write_cache(cpath, cache)
     return hashed
 
