@@ -13,6 +13,7 @@ import pytest
 import torch
 from grasp_fixtures import invoke, json_out, smoke_backbone, smoke_grasp_model  # noqa: F401 (fixtures)
 
+from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.training.load import load_backbone, load_grasp_model
 from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer, execute
@@ -217,6 +218,13 @@ def test_dataset_without_demonstrated_grasps(smoke_backbone, single_dataset, tmp
     for shard in ds.glob("shard-*.h5"):
         with h5py.File(shard, "r+") as f:
             f["grasp_object"][...] = -1
+    # A consistent dataset without grasps (a hand edit is caught as corruption first): re-hash the shards.
+    m = json.loads((ds / "manifest.json").read_text())
+    for entry in m["shards"]:
+        entry["bytes"] = (ds / entry["file"]).stat().st_size
+        entry["sha256"] = sha256_file(ds / entry["file"])
+    m["totals"]["bytes"] = sum(e["bytes"] for e in m["shards"])
+    (ds / "manifest.json").write_text(json.dumps(m))
     res = invoke("transfer", "--backbone", smoke_backbone, "--data", ds, "--preset", "smoke", "--out", tmp_path / "o")
     assert res.exit_code == 2 and "no demonstrated grasp" in res.stderr
 

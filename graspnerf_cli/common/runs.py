@@ -175,7 +175,8 @@ class RunDir:
     def _marker_kind(self) -> str | None:
         try:
             data = json.loads((self.path / RUN_MARKER).read_text(encoding="utf-8"))
-            return data.get("kind") if isinstance(data, dict) else None
+            kind = data.get("kind") if isinstance(data, dict) else None
+            return kind if isinstance(kind, str) else None
         except (OSError, UnicodeDecodeError, ValueError):
             return None
 
