@@ -9,7 +9,7 @@ from pathlib import Path
 
 import h5py
 import pytest
-from grasp_fixtures import invoke
+from grasp_fixtures import invoke, smoke_backbone, smoke_grasp_model  # noqa: F401  (session fixtures)
 
 from graspnerf_cli.common.atomic import fingerprint
 from graspnerf_cli.common.errors import DataCorruptionError, ValidationError
@@ -138,6 +138,16 @@ def test_flipped_byte_fails_every_training_and_evaluation_open(copy_store, multi
     res = invoke("transfer", "--backbone", "none", "--data", data, "--preset", "smoke", "--out", tmp_path / "g")
     assert res.exit_code == 3 and "shard-00000.h5" in res.stderr, res.output
     assert not (tmp_path / "bb").exists() and not (tmp_path / "g").exists()
+
+
+def test_flipped_byte_fails_evaluate_and_optimize(copy_store, smoke_grasp_model, tmp_path):  # noqa: F811
+    _flip_grasp_x_byte(_version(copy_store) / "shard-00001.h5")
+    data = _version(copy_store)
+    res = invoke("evaluate", "--model", smoke_grasp_model, "--data", data, "--preset", "smoke", "--out", tmp_path / "e")
+    assert res.exit_code == 3 and "shard-00001.h5" in res.stderr, res.output
+    res = invoke("optimize", "--model", smoke_grasp_model, "--data", data, "--preset", "smoke", "--scenes", "0")
+    assert res.exit_code == 3 and "shard-00001.h5" in res.stderr, res.output
+    assert not (tmp_path / "e").exists()
 
 
 def test_hash_is_cached_per_shard_and_redone_when_the_file_changes(copy_store):
