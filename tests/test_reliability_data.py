@@ -205,3 +205,13 @@ def test_version_folder_outside_a_store_is_hashed_without_a_cache(copy_store, tm
     assert verify_shard_bytes(ref, man) == 3
     assert verify_shard_bytes(ref, man) == 3
     assert not (tmp_path / CACHE_NAME).exists() and not (loose.parent.parent / CACHE_NAME).exists()
+
+
+@pytest.mark.parametrize("name", ["../x", "/abs", "..", "a\\b", ""])
+def test_default_run_folder_names_are_one_plain_component(name):
+    from graspnerf_cli.common.errors import UsageError
+    from graspnerf_cli.common.runs import run_path
+
+    with pytest.raises(UsageError):
+        run_path(Path("runs") / "grasp", name)
+    assert run_path(Path("runs"), "multi-B-train-v1--bb--smoke") == Path("runs") / "multi-B-train-v1--bb--smoke"

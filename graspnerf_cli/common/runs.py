@@ -279,8 +279,8 @@ def recorded_path(value: str | Path, manifest_dir: Path) -> Path:
 
 def run_path(base: Path, name: str) -> Path:
     """``base / name`` for a default run folder: ``name`` must be one plain folder name (no separator,
-    not '.' or '..', no leading '.'), so a default output never lands outside ``base``."""
-    if not name or "/" in name or "\\" in name or "\0" in name or name.startswith(".") or len(name) > 255:
+    not '.' or '..'), so a default output never lands outside ``base``."""
+    if name in ("", ".", "..") or "/" in name or "\\" in name or "\0" in name or len(name) > 255:
         raise UsageError(f"cannot build an output folder name from {name[:80]!r}", hint="pass --out explicitly")
     return Path(base) / name
 
