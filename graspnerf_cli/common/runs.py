@@ -1,13 +1,16 @@
 """Run folders shared by pretrain, transfer and evaluate.
 
 A run folder holds ``manifest.json`` (written last: its presence means the run is complete),
-``weights.safetensors``, ``metrics.jsonl`` and ``checkpoints/ckpt-<step>.pt``. Checkpoints hold only
+``weights.safetensors``, ``metrics.jsonl`` and ``checkpoints/ckpt-<step>.pt``, plus ``.graspnerf-run.json``
+(the run marker: which stage's run this is) and ``.lock`` (held while a stage writes the folder). A stage
+deletes only a folder that carries its own kind's marker or manifest (see ``RunDir.prepare``). Checkpoints hold only
 tensors, numbers, strings and containers, so they load with ``torch.load(weights_only=True)``.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -15,8 +18,9 @@ from typing import Any
 from pydantic import BaseModel
 from pydantic import ValidationError as PydanticValidationError
 
-from .atomic import atomic_path, ensure_writable_dir, write_text_atomic
-from .errors import UsageError, ValidationError
+from .atomic import atomic_path, ensure_writable_dir, write_bytes_atomic, write_json_atomic, write_text_atomic
+from .errors import StorageError, UsageError, ValidationError, one_line, storage_failure
+from .locks import LOCK_NAME, FolderLock
 
 MANIFEST = "manifest.json"
 RUNS_ENV = "GRASPNERF_RUNS"
@@ -29,9 +33,12 @@ def runs_root() -> Path:
     return Path(os.environ.get(RUNS_ENV) or "runs")
 
 
+RUN_MARKER = ".graspnerf-run.json"  # written when a stage starts a fresh run: {"kind": ..., "fingerprint": ...}
 WEIGHTS = "weights.safetensors"
 METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
+
+_STAGE = {"backbone": "pretrain", "grasp_model": "transfer", "eval": "evaluate", "declutter": "declutter"}
 
 
 class RunDir:
@@ -39,6 +46,7 @@ class RunDir:
 
     def __init__(self, path: Path):
         self.path = Path(path)
+        self._lock: FolderLock | None = None
 
     @property
     def manifest_path(self) -> Path:
@@ -81,40 +89,120 @@ class RunDir:
                 hint=f"expected a {model.__name__}",
             ) from exc
 
-    def prepare(self, fingerprint: str, *, force: bool, resume: bool) -> str:
-        """Decide what to do with the folder: 'skip' (identical finished run), 'resume' or 'fresh'.
+    def prepare(self, fingerprint: str, *, kind: str, force: bool, resume: bool) -> str:
+        """Lock the folder and decide what to do with it: 'skip' (identical finished run), 'resume' or 'fresh'.
 
-        A finished run with the same fingerprint is reused unless ``force``; one with another
-        fingerprint is never overwritten silently.
+        Only a folder that is a run of ``kind`` (its manifest, its run marker, or the checkpoints of an
+        unfinished run) is ever cleared; a missing or empty folder is used as is; anything else is a
+        UsageError naming it. A finished run with the same fingerprint is reused unless ``force``; one
+        with another fingerprint is never overwritten silently. The lock is held until ``release()``
+        (or the process ends): a second stage on the same folder fails at once with exit 2.
         """
-        ensure_writable_dir(self.path.parent)
-        if self.is_complete() and not force:
-            existing = self.read_manifest_json().get("fingerprint")
-            if existing == fingerprint:
-                return "skip"
-            raise UsageError(
-                f"{self.path} already holds a finished run with a different config or inputs",
-                hint="choose another --out, or pass --force to replace it",
-            )
-        if force and self.path.exists():
-            shutil.rmtree(self.path)
-        if resume and self.latest_checkpoint_path() is not None:
-            return "resume"
-        if not force and not resume and self.latest_checkpoint_path() is not None:
+        self._check_ours(kind)  # before creating anything: a refused folder is left untouched
+        ensure_writable_dir(self.path)
+        self._lock = FolderLock(self.path, f"run folder (--out) of {_STAGE.get(kind, kind)}")
+        self._lock.acquire()
+        try:
+            return self._decide(fingerprint, kind, force=force, resume=resume)
+        except BaseException:
+            self.release()
+            raise
+
+    def release(self) -> None:
+        """Drop the folder lock taken by ``prepare`` (closing the process does too)."""
+        lock = getattr(self, "_lock", None)
+        if lock is not None:
+            lock.release()
+            self._lock = None
+
+    def _decide(self, fingerprint: str, kind: str, *, force: bool, resume: bool) -> str:
+        self._check_ours(kind)  # again under the lock
+        if self.is_complete():
+            if not force:
+                existing = self.read_manifest_json().get("fingerprint")
+                if existing == fingerprint:
+                    return "skip"
+                raise UsageError(
+                    f"{self.path} already holds a finished run with a different config or inputs",
+                    hint="choose another --out, or pass --force to replace it",
+                )
+        elif self.latest_checkpoint_path() is not None and not force:
+            if resume:
+                return "resume"
             raise UsageError(
                 f"{self.path} holds an unfinished run",
                 hint="pass --resume to continue it, or --force to start over",
             )
-        if self.path.exists() and not resume:
-            shutil.rmtree(self.path)
-        self.path.mkdir(parents=True, exist_ok=True)
+        self._clear()
+        write_json_atomic(self.path / RUN_MARKER, {"kind": kind, "fingerprint": fingerprint})
         return "fresh"
+
+    def _clear(self) -> None:
+        """Empty the folder (a run of this stage's kind, checked by _check_ours), keeping the lock file."""
+        for child in self.path.iterdir():
+            if child.name == LOCK_NAME:
+                continue
+            if child.is_dir() and not child.is_symlink():
+                shutil.rmtree(child)
+            else:
+                child.unlink()
+
+    def _check_ours(self, kind: str) -> None:
+        """UsageError unless the folder is missing, empty, or a run of ``kind``."""
+        stage = _STAGE.get(kind, kind)
+        if not self.path.exists():
+            if self.path.is_symlink():
+                raise UsageError(f"--out {self.path} is a dangling symbolic link", hint="choose another --out")
+            return
+        if not self.path.is_dir():
+            raise UsageError(f"--out {self.path} is a file, not a run folder", hint="choose a folder for --out")
+        names = {c.name for c in self.path.iterdir()} - {LOCK_NAME}
+        if not names:
+            return
+        if MANIFEST in names:
+            try:
+                found = json.loads(self.manifest_path.read_text(encoding="utf-8")).get("kind")
+            except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+                found = None
+            if found != kind:
+                what = f"a '{found}' manifest" if isinstance(found, str) else "a manifest.json that is not a run's"
+                raise UsageError(
+                    f"--out {self.path} holds {what}, not a {stage} run; refusing to overwrite it",
+                    hint="choose a new or empty folder for --out",
+                )
+            return
+        marker = self._marker_kind()
+        if marker == kind:
+            return
+        if marker is None and self._legacy_unfinished(names):
+            return
+        what = f"a {_STAGE.get(marker, marker)} run" if marker else f"{len(names)} entries that are not a {stage} run"
+        raise UsageError(
+            f"--out {self.path} is not empty: it holds {what}; refusing to delete or overwrite it",
+            hint="choose a new or empty folder for --out",
+        )
+
+    def _marker_kind(self) -> str | None:
+        try:
+            data = json.loads((self.path / RUN_MARKER).read_text(encoding="utf-8"))
+            kind = data.get("kind") if isinstance(data, dict) else None
+            return kind if isinstance(kind, str) else None
+        except (OSError, UnicodeDecodeError, ValueError):
+            return None
+
+    def _legacy_unfinished(self, names: set[str]) -> bool:
+        """An unfinished run written before run markers existed: only run files, and checkpoints."""
+        known = {WEIGHTS, METRICS, CHECKPOINTS, "results.jsonl"}
+        return self.latest_checkpoint_path() is not None and all(
+            n in known or (n.startswith(".") and n.endswith(".tmp")) for n in names
+        )
 
     # -- checkpoints ---------------------------------------------------------------------------
     def checkpoint_paths(self) -> list[Path]:
         if not self.checkpoint_dir.is_dir():
             return []
-        return sorted(self.checkpoint_dir.glob("ckpt-*.pt"), key=lambda p: int(p.stem.split("-")[1]))
+        found = [p for p in self.checkpoint_dir.glob("ckpt-*.pt") if re.fullmatch(r"ckpt-\d+\.pt", p.name)]
+        return sorted(found, key=lambda p: int(p.stem.split("-")[1]))
 
     def latest_checkpoint_path(self) -> Path | None:
         paths = self.checkpoint_paths()
@@ -125,7 +213,13 @@ class RunDir:
 
         path = self.checkpoint_dir / f"ckpt-{step:08d}.pt"
         with atomic_path(path) as tmp:
-            torch.save(state, tmp)
+            try:
+                torch.save(state, tmp)
+            except (OSError, RuntimeError) as exc:  # torch's writer reports a full disk without errno
+                raise StorageError(
+                    f"cannot write checkpoint {path}: {one_line(exc)[:160]}",
+                    hint="free disk space or choose another --out; the previous checkpoint is kept",
+                ) from exc
         for old in self.checkpoint_paths()[:-keep]:
             old.unlink(missing_ok=True)
         return path
@@ -149,8 +243,14 @@ class RunDir:
     # -- metrics and outputs -------------------------------------------------------------------
     def log_metrics(self, record: dict[str, Any]) -> None:
         self.path.mkdir(parents=True, exist_ok=True)
-        with open(self.metrics_path, "a", encoding="utf-8") as f:
-            f.write(json.dumps(record, default=float) + "\n")
+        try:
+            with open(self.metrics_path, "a", encoding="utf-8") as f:
+                f.write(json.dumps(record, default=float) + "\n")
+        except OSError as exc:
+            full = storage_failure(exc, self.metrics_path)
+            if full is not None:
+                raise full from exc
+            raise
 
     def truncate_metrics(self, after_step: int) -> None:
         """Drop metric lines logged after ``after_step`` (they are redone on resume)."""
@@ -169,17 +269,47 @@ class RunDir:
         return [json.loads(line) for line in self.metrics_path.read_text(encoding="utf-8").splitlines() if line]
 
     def write_weights(self, state_dict: dict[str, Any], metadata: dict[str, str] | None = None) -> None:
-        from safetensors.torch import save_file
-
         tensors = {k: v.detach().contiguous().cpu() for k, v in state_dict.items()}
-        with atomic_path(self.weights_path) as tmp:
-            save_file(tensors, str(tmp), metadata=metadata)
+        write_bytes_atomic(self.weights_path, safetensors_bytes(tensors, metadata))
 
     def load_weights(self) -> dict[str, Any]:
         return load_safetensors(self.weights_path)
 
     def write_manifest(self, manifest: BaseModel) -> None:
         write_text_atomic(self.manifest_path, manifest.model_dump_json(indent=2) + "\n")
+
+
+def recorded_path(value: str | Path, manifest_dir: Path) -> Path:
+    """A path recorded in a manifest, as every reader resolves it: absolute as written, or relative to
+    the folder of the manifest that records it (never to the working directory). Writers record absolute
+    paths."""
+    p = Path(value)
+    return p if p.is_absolute() else (Path(manifest_dir).absolute() / p).resolve()
+
+
+def run_path(base: Path, name: str) -> Path:
+    """``base / name`` for a default run folder: ``name`` must be one plain folder name (no separator,
+    not '.' or '..'), so a default output never lands outside ``base``."""
+    if name in ("", ".", "..") or "/" in name or "\\" in name or "\0" in name or len(name) > 255:
+        raise UsageError(f"cannot build an output folder name from {name[:80]!r}", hint="pass --out explicitly")
+    return Path(base) / name
+
+
+def safetensors_bytes(tensors: dict[str, Any], metadata: dict[str, str] | None = None) -> bytes:
+    """The safetensors file of ``tensors``, byte-reproducible: safetensors writes its JSON header (the
+    metadata in particular) in hash-map order, so the header is rewritten with sorted keys, padded with
+    spaces to a multiple of 8 bytes as the format asks. Tensor offsets are relative to the data, so they
+    do not change."""
+    import struct
+
+    from safetensors.torch import save
+
+    raw = save(tensors, metadata=dict(sorted((metadata or {}).items())) or None)
+    (n,) = struct.unpack("<Q", raw[:8])
+    header = json.loads(raw[8 : 8 + n])
+    text = json.dumps(header, sort_keys=True, separators=(",", ":")).encode("utf-8")
+    text += b" " * (-len(text) % 8)
+    return struct.pack("<Q", len(text)) + text + raw[8 + n :]
 
 
 def load_safetensors(path: Path) -> dict[str, Any]:

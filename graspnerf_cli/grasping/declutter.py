@@ -131,47 +131,52 @@ def declutter(
         }
     )
     run = RunDir(out)
-    with Simulator(sim_cfg) as sim:
-        choose, dev = _chooser(model_dir, cfg, sim, device)  # a model that does not fit fails here
-        if run.prepare(fp, force=force, resume=False) == "skip":
-            log(f"declutter: {out} is up to date (same model, method, config and seeds); skipped (--force redoes it)")
-            return run.load_manifest(DeclutterManifest), "skip"  # type: ignore[return-value]
-        d = np.asarray((0.0, 0.0, -1.0) if cfg is None else cfg.direction, dtype=np.float64)
-        d = d / np.linalg.norm(d)
-        t_run = time.perf_counter()
-        records: list[AttemptRecord] = []
-        per_episode: list[EpisodeSummary] = []
-        for e, ep_seed in enumerate(seeds):
-            placements = sample_episode(sim_cfg, ep_seed, e)[0].placements
-            ep_records, ep_summary = _run_episode(
-                sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failures, log
-            )
-            records.extend(ep_records)
-            per_episode.append(ep_summary)
-    write_text_atomic(out / ATTEMPTS_FILE, "".join(r.model_dump_json() + "\n" for r in records))
-    manifest = DeclutterManifest(
-        graspnerf_version=__version__,
-        fingerprint=fp,
-        created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        model=lineage,
-        method=method,
-        views=views,
-        preset=preset,
-        task_label=TASK_LABELS[object_set],
-        object_set=object_set,
-        seed=seed,
-        episodes=episodes,
-        episode_seeds=seeds,
-        max_failures=max_failures,
-        config=cfg,
-        sim=sim_cfg,
-        gripper=gripper,
-        summary=summarise(records, per_episode),
-        device=dev,
-        wall_time_s=time.perf_counter() - t_run,
-    )
-    run.write_manifest(manifest)
-    return manifest, "fresh"
+    try:
+        with Simulator(sim_cfg) as sim:
+            choose, dev = _chooser(model_dir, cfg, sim, device)  # a model that does not fit fails here
+            if run.prepare(fp, kind="declutter", force=force, resume=False) == "skip":
+                log(
+                    f"declutter: {out} is up to date (same model, method, config and seeds); skipped (--force redoes it)"
+                )
+                return run.load_manifest(DeclutterManifest), "skip"  # type: ignore[return-value]
+            d = np.asarray((0.0, 0.0, -1.0) if cfg is None else cfg.direction, dtype=np.float64)
+            d = d / np.linalg.norm(d)
+            t_run = time.perf_counter()
+            records: list[AttemptRecord] = []
+            per_episode: list[EpisodeSummary] = []
+            for e, ep_seed in enumerate(seeds):
+                placements = sample_episode(sim_cfg, ep_seed, e)[0].placements
+                ep_records, ep_summary = _run_episode(
+                    sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failures, log
+                )
+                records.extend(ep_records)
+                per_episode.append(ep_summary)
+        write_text_atomic(out / ATTEMPTS_FILE, "".join(r.model_dump_json() + "\n" for r in records))
+        manifest = DeclutterManifest(
+            graspnerf_version=__version__,
+            fingerprint=fp,
+            created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            model=lineage,
+            method=method,
+            views=views,
+            preset=preset,
+            task_label=TASK_LABELS[object_set],
+            object_set=object_set,
+            seed=seed,
+            episodes=episodes,
+            episode_seeds=seeds,
+            max_failures=max_failures,
+            config=cfg,
+            sim=sim_cfg,
+            gripper=gripper,
+            summary=summarise(records, per_episode),
+            device=dev,
+            wall_time_s=time.perf_counter() - t_run,
+        )
+        run.write_manifest(manifest)
+        return manifest, "fresh"
+    finally:
+        run.release()  # the folder lock: a later run in this process may take it again
 
 
 def _chooser(model_dir, cfg, sim, device: str):

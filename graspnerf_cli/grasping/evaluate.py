@@ -7,6 +7,7 @@ run folder holds manifest.json (EvalManifest, written last) and results.jsonl (S
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -21,7 +22,8 @@ from ..common.atomic import fingerprint, write_text_atomic
 from ..common.errors import UsageError, ValidationError
 from ..common.precision import resolve_precision
 from ..common.progress import TrainingProgress
-from ..common.runs import RunDir, runs_root
+from ..common.runs import RunDir, run_path, runs_root
+from ..data.store import check_name
 from .config import OptimizeConfig
 from .eval_manifest import (
     EVAL_SCHEMA,
@@ -156,15 +158,16 @@ def evaluate(
     dev = pick_device(device)
     info = ddp.init_distributed(dev)
     try:
-        return _evaluate(
-            model_dir, data_ref, out, cfg, ddp.local_device(dev, info), info,
-            preset=preset, scenes=scenes, force=force, store=store, log=log, progress=progress,
-        )  # fmt: skip
+        with contextlib.ExitStack() as stack:
+            return _evaluate(
+                stack, model_dir, data_ref, out, cfg, ddp.local_device(dev, info), info,
+                preset=preset, scenes=scenes, force=force, store=store, log=log, progress=progress,
+            )  # fmt: skip
     finally:
         ddp.shutdown(info)
 
 
-def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force, store, log, progress):
+def _evaluate(stack, model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force, store, log, progress):
     import torch
 
     from ..data import open_dataset
@@ -174,7 +177,7 @@ def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force
     lineage = read_lineage(model_dir)  # broken lineage fails here, before any work
     precision = resolve_precision(cfg.precision, dev)
     cfg = cfg.model_copy(update={"precision": precision.name})  # the manifest says what ran
-    with open_dataset(data_ref, store=store) as ds:
+    with open_dataset(data_ref, store=store, verify_bytes=True) as ds:
         c = ds.manifest.config
         info_ds = DatasetInfo(
             ref=str(ds.ref),
@@ -197,8 +200,9 @@ def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force
             }
         )
         run = RunDir(out)
-        status = run.prepare(fp, force=force, resume=False) if info.is_main else None
-        status = ddp.broadcast_object(status, info)  # every rank follows rank 0's decision
+        stack.callback(run.release)
+        status = run.prepare(fp, kind="eval", force=force, resume=False) if info.is_main else None
+        status = ddp.broadcast_object(status, info)  # every rank follows rank 0's decision (and its lock)
         if status == "skip":
             log(f"evaluate: {out} is up to date (same model, dataset and config); skipped (--force redoes it)")
             return EvalOutcome(run.load_manifest(EvalManifest), "skip", out)  # type: ignore[arg-type]
@@ -283,8 +287,9 @@ def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force
 
 def default_eval_dir(model_dir: Path, info: DatasetInfo, cfg: OptimizeConfig) -> Path:
     """$GRASPNERF_RUNS (default runs)/eval/<model folder>--<dataset ref>--<method>-<views>v (labels come from manifests)."""
-    name = f"{Path(model_dir).resolve().name}--{info.ref.replace('@', '-')}--{cfg.method}-{cfg.views}v"
-    return runs_root() / "eval" / name
+    ds_name, _, version = info.ref.partition("@")
+    name = f"{Path(model_dir).resolve().name}--{check_name(ds_name)}-{version}--{cfg.method}-{cfg.views}v"
+    return run_path(runs_root() / "eval", name)
 
 
 def summary_lines(m: EvalManifest) -> list[str]:

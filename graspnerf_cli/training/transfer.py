@@ -26,11 +26,12 @@ import torch.nn.functional as F
 
 from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
-from ..common.errors import TrainingDivergedError, UsageError, ValidationError
+from ..common.errors import TrainingDivergedError, UsageError, ValidationError, one_line
 from ..common.precision import resolve_precision
 from ..common.progress import TrainingProgress
-from ..common.runs import RunDir, runs_root
+from ..common.runs import RunDir, run_path, runs_root
 from ..common.torch_utils import pick_device, seed_everything
+from ..data.store import check_name
 from ..model.config import ModelConfig
 from ..model.grasp_head import GraspSuccessModel, images_to_tensor
 from ..model.visionnerf import VisionNeRF
@@ -150,8 +151,9 @@ class TransferRequest:
 
 
 def default_out(req: TransferRequest, data_ref: str) -> Path:
-    bb = req.backbone.name if req.backbone is not None else "none"
-    return runs_root() / "grasp" / f"{data_ref.replace('@', '-')}--{bb}--{req.config.preset}"
+    bb = Path(req.backbone).absolute().name if req.backbone is not None else "none"
+    name, _, version = data_ref.partition("@")
+    return run_path(runs_root() / "grasp", f"{check_name(name)}-{version}--{bb}--{req.config.preset}")
 
 
 def joint_model_config(
@@ -183,10 +185,10 @@ class TransferTrainer:
         self.precision = resolve_precision(req.config.precision, self.device)
         self.cfg = req.config.model_copy(update={"precision": self.precision.name})  # what ran, in the manifest
         seed_everything(self.cfg.seed)
-        self.ds = open_dataset(req.data)
+        self.ds = open_dataset(req.data, verify_bytes=True)
         if len(self.ds) == 0:
             raise ValidationError(f"dataset {self.ds.ref} is empty", hint="generate scenes with `graspnerf gen-scenes`")
-        self.val_ds = open_dataset(req.val_data) if req.val_data else None
+        self.val_ds = open_dataset(req.val_data, verify_bytes=True) if req.val_data else None
         if self.val_ds is not None and len(self.val_ds) == 0:
             raise ValidationError(f"--val-data {self.val_ds.ref} is empty", hint="pass a dataset with scenes")
 
@@ -311,7 +313,7 @@ class TransferTrainer:
         if not torch.isfinite(loss):
             raise TrainingDivergedError(
                 f"transfer loss became {loss.item()} at epoch {epoch} batch {b}",
-                hint="the last good checkpoint is kept; lower --set lr=... and --resume",
+                hint="lower --set lr=... and run again (--resume continues from the last checkpoint, if one was written)",
             )
         self.optim.zero_grad(set_to_none=True)
         loss.backward()
@@ -367,102 +369,114 @@ def execute(tr: TransferTrainer) -> dict[str, Any]:
     fp = tr.fingerprint()
     out = Path(req.out) if req.out is not None else default_out(req, tr.ds.ref)
     run = RunDir(out)
-    action = run.prepare(fp, force=req.force, resume=req.resume)
-    if action == "skip":
-        manifest = run.load_manifest(GraspModelManifest)
-        return {"status": "skipped", "reason": "identical run exists", "run": str(run.path), **_summary(manifest)}
+    try:
+        action = run.prepare(fp, kind="grasp_model", force=req.force, resume=req.resume)
+        if action == "skip":
+            manifest = run.load_manifest(GraspModelManifest)
+            return {"status": "skipped", "reason": "identical run exists", "run": str(run.path), **_summary(manifest)}
 
-    step = 0
-    if action == "resume":
-        ckpt = run.load_checkpoint()
-        if ckpt.get("fingerprint") != fp:
-            raise UsageError(
-                f"the checkpoint in {run.path} belongs to another config or other inputs",
-                hint="resume with the same options, or pass --force to start over",
-            )
-        tr.load_trainable_state(ckpt["trainable"])
-        tr.optim.load_state_dict(ckpt["optim"])
-        step = int(ckpt["step"])
-        run.truncate_metrics(step)
-
-    t0 = time.perf_counter()
-    tr.build_caches()
-    held: HeldoutMetrics | None = None
-    loss = float("nan")
-    desc = "transfer" if tr.frozen else "transfer (joint, no-NeRF)"
-    with TrainingProgress(tr.total_steps, desc, plain=req.plain) as progress:
-        if tr.cache is not None:
-            progress.log(
-                f"cached Ω features of {tr.train.observations} training observations "
-                f"({tr.cache.nbytes / 2**20:.0f} MiB, {tr.encoder_seconds:.1f} s)"
-            )
-        progress.log(tr.precision.log_line("transfer"))
+        step = 0
         if action == "resume":
-            progress.log(f"resuming from step {step}")
-        while step < tr.total_steps:
-            epoch, b = divmod(step, tr.steps_per_epoch)
-            perm = np.random.default_rng([tr.cfg.seed, epoch]).permutation(tr.train.observations)
-            loss = tr.train_step(epoch, b, perm)
-            step += 1
-            record: dict[str, Any] = {"step": step, "epoch": epoch + 1, "loss": loss}
-            epoch_done = step % tr.steps_per_epoch == 0
-            if epoch_done and ((epoch + 1) % tr.cfg.eval_every_epochs == 0 or step == tr.total_steps):
-                held = tr.heldout()
-                if held is not None:
-                    record.update(heldout_top1=held.top1, heldout_mean_rank=held.mean_rank)
-            run.log_metrics(record)
-            progress.update(step, epoch=epoch + 1, loss=loss, **({"top1": held.top1} if held else {}))
-            if step % tr.cfg.checkpoint_every_steps == 0 or step == tr.total_steps:
-                state = {
-                    "step": step,
-                    "trainable": tr.trainable_state(),
-                    "optim": tr.optim.state_dict(),
-                    "fingerprint": fp,
-                }
-                run.save_checkpoint(step, state)
-    if held is None:
-        held = tr.heldout()
-    if not math.isfinite(loss):
-        loss = _last_loss(run)
+            ckpt = run.load_checkpoint()
+            if ckpt.get("fingerprint") != fp:
+                raise UsageError(
+                    f"the checkpoint in {run.path} belongs to another config or other inputs",
+                    hint="resume with the same options, or pass --force to start over",
+                )
+            try:
+                tr.load_trainable_state(ckpt["trainable"])
+                tr.optim.load_state_dict(ckpt["optim"])
+                step = int(ckpt["step"])
+                if not 0 <= step <= tr.total_steps:
+                    raise ValueError(f"step {step} is outside 0..{tr.total_steps}")
+            except (KeyError, RuntimeError, ValueError, TypeError) as exc:
+                what = f"field {exc} is missing" if isinstance(exc, KeyError) else one_line(exc)
+                raise ValidationError(
+                    f"checkpoint {run.latest_checkpoint_path()} does not fit this run: {what}",
+                    hint="delete it to fall back to the previous one, or start over with --force",
+                ) from exc
+            run.truncate_metrics(step)
 
-    weights = (
-        tr.model.state_dict() if not tr.frozen else {f"head.{k}": v for k, v in tr.model.head.state_dict().items()}
-    )
-    contents = "head" if tr.frozen else "full"
-    meta = {"contents": contents, "fingerprint": fp}
-    if tr.backbone_manifest is not None:
-        meta["backbone_fingerprint"] = tr.backbone_manifest.fingerprint
-    run.write_weights(weights, metadata=meta)
-    bm = tr.backbone_manifest
-    manifest = GraspModelManifest(
-        graspnerf_version=__version__,
-        fingerprint=fp,
-        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        backbone_mode="frozen" if tr.frozen else "joint",
-        backbone=BackboneLink(
-            path=str(Path(req.backbone).resolve()),
-            fingerprint=bm.fingerprint,
-            datasets=_backbone_datasets(bm),
+        t0 = time.perf_counter()
+        tr.build_caches()
+        held: HeldoutMetrics | None = None
+        loss = float("nan")
+        desc = "transfer" if tr.frozen else "transfer (joint, no-NeRF)"
+        with TrainingProgress(tr.total_steps, desc, plain=req.plain) as progress:
+            if tr.cache is not None:
+                progress.log(
+                    f"cached Ω features of {tr.train.observations} training observations "
+                    f"({tr.cache.nbytes / 2**20:.0f} MiB, {tr.encoder_seconds:.1f} s)"
+                )
+            progress.log(tr.precision.log_line("transfer"))
+            if action == "resume":
+                progress.log(f"resuming from step {step}")
+            while step < tr.total_steps:
+                epoch, b = divmod(step, tr.steps_per_epoch)
+                perm = np.random.default_rng([tr.cfg.seed, epoch]).permutation(tr.train.observations)
+                loss = tr.train_step(epoch, b, perm)
+                step += 1
+                record: dict[str, Any] = {"step": step, "epoch": epoch + 1, "loss": loss}
+                epoch_done = step % tr.steps_per_epoch == 0
+                if epoch_done and ((epoch + 1) % tr.cfg.eval_every_epochs == 0 or step == tr.total_steps):
+                    held = tr.heldout()
+                    if held is not None:
+                        record.update(heldout_top1=held.top1, heldout_mean_rank=held.mean_rank)
+                run.log_metrics(record)
+                progress.update(step, epoch=epoch + 1, loss=loss, **({"top1": held.top1} if held else {}))
+                if step % tr.cfg.checkpoint_every_steps == 0 or step == tr.total_steps:
+                    state = {
+                        "step": step,
+                        "trainable": tr.trainable_state(),
+                        "optim": tr.optim.state_dict(),
+                        "fingerprint": fp,
+                    }
+                    run.save_checkpoint(step, state)
+        if held is None:
+            held = tr.heldout()
+        if not math.isfinite(loss):
+            loss = _last_loss(run)
+
+        weights = (
+            tr.model.state_dict() if not tr.frozen else {f"head.{k}": v for k, v in tr.model.head.state_dict().items()}
         )
-        if bm is not None
-        else None,
-        vit_init=tr.vit_init,
-        model=tr.model.nerf.cfg,
-        dataset=_link(tr.ds),
-        val_dataset=_link(tr.val_ds) if tr.val_ds is not None else None,
-        heldout_scenes=tr.heldout_scenes,
-        config=tr.cfg,
-        weights_contents=contents,
-        steps=step,
-        epochs=tr.cfg.epochs,
-        train_observations=tr.train.observations,
-        wall_time_s=time.perf_counter() - t0,
-        final_loss=loss,
-        heldout=held,
-        extra={"encoder_cache_seconds": tr.encoder_seconds, "device": str(tr.device)},
-    )
-    run.write_manifest(manifest)
-    return {"status": "trained", "run": str(run.path), **_summary(manifest)}
+        contents = "head" if tr.frozen else "full"
+        meta = {"contents": contents, "fingerprint": fp}
+        if tr.backbone_manifest is not None:
+            meta["backbone_fingerprint"] = tr.backbone_manifest.fingerprint
+        run.write_weights(weights, metadata=meta)
+        bm = tr.backbone_manifest
+        manifest = GraspModelManifest(
+            graspnerf_version=__version__,
+            fingerprint=fp,
+            created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            backbone_mode="frozen" if tr.frozen else "joint",
+            backbone=BackboneLink(
+                path=str(Path(req.backbone).resolve()),
+                fingerprint=bm.fingerprint,
+                datasets=_backbone_datasets(bm),
+            )
+            if bm is not None
+            else None,
+            vit_init=tr.vit_init,
+            model=tr.model.nerf.cfg,
+            dataset=_link(tr.ds),
+            val_dataset=_link(tr.val_ds) if tr.val_ds is not None else None,
+            heldout_scenes=tr.heldout_scenes,
+            config=tr.cfg,
+            weights_contents=contents,
+            steps=step,
+            epochs=tr.cfg.epochs,
+            train_observations=tr.train.observations,
+            wall_time_s=time.perf_counter() - t0,
+            final_loss=loss,
+            heldout=held,
+            extra={"encoder_cache_seconds": tr.encoder_seconds, "device": str(tr.device)},
+        )
+        run.write_manifest(manifest)
+        return {"status": "trained", "run": str(run.path), **_summary(manifest)}
+    finally:
+        run.release()
 
 
 def _backbone_datasets(bm: Any) -> list[str]:
