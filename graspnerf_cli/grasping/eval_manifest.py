@@ -32,10 +32,10 @@ class StepSummary(BaseModel):
     step: int
     best_success: ErrorStats = Field(description="error of the top-1 candidate by Θ")
     lowest_from_5: ErrorStats = Field(description="lowest error among the top-k (k = 5) candidates")
-    best_height_mean_mm: float = Field(
-        float("nan"), description="mean signed height of the top-1 over its nearest top face (+ above, - below)"
+    best_height_mean_mm: float | None = Field(
+        None, description="mean signed height of the top-1 over its nearest top face (+ above, - below)"
     )
-    best_height_abs_mm: float = Field(float("nan"), description="mean |height| of the top-1 over its nearest top face")
+    best_height_abs_mm: float | None = Field(None, description="mean |height| of the top-1 over its nearest top face")
 
 
 class EvalSummary(BaseModel):
@@ -87,7 +87,7 @@ class RecordResult(BaseModel):
     errors_mm: list[float]
     best_success_mm: float
     lowest_from_5_mm: float
-    best_height_mm: float = Field(float("nan"), description="top-1's signed height over its nearest top face")
+    best_height_mm: float | None = Field(None, description="top-1's signed height over its nearest top face")
 
 
 class SceneResult(BaseModel):

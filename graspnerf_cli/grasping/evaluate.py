@@ -90,8 +90,13 @@ def scene_result(index: int, scene, quads: np.ndarray, res: OptimizationResult) 
     )
 
 
-def _mean(values: Sequence[float]) -> float:
-    return float(np.mean(values)) if len(values) else float("nan")
+def _mean(values: Sequence[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return float(np.mean(known)) if known else None
+
+
+def _abs(v: float | None) -> float | None:
+    return None if v is None else abs(v)
 
 
 def summarise(results: list[SceneResult], cfg: OptimizeConfig, seconds: Sequence[float]) -> EvalSummary:
@@ -101,7 +106,7 @@ def summarise(results: list[SceneResult], cfg: OptimizeConfig, seconds: Sequence
             best_success=error_stats([r.records[str(s)].best_success_mm for r in results]),
             lowest_from_5=error_stats([r.records[str(s)].lowest_from_5_mm for r in results]),
             best_height_mean_mm=_mean([r.records[str(s)].best_height_mm for r in results]),
-            best_height_abs_mm=_mean([abs(r.records[str(s)].best_height_mm) for r in results]),
+            best_height_abs_mm=_mean([_abs(r.records[str(s)].best_height_mm) for r in results]),
         )
         for s in cfg.record
     ]
@@ -302,7 +307,8 @@ def summary_lines(m: EvalManifest) -> list[str]:
         lines.append(
             f"  step {s.step:>3}: best-success mean {s.best_success.mean_mm:7.2f} mm "
             f"(median {s.best_success.median_mm:.2f}, <5mm {s.best_success.under_5mm:.0%}) | "
-            f"lowest-from-5 mean {s.lowest_from_5.mean_mm:7.2f} mm | top-1 height {s.best_height_mean_mm:+.2f} mm"
+            f"lowest-from-5 mean {s.lowest_from_5.mean_mm:7.2f} mm"
+            + ("" if s.best_height_mean_mm is None else f" | top-1 height {s.best_height_mean_mm:+.2f} mm")
         )
     lines.append(f"  uniformly random candidate: mean {m.summary.random_candidate.mean_mm:.2f} mm")
     return lines
