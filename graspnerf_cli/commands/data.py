@@ -19,6 +19,7 @@ class SetChoice(str, Enum):
     A = "A"
     B = "B"
     C = "C"
+    R = "R"
 
 
 class SplitChoice(str, Enum):
@@ -48,8 +49,19 @@ def parse_image_size(text: str) -> tuple[int, int]:
 
 
 def default_name(object_set: str, split: str) -> str:
-    """single-train / single-test for the single set, multi-<set>-<split> for A, B, C."""
+    """single-train / single-test for the single set, multi-<set>-<split> for A, B, C and R."""
     return f"single-{split}" if object_set == "single" else f"multi-{object_set}-{split}"
+
+
+def parse_range_cm(text: str, flag: str) -> tuple[float, float]:
+    """'4-8' (centimetres) -> (0.04, 0.08) metres."""
+    m = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*-\s*(\d+(?:\.\d+)?)\s*", text)
+    if not m:
+        raise UsageError(f"{flag} {text!r} is not MIN-MAX in centimetres", hint=f"e.g. {flag} 4-8")
+    lo, hi = float(m.group(1)), float(m.group(2))
+    if lo > hi:
+        raise UsageError(f"{flag} {text!r}: the minimum exceeds the maximum")
+    return round(lo / 100, 6), round(hi / 100, 6)
 
 
 def build_config(
@@ -61,6 +73,8 @@ def build_config(
     shard_size: int,
     image_size: str,
     renderer: str,
+    size_cm: str | None = None,
+    height_cm: str | None = None,
 ):
     """The GenerationConfig of the gen-scenes options; bad values raise UsageError naming the option."""
     import pydantic
@@ -78,10 +92,27 @@ def build_config(
     if not 0 <= seed < 1 << 40:
         raise UsageError(f"--seed must be in [0, 2^40), got {seed}")
     task = "single" if object_set == "single" else "multi"
+    extra = {}
+    if object_set == "R":
+        from ..sim.config import RandomObjects
+
+        spec = {}
+        if size_cm is not None:
+            spec["extent_m"] = parse_range_cm(size_cm, "--size-cm")
+        if height_cm is not None:
+            spec["height_m"] = parse_range_cm(height_cm, "--height-cm")
+        try:
+            extra["random_objects"] = RandomObjects(**spec)
+        except pydantic.ValidationError as exc:
+            raise UsageError(f"--size-cm/--height-cm: {_msg(exc)}") from exc
+    elif size_cm is not None or height_cm is not None:
+        raise UsageError("--size-cm and --height-cm only apply to --set R", hint="the catalogue sets have fixed sizes")
     try:
-        sim = SimConfig(task=task, object_set=object_set, image_size=parse_image_size(image_size), renderer=renderer)
+        sim = SimConfig(
+            task=task, object_set=object_set, image_size=parse_image_size(image_size), renderer=renderer, **extra
+        )
     except pydantic.ValidationError as exc:
-        raise UsageError(f"--image-size/--renderer: {exc.errors()[0]['msg']}") from exc
+        raise UsageError(f"--set {object_set}: {_msg(exc)}") from exc
     return GenerationConfig(
         name=check_name(name or default_name(object_set, split)),
         task=task,
@@ -94,9 +125,15 @@ def build_config(
     )
 
 
+def _msg(exc) -> str:
+    return str(exc.errors()[0]["msg"]).removeprefix("Value error, ")
+
+
 @handle_errors
 def gen_scenes(
-    object_set: SetChoice = typer.Option(..., "--set", help="Object set (single -> single-object task)."),
+    object_set: SetChoice = typer.Option(
+        ..., "--set", help="Object set (single -> single-object task; R: procedurally randomised objects)."
+    ),
     episodes: int = typer.Option(..., "--episodes", help="Episodes to simulate (multi: 5 scenes each)."),
     split: SplitChoice = typer.Option(SplitChoice.train, "--split", help="Split; it salts the episode seeds."),
     seed: int = typer.Option(0, "--seed", help="Base seed; train and test episode seeds never overlap."),
@@ -110,6 +147,12 @@ def gen_scenes(
     renderer: RendererChoice = typer.Option(
         RendererChoice.tiny, "--renderer", help="pybullet renderer: tiny (CPU TinyRenderer) or egl."
     ),
+    size_cm: str | None = typer.Option(
+        None, "--size-cm", help="--set R only: footprint bounding-box sides MIN-MAX in cm (default 4-8)."
+    ),
+    height_cm: str | None = typer.Option(
+        None, "--height-cm", help="--set R only: object heights MIN-MAX in cm (default 1-10)."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary instead of the ref."),
 ) -> None:
     """Simulate scenes and write a new immutable dataset version OUT/NAME/vK (or reuse an identical one).
@@ -119,7 +162,9 @@ def gen_scenes(
 
     if workers < 1:
         raise UsageError(f"--workers must be >= 1, got {workers}")
-    cfg = build_config(object_set.value, episodes, split.value, seed, name, shard_size, image_size, renderer.value)
+    cfg = build_config(
+        object_set.value, episodes, split.value, seed, name, shard_size, image_size, renderer.value, size_cm, height_cm
+    )
     store = _store(out)
     if interactive() and not as_json:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn

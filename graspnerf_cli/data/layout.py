@@ -76,7 +76,7 @@ FIELDS: tuple[Field, ...] = (
     Field("intrinsics", np.dtype(np.float64), False, "px", "camera", "K per camera (OpenCV, pixel centres)"),
     Field("extrinsics", np.dtype(np.float64), False, "m", "world->camera", "4x4 world-to-camera (OpenCV)"),
     Field("obj_count", np.dtype(np.int32), False, "-", "-", "objects present (<= MAX_OBJECTS)"),
-    Field("obj_shape", np.dtype(np.int32), False, "-", "-", "catalogue index, -1 padding"),
+    Field("obj_shape", np.dtype(np.int32), False, "-", "-", "catalogue index, -1 padding; set R: 100 + family"),
     Field("obj_color", np.dtype(np.float32), False, "0..1", "-", "RGB colour"),
     Field("obj_height", np.dtype(np.float32), False, "m", "-", "prism height"),
     Field("obj_position", np.dtype(np.float32), False, "m", "world", "base centre (z = 0)"),

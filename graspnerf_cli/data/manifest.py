@@ -15,7 +15,7 @@ from ..sim import SimConfig
 from .layout import IMAGE_COMPRESSION, IMAGE_COMPRESSION_LEVEL, SHARD_SCHEMA_VERSION
 
 Task = Literal["single", "multi"]
-ObjectSet = Literal["single", "A", "B", "C"]
+ObjectSet = Literal["single", "A", "B", "C", "R"]
 Split = Literal["train", "test"]
 
 MAX_EPISODES = 1 << 20
@@ -29,7 +29,9 @@ class GenerationConfig(BaseModel):
 
     name: str = Field(description="Dataset name: the folder under the store, e.g. multi-B-train.")
     task: Task = Field(description="single: one object per scene; multi: 5-scene removal episodes.")
-    set: ObjectSet = Field(description="Object set of the paper: single, A, B or C.")
+    set: ObjectSet = Field(
+        description="Object set: the paper's single, A, B or C, or R (procedurally randomised objects)."
+    )
     split: Split = Field(description="train or test; the split salts the episode seeds (never overlap).")
     seed: int = Field(ge=0, lt=1 << 40, description="Base seed; episode seeds derive from (split, seed, episode).")
     episodes: int = Field(gt=0, le=MAX_EPISODES, description="Number of episodes to simulate.")

@@ -45,7 +45,10 @@ def dataset_summary(ds: Dataset) -> dict[str, Any]:
 
 def scene_summary(ds: Dataset, index: int) -> dict[str, Any]:
     s = get_scene(ds, index)
+    from ..sim.random_objects import FAMILIES, RANDOM_SHAPE_BASE, family_name
+
     names = {c.index: c.name for c in ds.manifest.catalog}
+    names.update({RANDOM_SHAPE_BASE + f: family_name(RANDOM_SHAPE_BASE + f) for f in range(len(FAMILIES))})
     objects = [
         {
             "slot": j,

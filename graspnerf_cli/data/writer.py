@@ -28,7 +28,7 @@ import h5py
 
 from .. import __version__
 from ..common.atomic import ensure_writable_dir, sha256_file, write_json_atomic
-from ..common.errors import ValidationError
+from ..common.errors import UsageError, ValidationError
 from .layout import ATTR_FINGERPRINT, SHARD_SCHEMA_VERSION, shard_name
 from .manifest import DatasetManifest, GenerationConfig, ShardEntry, Totals, current_catalog, load_manifest
 from .seeds import episode_seed
@@ -225,10 +225,15 @@ def generate_dataset(
             path.unlink(missing_ok=True)
             todo.append(i)
 
-    if workers == 1 or len(todo) <= 1:
-        _run_inline(cfg, folder, todo, progress, on_shard_written)
-    else:
-        _run_pool(cfg, folder, todo, min(workers, len(todo)), progress, on_shard_written)
+    from ..sim.tasks import PlacementError
+
+    try:
+        if workers == 1 or len(todo) <= 1:
+            _run_inline(cfg, folder, todo, progress, on_shard_written)
+        else:
+            _run_pool(cfg, folder, todo, min(workers, len(todo)), progress, on_shard_written)
+    except PlacementError as exc:
+        raise UsageError(f"set {cfg.set}: {exc}", hint="use smaller objects (--size-cm) or a larger workspace") from exc
 
     man = _finish(store, cfg, k, folder)
     return GenerationResult(

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from ..common.errors import UsageError, ValidationError
 from ..common.runs import RunDir
 
-TASK_LABELS = {"single": "so", "A": "mo-A", "B": "mo-B", "C": "mo-C"}
+TASK_LABELS = {"single": "so", "A": "mo-A", "B": "mo-B", "C": "mo-C", "R": "mo-R"}
 """Table 1's row label of a test dataset, by object set."""
 
 
@@ -28,7 +28,7 @@ class DatasetInfo(BaseModel):
     path: str
     fingerprint: str
     task: Literal["single", "multi"]
-    set: Literal["single", "A", "B", "C"]
+    set: Literal["single", "A", "B", "C", "R"]
     split: Literal["train", "test"]
     scenes: int = Field(ge=0)
 

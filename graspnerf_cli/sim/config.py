@@ -7,9 +7,12 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_serializer, model_validator
 
 from .catalog import OBJECT_SETS
+
+RANDOM_SET = "R"
+"""The procedurally randomised training set (sim/random_objects.py); not a catalogue set."""
 
 Vec3 = tuple[float, float, float]
 CAMERA_NAMES = ("front", "left", "right")
@@ -53,19 +56,56 @@ DEFAULT_CAMERAS: tuple[CameraSpec, CameraSpec, CameraSpec] = (
 )
 
 
+class RandomObjects(BaseModel):
+    """Set R's object distribution: bounding-box sides and heights uniform in these ranges (metres)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    extent_m: tuple[float, float] = Field(
+        (0.04, 0.08), description="Range of each footprint bounding-box side (the catalogue's 4-8 cm)."
+    )
+    height_m: tuple[float, float] = Field((0.01, 0.10), description="Range of the prism heights (1-10 cm).")
+
+    @field_validator("extent_m")
+    @classmethod
+    def _extent(cls, v: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = v
+        if not (0.02 <= lo <= hi <= 0.30):
+            raise ValueError(f"footprint size range {lo}-{hi} m must satisfy 0.02 <= min <= max <= 0.30")
+        return v
+
+    @field_validator("height_m")
+    @classmethod
+    def _height(cls, v: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = v
+        if not (0.005 <= lo <= hi <= 0.30):
+            raise ValueError(f"height range {lo}-{hi} m must satisfy 0.005 <= min <= max <= 0.30")
+        return v
+
+
 class SimConfig(BaseModel):
     """Scene generation settings. ``task`` single: 1 object, 1 scene per episode; multi: 5 objects, 5 scenes."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     task: Literal["single", "multi"] = "single"
-    object_set: Literal["single", "A", "B", "C"] = "single"
+    object_set: Literal["single", "A", "B", "C", "R"] = "single"
     image_size: tuple[int, int] = (128, 160)  # (H, W)
     renderer: Literal["tiny", "egl"] = "tiny"
     workspace: Workspace = Workspace()
     cameras: tuple[CameraSpec, CameraSpec, CameraSpec] = DEFAULT_CAMERAS
     placement_margin: float = 0.01  # minimum gap between object footprints, metres
     light_direction: Vec3 = (0.4, 0.3, 1.0)
+    random_objects: RandomObjects | None = None  # set R only (then required); absent from dumps otherwise
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        # Configs without random objects serialise exactly as before the field existed, so the
+        # fingerprints (and bytes) of every dataset of sets single/A/B/C are unchanged.
+        data = handler(self)
+        if isinstance(data, dict) and data.get("random_objects") is None:
+            data.pop("random_objects", None)
+        return data
 
     @classmethod
     def for_set(cls, object_set: str, **kwargs) -> SimConfig:
@@ -75,9 +115,32 @@ class SimConfig(BaseModel):
     @field_validator("object_set", mode="before")
     @classmethod
     def _known_set(cls, v):
-        if v not in OBJECT_SETS:
-            raise ValueError(f"unknown object set {v!r}; use one of {', '.join(OBJECT_SETS)}")
+        if v not in OBJECT_SETS and v != RANDOM_SET:
+            raise ValueError(f"unknown object set {v!r}; use one of {', '.join([*OBJECT_SETS, RANDOM_SET])}")
         return v
+
+    @model_validator(mode="after")
+    def _random_objects(self) -> SimConfig:
+        if self.object_set != RANDOM_SET:
+            if self.random_objects is not None:
+                raise ValueError(f"random_objects only applies to set {RANDOM_SET}, not {self.object_set!r}")
+            return self
+        if self.task != "multi":
+            raise ValueError(f"set {RANDOM_SET} is a multi-object set (task multi)")
+        if self.random_objects is None:
+            object.__setattr__(self, "random_objects", RandomObjects())
+        from .random_objects import placement_problem
+
+        lo, hi = self.workspace.low, self.workspace.high
+        problem = placement_problem(self.random_objects.extent_m, (hi[0] - lo[0], hi[1] - lo[1]), self.placement_margin)
+        if problem:
+            raise ValueError(f"set {RANDOM_SET} cannot place its objects: {problem}")
+        if self.random_objects.height_m[1] > hi[2] - lo[2]:
+            raise ValueError(
+                f"set {RANDOM_SET}: heights up to {self.random_objects.height_m[1]} m exceed the workspace "
+                f"height {hi[2] - lo[2]:.3f} m"
+            )
+        return self
 
     @field_validator("image_size")
     @classmethod

@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from .cameras import Camera, build_camera
-from .catalog import CATALOG, MAX_FACES, MAX_OBJECTS
+from .catalog import MAX_FACES, MAX_OBJECTS
 from .config import SimConfig
 from .tasks import Placement, SceneLayout, sample_episode
 from .world import World
@@ -121,12 +121,12 @@ class Simulator:
             if v.size == 0:
                 continue
             r = rays[v, u]  # (N, 3)
-            height = CATALOG[pl.shape].height
+            height = pl.obj.height
             with np.errstate(divide="ignore", invalid="ignore"):
                 s = (height - center[2]) / r[:, 2]  # camera-frame z of the top-plane hit
             hit = center[:2] + s[:, None] * r[:, :2]
             local = pl.to_local(hit)
-            rects = CATALOG[pl.shape].rect_array
+            rects = pl.obj.rect_array
             inside = (
                 (local[:, None, 0] >= rects[:, 0])
                 & (local[:, None, 0] <= rects[:, 2])
@@ -149,7 +149,7 @@ def objects_arrays(placements: tuple[Placement, ...] | list[Placement]) -> dict[
     faces = np.zeros((MAX_OBJECTS, MAX_FACES, 4, 3), np.float32)
     face_count = np.zeros(MAX_OBJECTS, np.int32)
     for k, pl in enumerate(placements):
-        obj = CATALOG[pl.shape]
+        obj = pl.obj
         shape[k] = pl.shape
         color[k] = obj.color
         height[k] = obj.height

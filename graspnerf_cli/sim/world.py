@@ -9,7 +9,7 @@ import pybullet as p
 
 from ..common.errors import UsageError
 from .cameras import Camera
-from .catalog import CATALOG
+from .catalog import CatalogObject
 from .tasks import Placement
 
 TABLE_COLOR = (0.62, 0.60, 0.57, 1.0)
@@ -30,7 +30,7 @@ class World:
         if renderer == "egl":
             self._load_egl()
         self._renderer_flag = p.ER_BULLET_HARDWARE_OPENGL if renderer == "egl" else p.ER_TINY_RENDERER
-        self._shapes: dict[int, tuple[int, int]] = {}
+        self._shapes: dict[CatalogObject, tuple[int, int]] = {}
         self.reset()
 
     def _load_egl(self) -> None:
@@ -56,10 +56,9 @@ class World:
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=TABLE_COLOR, physicsClientId=c)
         self.table = p.createMultiBody(0, col, vis, basePosition=[0.5, 0.0, -0.01], physicsClientId=c)
 
-    def _shape_ids(self, shape: int) -> tuple[int, int]:
-        """Collision and visual compound of one catalogue object: one box per footprint rectangle."""
-        if shape not in self._shapes:
-            obj = CATALOG[shape]
+    def _shape_ids(self, obj: CatalogObject) -> tuple[int, int]:
+        """Collision and visual compound of one object: one box per footprint rectangle (cached per object)."""
+        if obj not in self._shapes:
             r = obj.rect_array
             half = [[(x1 - x0) / 2, (y1 - y0) / 2, obj.height / 2] for x0, y0, x1, y1 in r]
             pos = [[(x0 + x1) / 2, (y0 + y1) / 2, obj.height / 2] for x0, y0, x1, y1 in r]
@@ -77,12 +76,12 @@ class World:
             )
             if col < 0 or vis < 0:
                 raise RuntimeError(f"pybullet could not create the shapes of {obj.name}")
-            self._shapes[shape] = (col, vis)
-        return self._shapes[shape]
+            self._shapes[obj] = (col, vis)
+        return self._shapes[obj]
 
     def add(self, placement: Placement) -> int:
         """Create the body of ``placement`` resting on the table; returns its pybullet body id."""
-        col, vis = self._shape_ids(placement.shape)
+        col, vis = self._shape_ids(placement.obj)
         return p.createMultiBody(
             0,
             col,
