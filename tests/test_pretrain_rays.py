@@ -29,7 +29,7 @@ def test_object_ray_fraction_draws_that_share_from_object_pixels(multi_dataset) 
         cfg = resolve_config("smoke", overrides={"object_ray_fraction": fraction, "rays_per_step": 128})
         on_objects = []
         for step in range(4):
-            batch, _, _ = _draw(views, train, cfg, step, 0, low, high, "cpu")
+            batch, *_ = _draw(views, train, cfg, step, 0, low, high, "cpu")
             _, scene, _, target = _choose_views(views, train, cfg, step, 0)  # the choice _draw made
             pix = _pixels_of(batch, views, scene, target)
             on_objects.append(views.objects[scene, target].reshape(-1)[pix].mean())

@@ -50,6 +50,12 @@ def pretrain(
     precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP),
     amp: AmpChoice | None = typer.Option(None, "--amp", help="Deprecated: --amp bf16 = --precision bf16.", hidden=True),
     seed: int | None = typer.Option(None, "--seed", min=0, help="Override: seed."),
+    depth_weight: float | None = typer.Option(
+        None,
+        "--depth-weight",
+        help="Weight W of an L1 depth loss (m) on the colour loss's rays, against the shards' depth "
+        "(simulation only; inference still takes RGB). 0 = the paper.",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the final summary as JSON on stdout."),
 ) -> None:
     """Train the VisionNeRF (Ω encoder + Φ MLP) for novel-view synthesis on the three cameras.
@@ -67,6 +73,7 @@ def pretrain(
         "warmup_steps": warmup,
         "precision": precision.value if precision else ({"bf16": "bf16", "none": "fp32"}[amp.value] if amp else None),
         "seed": seed,
+        "depth_weight": depth_weight,
     }
     cfg = resolve_config(preset.value, config, overrides)
     req = PretrainRequest(
@@ -92,7 +99,14 @@ def pretrain(
     else:
         held = f"{m.heldout_psnr:.2f} dB" if m.heldout_psnr is not None else "n/a"
         base = f"{m.baseline_psnr:.2f} dB" if m.baseline_psnr is not None else "n/a"
-        err_console.print(f"held-out PSNR {held}, mean-image baseline {base}, train PSNR {m.train_psnr:.2f} dB")
+        depth = ""
+        if m.heldout_depth_mae_mm is not None:
+            obj = f"{m.heldout_object_depth_mae_mm:.1f}" if m.heldout_object_depth_mae_mm is not None else "n/a"
+            depth = f"; held-out depth MAE {m.heldout_depth_mae_mm:.1f} mm (objects {obj} mm)"
+        err_console.print(
+            f"held-out PSNR {held}, mean-image baseline {base}, train PSNR {m.train_psnr:.2f} dB{depth}",
+            highlight=False,
+        )
         typer.echo(str(result.run))
 
 

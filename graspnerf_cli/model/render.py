@@ -18,8 +18,17 @@ from .config import RenderConfig
 class RenderOutput:
     rgb_coarse: torch.Tensor  # (B, R, 3)
     rgb_fine: torch.Tensor  # (B, R, 3); equals rgb_coarse when n_fine = 0
-    depth: torch.Tensor  # (B, R) expected ray length of the fine render
-    acc: torch.Tensor  # (B, R) opacity of the fine render
+    depth: torch.Tensor  # (B, R) expected ray length of the fine render: sum_i w_i t_i (t from the ray origin)
+    acc: torch.Tensor  # (B, R) opacity of the fine render: sum_i w_i
+    depth_coarse: torch.Tensor | None = None  # (B, R) the same for the coarse render
+    acc_coarse: torch.Tensor | None = None  # (B, R)
+
+
+def terminated_depth(depth: torch.Tensor, acc: torch.Tensor, far: torch.Tensor) -> torch.Tensor:
+    """Expected ray length where the light that passes every sample stops at ``far`` (as the background
+    colour stands at the end of the ray): sum_i w_i t_i + (1 - acc) far. Always within [near, far], so it
+    compares with a surface depth clamped to the sampled interval."""
+    return depth + (1.0 - acc) * far
 
 
 def stratified_samples(
@@ -117,11 +126,11 @@ def render_rays(
     rgb_c, sigma_c = evaluate(t_c)
     col_c, w_c, depth_c, acc_c = composite(rgb_c, sigma_c, t_c, near, far, bg)
     if cfg.n_fine == 0:
-        return RenderOutput(col_c, col_c, depth_c, acc_c)
+        return RenderOutput(col_c, col_c, depth_c, acc_c, depth_c, acc_c)
     t_f = importance_samples(t_c, w_c, near, far, cfg.n_fine, perturb, generator)
     rgb_f, sigma_f = evaluate(t_f)
     t_all, order = torch.sort(torch.cat([t_c, t_f], dim=-1), dim=-1)
     rgb_all = torch.cat([rgb_c, rgb_f], dim=-2).gather(-2, order[..., None].expand(b, r, order.shape[-1], 3))
     sigma_all = torch.cat([sigma_c, sigma_f], dim=-1).gather(-1, order)
     col_f, _, depth_f, acc_f = composite(rgb_all, sigma_all, t_all, near, far, bg)
-    return RenderOutput(col_c, col_f, depth_f, acc_f)
+    return RenderOutput(col_c, col_f, depth_f, acc_f, depth_c, acc_c)

@@ -30,12 +30,23 @@ class BackboneMetrics(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     steps: int
-    final_loss: float = Field(description="Mean of coarse + fine MSE over the last logged steps.")
+    final_loss: float = Field(
+        description="Mean of coarse + fine MSE (+ depth_weight x coarse + fine depth L1) over the last logged steps."
+    )
     train_psnr: float = Field(description="Fine-render PSNR on the training rays of the last logged steps.")
     heldout_psnr: float | None = Field(description="Mean PSNR over held-out (scene, source != target) pairs.")
     heldout_same_view_psnr: float | None = Field(description="The same with source == target (reconstruction).")
     baseline_psnr: float | None = Field(
         description="PSNR on the same pixels of predicting the mean training image of the target camera."
+    )
+    heldout_depth_mae_mm: float | None = Field(
+        None,
+        description="Mean |rendered - true| camera-frame depth (mm) over the held-out novel-view pixels (all "
+        "evaluated workspace-box pixels); the rendered depth is the expected ray termination, light passing "
+        "every sample stopping at the box's far side; the truth is clamped to the box.",
+    )
+    heldout_object_depth_mae_mm: float | None = Field(
+        None, description="The same over the evaluated pixels that show an object."
     )
     heldout_scenes: int = Field(description="Held-out scenes evaluated.")
     train_scenes: int

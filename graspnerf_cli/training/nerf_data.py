@@ -20,6 +20,7 @@ class Views:
     episode: np.ndarray  # (N,) int: episode id
     dataset: np.ndarray  # (N,) int: index of the dataset the scene came from
     objects: np.ndarray  # (N, V, H, W) bool: pixels that show an object (segmentation >= 0)
+    depth: np.ndarray | None = None  # (N, V, H, W) float32: camera-frame z of each pixel's surface, m
 
     def __len__(self) -> int:
         return len(self.rgb)
@@ -30,17 +31,20 @@ class Views:
 
 
 def load_views(datasets) -> Views:
-    """Read every scene's images and cameras (500 scenes at 128x160 are ~90 MB)."""
-    rgb, K, E, ep, src, obj = [], [], [], [], [], []
+    """Read every scene's images, depths and cameras (500 scenes at 128x160: ~90 MB rgb, ~120 MB depth)."""
+    rgb, K, E, ep, src, obj, depth = [], [], [], [], [], [], []
     for d, ds in enumerate(datasets):
         for scene in ds:
             rgb.append(scene.rgb)
+            depth.append(scene.depth.astype(np.float32, copy=False))
             obj.append(scene.segmentation >= 0)
             K.append(scene.intrinsics)
             E.append(scene.extrinsics)
             ep.append(int(scene.episode))
             src.append(d)
-    return Views(np.stack(rgb), np.stack(K), np.stack(E), np.asarray(ep), np.asarray(src), np.stack(obj))
+    return Views(
+        np.stack(rgb), np.stack(K), np.stack(E), np.asarray(ep), np.asarray(src), np.stack(obj), np.stack(depth)
+    )
 
 
 def heldout_split(views: Views, n_val: int) -> tuple[np.ndarray, np.ndarray]:
@@ -68,6 +72,13 @@ def box_rays(K: np.ndarray, E: np.ndarray, low: np.ndarray, high: np.ndarray, im
     o, d = pixel_rays(torch.from_numpy(K)[None], torch.from_numpy(E)[None], uv)
     near, far, hit = ray_box(o[0], d[0], torch.from_numpy(low), torch.from_numpy(high))
     return o[0], d[0], near, far, hit
+
+
+def depth_cosines(E: np.ndarray, dirs: torch.Tensor) -> torch.Tensor:
+    """cos between unit world ray directions (..., 3) and the camera's optical axis: camera-frame z of a
+    point = its ray length x this cosine (the shards store z, the renderer integrates ray length)."""
+    axis = torch.as_tensor(np.asarray(E)[2, :3], dtype=dirs.dtype)  # row 2 of R: the camera z axis in world
+    return dirs @ axis
 
 
 def image_tensor(rgb: np.ndarray, device: torch.device) -> torch.Tensor:

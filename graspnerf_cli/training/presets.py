@@ -31,6 +31,13 @@ class PretrainConfig(BaseModel):
         le=1.0,
         description="Share of each step's rays drawn from pixels that show an object (the rest: any box pixel).",
     )
+    depth_weight: float = Field(
+        0.0,
+        ge=0.0,
+        allow_inf_nan=False,
+        description="Weight W of an L1 loss (metres of camera-frame z) between the rendered expected depth and "
+        "the shard's depth on the colour loss's rays, coarse and fine; 0 = the paper (colour only).",
+    )
     lr_omega: float = Field(1e-4, gt=0, description="Adam learning rate of Ω (the paper: 1e-4).")
     lr_phi: float = Field(1e-5, gt=0, description="Adam learning rate of Φ (the paper: 1e-5).")
     warmup_steps: int = Field(10000, ge=0, description="Linear warm-up from 0 to the learning rates.")

@@ -2,7 +2,8 @@
 
 Each step takes one scene (per process), a source and a target camera drawn from the three, and a
 batch of rays from the target image inside the workspace box. The loss is the MSE of the coarse and of
-the fine render. Every step's randomness derives from (seed, step, rank), so a resumed run repeats the
+the fine render, plus, with ``depth_weight`` W > 0, W x the L1 error (metres of camera-frame z) of
+their expected depths against the shard's depth on the same rays. Every step's randomness derives from (seed, step, rank), so a resumed run repeats the
 uninterrupted one exactly.
 """
 
@@ -28,12 +29,12 @@ from ..common.progress import TrainingProgress
 from ..common.runs import RunDir
 from ..common.torch_utils import pick_device, seed_everything
 from ..model.config import RenderConfig
-from ..model.render import RenderOutput, render_rays
+from ..model.render import RenderOutput, render_rays, terminated_depth
 from ..model.visionnerf import VisionNeRF
 from ..model.vit_weights import VitInit, init_vit
 from . import ddp
 from .backbone_manifest import BackboneManifest, BackboneMetrics, DatasetInput
-from .nerf_data import Views, box_rays, heldout_split, image_tensor, load_views, psnr
+from .nerf_data import Views, box_rays, depth_cosines, heldout_split, image_tensor, load_views, psnr
 from .presets import PretrainConfig
 
 
@@ -114,11 +115,33 @@ def _check_compatible(datasets, cfg: PretrainConfig) -> tuple[PretrainConfig, np
     return cfg, np.asarray(low, np.float64), np.asarray(high, np.float64)
 
 
+@dataclass
+class _EvalItem:
+    scene: int
+    target: int
+    rays: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]  # origins, dirs, near, far (R, ...)
+    rgb: torch.Tensor  # (R, 3) ground-truth colour
+    baseline_mse: float  # of the mean training image on these pixels
+    z: torch.Tensor  # (R,) ground-truth camera-frame z, clamped to the sampled interval
+    cos: torch.Tensor  # (R,) ray direction . optical axis
+    on_object: torch.Tensor  # (R,) bool: the pixel shows an object
+
+
+@dataclass
+class EvalResult:
+    """One held-out evaluation: PSNRs (dB) and novel-view depth errors (mm of camera-frame z)."""
+
+    novel_psnr: float | None = None
+    same_view_psnr: float | None = None
+    depth_mae_mm: float | None = None  # over all evaluated box pixels
+    object_depth_mae_mm: float | None = None  # over the evaluated pixels that show an object
+
+
 class _EvalSet:
     """Fixed held-out (scene, source, target, pixels): the same pixels every evaluation, and for the baseline."""
 
     def __init__(self, views: Views, idx: np.ndarray, cfg: PretrainConfig, low, high, mean_image: np.ndarray):
-        self.items = []
+        self.items: list[_EvalItem] = []
         for i in idx[: cfg.eval_scenes]:
             for t in range(views.rgb.shape[1]):
                 o, d, near, far, hit = box_rays(views.K[i, t], views.E[i, t], low, high, views.image_size)
@@ -128,31 +151,67 @@ class _EvalSet:
                 gt = views.rgb[i, t].reshape(-1, 3)[pix].astype(np.float32) / 255.0
                 base = mean_image[t].reshape(-1, 3)[pix]
                 rays = (o[pix].float(), d[pix].float(), near[pix].float(), far[pix].float())
-                self.items.append((int(i), t, rays, torch.from_numpy(gt), float(((base - gt) ** 2).mean())))
-        self.baseline_psnr = float(np.mean([psnr(m) for *_, m in self.items])) if self.items else None
+                cos = depth_cosines(views.E[i, t], d[pix])
+                z = _clamped_z(views.depth[i, t].reshape(-1)[pix], cos, near[pix], far[pix])
+                on_obj = torch.from_numpy(views.objects[i, t].reshape(-1)[pix].copy())
+                self.items.append(
+                    _EvalItem(
+                        int(i), t, rays, torch.from_numpy(gt), float(((base - gt) ** 2).mean()), z, cos.float(), on_obj
+                    )
+                )
+        self.baseline_psnr = float(np.mean([psnr(it.baseline_mse) for it in self.items])) if self.items else None
 
     @torch.no_grad()
-    def evaluate(
-        self, step_module: RenderStep, views: Views, device, precision: Precision
-    ) -> tuple[float | None, float | None]:
-        """(novel-view PSNR: source != target, same-view PSNR), each the mean over images."""
+    def evaluate(self, step_module: RenderStep, views: Views, device, precision: Precision) -> EvalResult:
+        """Novel-view PSNR (source != target), same-view PSNR, each the mean over images; novel-view depth
+        MAE over all evaluated pixels and over those on objects (pooled over images)."""
         if not self.items:
-            return None, None
+            return EvalResult()
         was_training = step_module.training
         step_module.eval()
         novel, same = [], []
-        for i, t, rays, gt, _ in self.items:
+        err_all, err_obj = [], []
+        for it in self.items:
             for s in range(views.rgb.shape[1]):
-                img = image_tensor(views.rgb[i, s], device)
-                K = torch.from_numpy(views.K[i, s]).float()[None].to(device)
-                E = torch.from_numpy(views.E[i, s]).float()[None].to(device)
-                o, d, near, far = (r[None].to(device) for r in rays)
+                img = image_tensor(views.rgb[it.scene, s], device)
+                K = torch.from_numpy(views.K[it.scene, s]).float()[None].to(device)
+                E = torch.from_numpy(views.E[it.scene, s]).float()[None].to(device)
+                o, d, near, far = (r[None].to(device) for r in it.rays)
                 with precision.autocast(device):
                     out = step_module(img, K, E, o, d, near, far, perturb=False)
-                mse = float(((out.rgb_fine[0].float().cpu() - gt) ** 2).mean())
-                (same if s == t else novel).append(psnr(mse))
+                mse = float(((out.rgb_fine[0].float().cpu() - it.rgb) ** 2).mean())
+                (same if s == it.target else novel).append(psnr(mse))
+                if s != it.target:
+                    z = terminated_depth(out.depth.float(), out.acc.float(), far)[0].cpu() * it.cos
+                    err = (z - it.z).abs()
+                    err_all.append(err)
+                    err_obj.append(err[it.on_object])
         step_module.train(was_training)
-        return float(np.mean(novel)), float(np.mean(same))
+        all_cat, obj_cat = torch.cat(err_all) if err_all else None, torch.cat(err_obj) if err_obj else None
+        return EvalResult(
+            novel_psnr=float(np.mean(novel)) if novel else None,
+            same_view_psnr=float(np.mean(same)),
+            depth_mae_mm=float(all_cat.mean()) * 1000.0 if all_cat is not None and all_cat.numel() else None,
+            object_depth_mae_mm=float(obj_cat.mean()) * 1000.0 if obj_cat is not None and obj_cat.numel() else None,
+        )
+
+
+def _clamped_z(depth: np.ndarray, cos: torch.Tensor, near: torch.Tensor, far: torch.Tensor) -> torch.Tensor:
+    """The shard's camera-frame z of some pixels, clamped to the z range their rays sample ([near, far]
+    of ray length x cos): a surface beyond the workspace box is seen as the box's far side."""
+    z = torch.as_tensor(np.asarray(depth, dtype=np.float64), dtype=cos.dtype)
+    return torch.minimum(torch.maximum(z, near.to(cos.dtype) * cos), far.to(cos.dtype) * cos).float()
+
+
+def depth_l1(out: RenderOutput, target: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Mean L1 (m of camera-frame z) of the coarse and of the fine expected depth against the target,
+    summed as the colour loss sums its two MSEs. target: z, cos, far, each (B, R)."""
+    far, cos, z = target["far"], target["cos"], target["z"]
+    fine = terminated_depth(out.depth.float(), out.acc.float(), far) * cos
+    coarse_d = out.depth_coarse if out.depth_coarse is not None else out.depth
+    coarse_a = out.acc_coarse if out.acc_coarse is not None else out.acc
+    coarse = terminated_depth(coarse_d.float(), coarse_a.float(), far) * cos
+    return F.l1_loss(coarse, z) + F.l1_loss(fine, z)
 
 
 def _choose_views(
@@ -166,7 +225,8 @@ def _choose_views(
 
 
 def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, rank: int, low, high, device):
-    """The batch of one step for one process: a scene, source and target cameras, target rays."""
+    """The batch of one step for one process: a scene, source and target cameras, target rays; and, with
+    depth_weight > 0, the depth target of the same rays (else None). Depth takes nothing from the RNG."""
     rng, i, s, t = _choose_views(views, train_idx, cfg, step, rank)
     o, d, near, far, hit = box_rays(views.K[i, t], views.E[i, t], low, high, views.image_size)
     hit_np = hit.numpy()
@@ -187,7 +247,12 @@ def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, r
         near=near[pix].float()[None].to(device),
         far=far[pix].float()[None].to(device),
     )
-    return batch, gt, gen
+    depth_target = None
+    if cfg.depth_weight > 0:
+        cos = depth_cosines(views.E[i, t], d[pix])
+        z = _clamped_z(views.depth[i, t].reshape(-1)[pix], cos, near[pix], far[pix])
+        depth_target = {"z": z[None].to(device), "cos": cos.float()[None].to(device), "far": batch["far"]}
+    return batch, gt, gen, depth_target
 
 
 def _sample_pixels(rng: np.random.Generator, candidates: np.ndarray, n: int) -> np.ndarray:
@@ -212,12 +277,15 @@ def _set_lr(opt: torch.optim.Optimizer, cfg: PretrainConfig, step: int) -> None:
 
 
 def run_fingerprint(inputs, val_inputs, cfg: PretrainConfig, vit: VitInit) -> str:
+    config = cfg.model_dump(mode="json")
+    if config.get("depth_weight") == 0.0:
+        del config["depth_weight"]  # colour-only runs keep the fingerprint they had before the option existed
     return json_fingerprint(
         {
             "kind": "backbone",
             "inputs": [(i.ref, i.fingerprint) for i in inputs],
             "val_inputs": [(i.ref, i.fingerprint) for i in val_inputs],
-            "config": cfg.model_dump(mode="json"),
+            "config": config,
             "code_version": __version__,
             "vit": [vit.source, vit.vit_name, vit.file_sha256],
         }
@@ -297,7 +365,8 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
             run.truncate_metrics(start)
 
     window: list[tuple[float, float]] = []
-    last_eval: tuple[float | None, float | None] = (None, None)
+    depth_window: list[float] = []
+    last_eval = EvalResult()
     rays_per_s = 0.0
     t_loop = time.perf_counter()
     t_last = t_loop
@@ -309,12 +378,17 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
             progress.log(precision.log_line("pretrain"))
         for step in range(start, cfg.steps):
             _set_lr(opt, cfg, step)
-            batch, gt, gen = _draw(views, train_idx, cfg, step, info.rank, box_low, box_high, device)
+            batch, gt, gen, depth_target = _draw(views, train_idx, cfg, step, info.rank, box_low, box_high, device)
             with precision.autocast(device):
                 out = trained(**batch, perturb=True, generator=gen)
             mse_c = F.mse_loss(out.rgb_coarse.float(), gt)
             mse_f = F.mse_loss(out.rgb_fine.float(), gt)
             loss = mse_c + mse_f
+            if depth_target is not None:
+                l1 = depth_l1(out, depth_target)
+                loss = loss + cfg.depth_weight * l1
+                depth_window.append(float(ddp.mean_over_ranks(l1.detach(), info)) / 2 * 1000.0)  # mm per render
+                depth_window = depth_window[-cfg.log_every :]
             mean_loss = ddp.mean_over_ranks(loss.detach(), info)
             if not torch.isfinite(mean_loss):
                 last = run.latest_checkpoint_path()
@@ -341,23 +415,30 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
                     lr_phi=opt.param_groups[1]["lr"],
                     rays_per_s=rays_per_s,
                 )
+                if depth_window:
+                    rec["depth_l1_mm"] = float(np.mean(depth_window))
                 if info.is_main:
                     run.log_metrics(rec)
                 progress.update(done, loss=rec["loss"], psnr=rec["psnr"], rays_s=round(rays_per_s))
             if evalset is not None and (done % cfg.eval_every == 0 or done == cfg.steps):
                 last_eval = evalset.evaluate(step_module, val_views, device, precision)
-                if last_eval[0] is not None:
+                if last_eval.novel_psnr is not None:
                     run.log_metrics(
                         dict(
                             step=done,
-                            heldout_psnr=last_eval[0],
-                            heldout_same_view_psnr=last_eval[1],
+                            heldout_psnr=last_eval.novel_psnr,
+                            heldout_same_view_psnr=last_eval.same_view_psnr,
                             baseline_psnr=evalset.baseline_psnr,
+                            heldout_depth_mae_mm=last_eval.depth_mae_mm,
+                            heldout_object_depth_mae_mm=last_eval.object_depth_mae_mm,
                         )
                     )
+                    obj_mae = last_eval.object_depth_mae_mm
                     progress.log(
-                        f"step {done}: held-out PSNR {last_eval[0]:.2f} dB (same view {last_eval[1]:.2f}), "
-                        f"mean-image baseline {evalset.baseline_psnr:.2f} dB"
+                        f"step {done}: held-out PSNR {last_eval.novel_psnr:.2f} dB "
+                        f"(same view {last_eval.same_view_psnr:.2f}), mean-image baseline "
+                        f"{evalset.baseline_psnr:.2f} dB; depth MAE {last_eval.depth_mae_mm:.1f} mm "
+                        f"(objects {'n/a' if obj_mae is None else f'{obj_mae:.1f}'} mm)"
                     )
             if info.is_main and (done % cfg.checkpoint_every == 0 or done == cfg.steps):
                 run.save_checkpoint(
@@ -368,8 +449,10 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
         steps=cfg.steps,
         final_loss=float(np.mean([w[0] for w in window])) if window else float("nan"),
         train_psnr=float(np.mean([w[1] for w in window])) if window else float("nan"),
-        heldout_psnr=last_eval[0],
-        heldout_same_view_psnr=last_eval[1],
+        heldout_psnr=last_eval.novel_psnr,
+        heldout_same_view_psnr=last_eval.same_view_psnr,
+        heldout_depth_mae_mm=last_eval.depth_mae_mm,
+        heldout_object_depth_mae_mm=last_eval.object_depth_mae_mm,
         baseline_psnr=evalset.baseline_psnr if evalset is not None else None,
         heldout_scenes=min(len(val_idx), cfg.eval_scenes),
         train_scenes=len(train_idx),
