@@ -32,12 +32,17 @@ def transfer(
     backbone: str = typer.Option(
         ..., "--backbone", help="Pretrain run folder whose Ω, Φ are frozen, or 'none' (no-NeRF baseline)."
     ),
-    data: str = typer.Option(..., "--data", help="Training dataset REF (name, name@vK or folder)."),
+    data: list[str] = typer.Option(
+        ...,
+        "--data",
+        help="Training dataset REF (name, name@vK or folder); repeatable: the scenes of all are concatenated "
+        "(same image size and workspace).",
+    ),
     preset: PresetChoice = typer.Option(
         PresetChoice.cpu, "--preset", help="smoke (seconds), cpu (default), paper (250 epochs)."
     ),
     out: Path | None = typer.Option(
-        None, "--out", help="Run folder. Default: runs/grasp/<data>--<backbone>--<preset>."
+        None, "--out", help="Run folder. Default: runs/grasp/<data>[+<data>...]--<backbone>--<preset>."
     ),
     val_data: str | None = typer.Option(
         None, "--val-data", help="Held-out dataset REF; default: hold out the last episodes of --data."
@@ -60,7 +65,7 @@ def transfer(
 
     cfg = resolve_transfer_config(preset.value, [*set_, *([f"precision={precision.value}"] if precision else [])])
     req = TransferRequest(
-        data=data,
+        data=data[0] if len(data) == 1 else list(data),
         backbone=_backbone_path(backbone),
         config=cfg,
         out=out,

@@ -45,10 +45,16 @@ class ModelLineage(BaseModel):
     path: str
     fingerprint: str
     backbone: str = Field(description="no-NeRF, single-NeRF, multi-NeRF (mixed-NeRF: both kinds of data)")
-    head: str = Field(description="single-grasp or multi-grasp: the task the head was transferred on")
+    head: str = Field(
+        description="single-grasp or multi-grasp: the task the head was transferred on (mixed-grasp: both)"
+    )
     backbone_run: dict[str, str] | None = Field(None, description="path and fingerprint of the pretrain run")
     backbone_datasets: list[DatasetInfo] = Field(default_factory=list)
-    grasp_dataset: DatasetInfo
+    grasp_dataset: DatasetInfo = Field(description="the dataset the head was transferred on (of several: the first)")
+    grasp_datasets: list[DatasetInfo] = Field(
+        default_factory=list, description="every dataset the head was transferred on, in --data order"
+    )
+    grasp_sets: str = Field("", description="their object sets joined by '+', e.g. 'B' or 'B+R' (a report label)")
 
 
 def dataset_info(path_or_ref: str, *, expected_fingerprint: str | None = None) -> DatasetInfo:
@@ -108,6 +114,24 @@ def _nerf_label(datasets: list[DatasetInfo]) -> str:
     return "mixed-NeRF"
 
 
+def _head_label(datasets: list[DatasetInfo]) -> str:
+    tasks = {d.task for d in datasets}
+    if tasks == {"single"}:
+        return "single-grasp"
+    if tasks == {"multi"}:
+        return "multi-grasp"
+    return "mixed-grasp"
+
+
+def sets_label(datasets: list[DatasetInfo]) -> str:
+    """The object sets of some datasets, in order, each once, joined by '+': 'B', 'B+R', 'single+A'."""
+    seen: list[str] = []
+    for d in datasets:
+        if d.set not in seen:
+            seen.append(d.set)
+    return "+".join(seen)
+
+
 def read_lineage(run_dir: Path) -> ModelLineage:
     """Check a grasp-model run's lineage (backbone present, fingerprint unchanged) and label it."""
     run = RunDir(Path(run_dir))
@@ -122,19 +146,21 @@ def read_lineage(run_dir: Path) -> ModelLineage:
             hint="pass a transfer run folder to --model",
         )
     try:
-        ds = m["dataset"]
-        grasp_ds = dataset_info(ds.get("path") or ds["ref"], expected_fingerprint=ds.get("fingerprint"))
+        links = m.get("datasets") or [m["dataset"]]
+        grasp_dss = [
+            dataset_info(ds.get("path") or ds["ref"], expected_fingerprint=ds.get("fingerprint")) for ds in links
+        ]
+        grasp_ds = grasp_dss[0]
         link = m.get("backbone")
         mode = m.get("backbone_mode")
     except (KeyError, TypeError, AttributeError) as exc:
         raise ValidationError(
             f"{run.manifest_path}: field {exc} is missing", hint="re-run `graspnerf transfer`"
         ) from exc
-    head = "single-grasp" if grasp_ds.task == "single" else "multi-grasp"
+    head = _head_label(grasp_dss)
+    grasp = dict(grasp_dataset=grasp_ds, grasp_datasets=grasp_dss, grasp_sets=sets_label(grasp_dss))
     if mode == "joint" or link is None:
-        return ModelLineage(
-            path=str(run.path), fingerprint=m["fingerprint"], backbone="no-NeRF", head=head, grasp_dataset=grasp_ds
-        )
+        return ModelLineage(path=str(run.path), fingerprint=m["fingerprint"], backbone="no-NeRF", head=head, **grasp)
     bb = RunDir(Path(link["path"]))
     if not bb.is_complete():
         raise ValidationError(
@@ -156,5 +182,5 @@ def read_lineage(run_dir: Path) -> ModelLineage:
         head=head,
         backbone_run={"path": str(bb.path), "fingerprint": link["fingerprint"]},
         backbone_datasets=bds,
-        grasp_dataset=grasp_ds,
+        **grasp,
     )

@@ -61,10 +61,15 @@ class GraspModelManifest(BaseModel):
     backbone: BackboneLink | None = Field(None, description="None for --backbone none")
     vit_init: VitInit | None = Field(None, description="how the ViT was initialised; None: Ω from the backbone run")
     model: ModelConfig = Field(description="the VisionNeRF shapes (Ω, Φ)")
-    dataset: DatasetLink
+    dataset: DatasetLink = Field(description="the training dataset (with several --data: the first)")
+    datasets: list[DatasetLink] | None = Field(
+        None, description="every --data dataset, in order, when there are several (their scenes concatenated)"
+    )
     val_dataset: DatasetLink | None = None
     heldout_scenes: list[int] = Field(
-        default_factory=list, description="scene indices of --data kept out of training (when no --val-data)"
+        default_factory=list,
+        description="scene indices of --data kept out of training (when no --val-data); with several --data, "
+        "indices into their concatenation",
     )
     config: TransferConfig
     weights_contents: Literal["head", "full"] = Field(

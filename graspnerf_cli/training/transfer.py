@@ -37,6 +37,7 @@ from ..model.visionnerf import VisionNeRF
 from .candidates import DOWN, demonstrated_faces, sample_candidates
 from .grasp_manifest import BackboneLink, DatasetLink, GraspModelManifest, HeldoutMetrics
 from .load import encode_observations, load_backbone, load_grasp_model
+from .multi_data import open_training_data
 from .transfer_config import TransferConfig
 
 __all__ = [
@@ -134,7 +135,7 @@ class FeatureCache:
 class TransferRequest:
     """What `graspnerf transfer` was asked to do (the CLI fills it; usable from Python)."""
 
-    data: str
+    data: str | list[str]  # one REF, or several: their scenes are concatenated (training/multi_data.py)
     backbone: Path | None  # None = the no-NeRF baseline
     config: TransferConfig
     out: Path | None = None
@@ -177,9 +178,7 @@ class TransferTrainer:
         self.precision = resolve_precision(req.config.precision, self.device)
         self.cfg = req.config.model_copy(update={"precision": self.precision.name})  # what ran, in the manifest
         seed_everything(self.cfg.seed)
-        self.ds = open_dataset(req.data)
-        if len(self.ds) == 0:
-            raise ValidationError(f"dataset {self.ds.ref} is empty", hint="generate scenes with `graspnerf gen-scenes`")
+        self.ds, self.datasets = open_training_data(req.data)
         self.val_ds = open_dataset(req.val_data) if req.val_data else None
         if self.val_ds is not None and len(self.val_ds) == 0:
             raise ValidationError(f"--val-data {self.val_ds.ref} is empty", hint="pass a dataset with scenes")
@@ -438,7 +437,8 @@ def execute(tr: TransferTrainer) -> dict[str, Any]:
         else None,
         vit_init=tr.vit_init,
         model=tr.model.nerf.cfg,
-        dataset=_link(tr.ds),
+        dataset=_link(tr.datasets[0]),
+        datasets=[_link(d) for d in tr.datasets] if len(tr.datasets) > 1 else None,
         val_dataset=_link(tr.val_ds) if tr.val_ds is not None else None,
         heldout_scenes=tr.heldout_scenes,
         config=tr.cfg,
