@@ -20,6 +20,7 @@ from graspnerf_cli.sim.random_objects import (
     MIN_PART_SHARE,
     RANDOM_SHAPE_BASE,
     TABLE_RGB,
+    min_area,
     random_object,
 )
 
@@ -90,10 +91,25 @@ def test_random_footprints_are_disjoint_bounded_and_have_the_analytic_area():
         union, most = _grid_union_area(r)
         assert most == 1, f"{family}: overlapping rectangles"
         assert union == pytest.approx(obj.area, rel=0.02), family
+        # Large enough to be seen: at least the catalogue's smallest top face (20 cm^2).
+        assert obj.area >= min_area((0.04, 0.08)) - 1e-9 and min_area((0.04, 0.08)) == pytest.approx(20e-4)
         # Colour: away from the table's; height 1-10 cm.
         assert np.linalg.norm(np.asarray(obj.color) - TABLE_RGB) >= MIN_COLOR_DISTANCE - 1e-6
         assert 0.01 <= obj.height <= 0.10
     assert seen == set(FAMILIES)
+
+
+@pytest.mark.parametrize("extent", [(0.04, 0.04), (0.02, 0.03), (0.1, 0.1)])
+def test_every_family_meets_the_area_floor_of_any_size_range(extent):
+    # Narrow ranges too: the floor never makes a family impossible (no endless redraw).
+    rng = np.random.default_rng(5)
+    families = set()
+    for _ in range(100):
+        code, obj = random_object(rng, extent)
+        families.add(code)
+        assert obj.area >= min_area(extent) - 1e-12
+        assert max(obj.extent) <= extent[1] + 1e-6
+    assert len(families) == len(FAMILIES)
 
 
 def test_episodes_place_five_random_objects_in_range_and_without_overlap():
@@ -225,3 +241,17 @@ def test_catalogue_sets_are_untouched_by_the_random_set():
     # Dumps of catalogue configs carry no random_objects key (their fingerprints predate set R).
     assert "random_objects" not in SimConfig.for_set("B").model_dump()
     assert len(CATALOG) < RANDOM_SHAPE_BASE
+
+
+def test_random_top_faces_are_at_least_8x8_px_in_two_cameras():
+    # Each object alone at a random pose, 128x160: the design's visibility floor (docs/SIMULATION.md).
+    from graspnerf_cli.sim.tasks import _sample_pose
+
+    cfg = SimConfig.for_set("R")
+    rng = np.random.default_rng(11)
+    with Simulator(cfg) as sim:
+        for _ in range(24):
+            code, obj = random_object(rng)
+            scene = sim.render_placements([_sample_pose(code, cfg, rng, obj)])
+            px = np.sort(scene["valid_mask"].reshape(3, -1).sum(1))
+            assert px[-2] >= 64, (obj.name, obj.extent, obj.height, px)

@@ -39,6 +39,12 @@ FAMILIES: tuple[str, ...] = (
 MIN_PART_SHARE = 0.25
 """Every side of every rectangle of a random footprint is at least this share of extent_m's minimum."""
 
+MIN_AREA_SHARE = 1.25
+"""Top faces smaller than MIN_AREA_SHARE x extent_m[0]^2 are redrawn: 20 cm^2 at the default 4 cm, the
+catalogue's smallest top face (cross, L, T, double-L), which keeps >= 8x8 px in two cameras. Capped at
+0.4 hi^2, which every family reaches near the top of any size range."""
+_MAX_DRAWS = 1000
+
 TABLE_RGB = np.array([0.62, 0.60, 0.57])
 MIN_COLOR_DISTANCE = 0.2  # RGB distance from the table's colour: objects must stand out from the table
 
@@ -88,9 +94,29 @@ def random_object(
     extent_m: tuple[float, float] = (0.04, 0.08),
     height_m: tuple[float, float] = (0.01, 0.10),
 ) -> tuple[int, CatalogObject]:
-    """(obj_shape code, object) drawn from ``rng``: family, bounding box, part width, height, colour."""
-    lo, hi = extent_m
+    """(obj_shape code, object) drawn from ``rng``: family, bounding box, part width, height, colour.
+    The family is uniform; sizes whose top-face area is below ``min_area(extent_m)`` are drawn again."""
+    need = min_area(extent_m)
     f = int(rng.integers(len(FAMILIES)))
+    for _ in range(_MAX_DRAWS):
+        code, obj = _draw_object(rng, f, extent_m, height_m)
+        if obj.area >= need:
+            return code, obj
+    raise ValueError(
+        f"no {FAMILIES[f]} footprint of at least {need * 1e4:.1f} cm^2 in {_MAX_DRAWS} draws for sizes {extent_m} m"
+    )
+
+
+def min_area(extent_m: tuple[float, float]) -> float:
+    """The smallest top-face area (m^2) a random object of this size range may have."""
+    lo, hi = extent_m
+    return min(MIN_AREA_SHARE * lo * lo, 0.4 * hi * hi)
+
+
+def _draw_object(
+    rng: np.random.Generator, f: int, extent_m: tuple[float, float], height_m: tuple[float, float]
+) -> tuple[int, CatalogObject]:
+    lo, hi = extent_m
     family = FAMILIES[f]
     dx = float(rng.uniform(lo, hi))
     if family == "square":
