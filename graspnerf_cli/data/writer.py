@@ -31,7 +31,7 @@ import h5py
 
 from .. import __version__
 from ..common.atomic import ensure_writable_dir, sha256_file, write_json_atomic
-from ..common.errors import GraspNerfError, ValidationError
+from ..common.errors import GraspNerfError, UsageError, ValidationError
 from ..common.locks import FolderLock
 from .layout import ATTR_FINGERPRINT, SHARD_SCHEMA_VERSION, shard_name
 from .manifest import DatasetManifest, GenerationConfig, ShardEntry, Totals, current_catalog, load_manifest
@@ -255,10 +255,15 @@ def _generate_locked(cfg, store, workers, progress, on_shard_written, t0) -> Gen
             path.unlink(missing_ok=True)
             todo.append(i)
 
-    if workers == 1 or len(todo) <= 1:
-        _run_inline(cfg, folder, todo, progress, on_shard_written)
-    else:
-        _run_pool(cfg, folder, todo, min(workers, len(todo)), progress, on_shard_written)
+    from ..sim.tasks import PlacementError
+
+    try:
+        if workers == 1 or len(todo) <= 1:
+            _run_inline(cfg, folder, todo, progress, on_shard_written)
+        else:
+            _run_pool(cfg, folder, todo, min(workers, len(todo)), progress, on_shard_written)
+    except PlacementError as exc:
+        raise UsageError(f"set {cfg.set}: {exc}", hint="use smaller objects (--size-cm) or a larger workspace") from exc
 
     man = _finish(store, cfg, k, folder)
     return GenerationResult(

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from ..common.errors import UsageError, ValidationError
 from ..common.runs import RunDir, recorded_path
 
-TASK_LABELS = {"single": "so", "A": "mo-A", "B": "mo-B", "C": "mo-C"}
+TASK_LABELS = {"single": "so", "A": "mo-A", "B": "mo-B", "C": "mo-C", "R": "mo-R"}
 """Table 1's row label of a test dataset, by object set."""
 
 
@@ -28,7 +28,7 @@ class DatasetInfo(BaseModel):
     path: str
     fingerprint: str
     task: Literal["single", "multi"]
-    set: Literal["single", "A", "B", "C"]
+    set: Literal["single", "A", "B", "C", "R"]
     split: Literal["train", "test"]
     scenes: int = Field(ge=0)
 
@@ -45,10 +45,16 @@ class ModelLineage(BaseModel):
     path: str
     fingerprint: str
     backbone: str = Field(description="no-NeRF, single-NeRF, multi-NeRF (mixed-NeRF: both kinds of data)")
-    head: str = Field(description="single-grasp or multi-grasp: the task the head was transferred on")
+    head: str = Field(
+        description="single-grasp or multi-grasp: the task the head was transferred on (mixed-grasp: both)"
+    )
     backbone_run: dict[str, str] | None = Field(None, description="path and fingerprint of the pretrain run")
     backbone_datasets: list[DatasetInfo] = Field(default_factory=list)
-    grasp_dataset: DatasetInfo
+    grasp_dataset: DatasetInfo = Field(description="the dataset the head was transferred on (of several: the first)")
+    grasp_datasets: list[DatasetInfo] = Field(
+        default_factory=list, description="every dataset the head was transferred on, in --data order"
+    )
+    grasp_sets: str = Field("", description="their object sets joined by '+', e.g. 'B' or 'B+R' (a report label)")
 
 
 def dataset_info(
@@ -113,6 +119,24 @@ def _nerf_label(datasets: list[DatasetInfo]) -> str:
     return "mixed-NeRF"
 
 
+def _head_label(datasets: list[DatasetInfo]) -> str:
+    tasks = {d.task for d in datasets}
+    if tasks == {"single"}:
+        return "single-grasp"
+    if tasks == {"multi"}:
+        return "multi-grasp"
+    return "mixed-grasp"
+
+
+def sets_label(datasets: list[DatasetInfo]) -> str:
+    """The object sets of some datasets, in order, each once, joined by '+': 'B', 'B+R', 'single+A'."""
+    seen: list[str] = []
+    for d in datasets:
+        if d.set not in seen:
+            seen.append(d.set)
+    return "+".join(seen)
+
+
 def read_lineage(run_dir: Path) -> ModelLineage:
     """Check a grasp-model run's lineage (backbone present, fingerprint unchanged) and label it."""
     run = RunDir(Path(run_dir).absolute())
@@ -127,20 +151,26 @@ def read_lineage(run_dir: Path) -> ModelLineage:
             hint="pass a transfer run folder to --model",
         )
     try:
-        ds = m["dataset"]
-        where = recorded_path(ds["path"], run.path) if ds.get("path") else ds["ref"]
-        grasp_ds = dataset_info(where, expected_fingerprint=ds.get("fingerprint"), ref=ds.get("ref"))
+        links = m.get("datasets") or [m["dataset"]]
+        grasp_dss = [
+            dataset_info(
+                recorded_path(ds["path"], run.path) if ds.get("path") else ds["ref"],
+                expected_fingerprint=ds.get("fingerprint"),
+                ref=ds.get("ref"),
+            )
+            for ds in links
+        ]
+        grasp_ds = grasp_dss[0]
         link = m.get("backbone")
         mode = m.get("backbone_mode")
     except (KeyError, TypeError, AttributeError) as exc:
         raise ValidationError(
             f"{run.manifest_path}: field {exc} is missing", hint="re-run `graspnerf transfer`"
         ) from exc
-    head = "single-grasp" if grasp_ds.task == "single" else "multi-grasp"
+    head = _head_label(grasp_dss)
+    grasp = dict(grasp_dataset=grasp_ds, grasp_datasets=grasp_dss, grasp_sets=sets_label(grasp_dss))
     if mode == "joint" or link is None:
-        return ModelLineage(
-            path=str(run.path), fingerprint=m["fingerprint"], backbone="no-NeRF", head=head, grasp_dataset=grasp_ds
-        )
+        return ModelLineage(path=str(run.path), fingerprint=m["fingerprint"], backbone="no-NeRF", head=head, **grasp)
     bb = RunDir(recorded_path(link["path"], run.path))
     if not bb.is_complete():
         raise ValidationError(
@@ -162,5 +192,5 @@ def read_lineage(run_dir: Path) -> ModelLineage:
         head=head,
         backbone_run={"path": str(bb.path), "fingerprint": link["fingerprint"]},
         backbone_datasets=bds,
-        grasp_dataset=grasp_ds,
+        **grasp,
     )
