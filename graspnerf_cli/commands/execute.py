@@ -9,8 +9,9 @@ import typer
 
 from ..common.cli_support import console, err_console, handle_errors, print_json
 from ..common.errors import UsageError
+from .choices import PRECISION_HELP, PrecisionChoice
 from .data import SetChoice, parse_image_size
-from .optimize import PresetChoice, _config, _views
+from .optimize import HALVING_HELP, PresetChoice, _config, _views
 
 
 class DeclutterMethod(str, Enum):
@@ -73,6 +74,8 @@ def declutter(
     ),
     candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
     steps: int | None = typer.Option(None, "--steps", help="Optimisation steps (paper: 16)."),
+    halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
+    precision: PrecisionChoice = typer.Option(PrecisionChoice.auto, "--precision", help=PRECISION_HELP),
     out: Path | None = typer.Option(
         None, "--out", help="Run folder. Default: runs/declutter/<model>--<set>--<method>-<views>v."
     ),
@@ -89,7 +92,7 @@ def declutter(
     opt = "gradient" if method is DeclutterMethod.oracle else method.value
     cfg = _config(
         preset.value, views=_views(views), method=opt, candidates=candidates, steps=steps, record=None, lr=None,
-        decay=None, seed=None,
+        decay=None, seed=None, halving=halving, precision=precision.value,
     )  # fmt: skip
     log = (lambda msg: None) if json_out else (lambda msg: err_console.print(msg, highlight=False))
     manifest, status = run_declutter(
