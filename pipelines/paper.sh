@@ -6,6 +6,7 @@
 #   PRESET=cpu bash pipelines/paper.sh            # the same matrix at the cpu preset, on a CPU
 #   GRASPNERF_HOME=/data/gn bash pipelines/paper.sh                  # where everything goes
 #   EVAL_SCENES=0,5,10,15,20,25,30,35,40,45 PRESET=cpu bash pipelines/paper.sh  # 10 of each task's 50 scenes
+#   EVAL_ARGS="--halving 2,4,6,8" PRESET=cpu bash pipelines/paper.sh    # extra flags for every evaluate
 #
 # Training data at the paper's sizes: single-NeRF 100 single episodes; multi-NeRF 100 episodes of set
 # A (500 scenes); single-grasp 100 single scenes; multi-grasp 20 episodes of set B (100 scenes).
@@ -29,6 +30,7 @@ FORCE_FLAG=()
 # A subset of every test set's scenes (comma list of indices), for a matrix that must fit in hours on a CPU.
 SCENES_FLAG=()
 [[ -n "${EVAL_SCENES:-}" ]] && SCENES_FLAG=(--scenes "$EVAL_SCENES")
+read -r -a EXTRA_EVAL <<< "${EVAL_ARGS:-}"
 case "$PRESET" in
   paper|cpu) ;;
   *) echo "unknown PRESET=$PRESET (use paper or cpu)" >&2; exit 2 ;;
@@ -74,7 +76,7 @@ for model in "${MODELS[@]}"; do
     for views in 1 3; do
       stage "evaluate $model on $task ($views-view)"
       "$G" evaluate --model "$RUNS/grasp/$model" --data "$task" --views "$views" --preset "$PRESET" \
-        --out "$RUNS/eval/$model--$task--gradient-${views}v" "${SCENES_FLAG[@]}" "${FORCE_FLAG[@]}"
+        --out "$RUNS/eval/$model--$task--gradient-${views}v" "${SCENES_FLAG[@]}" "${EXTRA_EVAL[@]}" "${FORCE_FLAG[@]}"
     done
   done
 done
