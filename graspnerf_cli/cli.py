@@ -13,6 +13,7 @@ import typer  # noqa: E402
 import typer.core  # noqa: E402
 
 from . import __version__
+from .commands import baselines as baseline_commands
 from .commands import data as data_commands
 from .commands import execute as execute_commands
 from .commands import grasp as grasp_commands
@@ -53,6 +54,7 @@ for module in (
     data_commands,
     nerf_commands,
     grasp_commands,
+    baseline_commands,
     optimize_commands,
     execute_commands,
     report_commands,
@@ -68,6 +70,7 @@ EXAMPLES = {
     "pretrain": "graspnerf pretrain --data multi-A-train --preset cpu   # prints the run folder",
     "render": "graspnerf render --model runs/nerf/multi-A-train--cpu --data multi-A-test --scene 0 --png fig2.png",
     "transfer": "graspnerf transfer --backbone runs/nerf/multi-A-train--cpu --data multi-B-train --preset cpu",
+    "train-baseline": "graspnerf train-baseline transporter --data multi-B-train --preset cpu   # prints the run folder",
     "heatmap": "graspnerf heatmap --model runs/grasp/M --data multi-B-test --scene 0 --png fig3.png",
     "optimize": "graspnerf optimize --model runs/grasp/M --observation front.png left.png right.png cameras.json",
     "evaluate": "graspnerf evaluate --model runs/grasp/M --data multi-B-test --views 3   # prints the eval run folder",

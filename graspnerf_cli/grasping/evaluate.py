@@ -225,7 +225,14 @@ def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force
                 scene = ds[i]
                 t = time.perf_counter()
                 res = optimize_observation(
-                    model, scene.rgb, scene.intrinsics, scene.extrinsics, ds.workspace, cfg, seed=cfg.seed + i
+                    model,
+                    scene.rgb,
+                    scene.intrinsics,
+                    scene.extrinsics,
+                    ds.workspace,
+                    cfg,
+                    seed=cfg.seed + i,
+                    depth=scene.depth,
                 )
                 if dev.type == "cuda":
                     torch.cuda.synchronize()

@@ -79,7 +79,7 @@ def optimize_grasps(
             for n, i in enumerate(chosen, 1):
                 sc = ds[i]
                 res = optimize_observation(
-                    model, sc.rgb, sc.intrinsics, sc.extrinsics, ds.workspace, cfg, seed=cfg.seed + i
+                    model, sc.rgb, sc.intrinsics, sc.extrinsics, ds.workspace, cfg, seed=cfg.seed + i, depth=sc.depth
                 )
                 results.append(scene_grasps(i, res, cfg))
                 log(f"optimize: scene {n}/{len(chosen)} (#{i}) best x = {results[-1].best.x}")

@@ -3,6 +3,10 @@
 Table 1's columns are (grasp head × backbone): the head is single- or multi-grasp by the task of
 the dataset it was transferred on; the backbone is no-NeRF (trained jointly, `--backbone none`),
 or single-/multi-NeRF by the task of the datasets the backbone run was pretrained on.
+
+A Transporter pick-model run (`train-baseline transporter`, kind ``pick_model``) is its own column
+group: head ``PICK_HEAD`` ("Transporter (RGB-D)": it sees depth, which the NeRF models do not), and
+as "backbone" the task it was trained on (single-grasp or multi-grasp data).
 """
 
 from __future__ import annotations
@@ -116,6 +120,8 @@ def read_lineage(run_dir: Path) -> ModelLineage:
             f"grasp model run {run.path} does not exist", hint="pass a folder written by `graspnerf transfer`"
         )
     m = run.read_manifest_json()
+    if m.get("kind") == "pick_model":
+        return _pick_lineage(run, m)
     if m.get("kind") != "grasp_model":
         raise ValidationError(
             f"{run.manifest_path} is a '{m.get('kind')}' manifest, not a 'grasp_model' one",
@@ -158,3 +164,20 @@ def read_lineage(run_dir: Path) -> ModelLineage:
         backbone_datasets=bds,
         grasp_dataset=grasp_ds,
     )
+
+
+PICK_HEAD = "Transporter (RGB-D)"
+"""The head label of the Transporter baseline: it fuses depth, which the NeRF models never see."""
+
+
+def _pick_lineage(run: RunDir, m: dict[str, Any]) -> ModelLineage:
+    try:
+        ds = m["dataset"]
+        grasp_ds = dataset_info(ds.get("path") or ds["ref"], expected_fingerprint=ds.get("fingerprint"))
+        fp = m["fingerprint"]
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ValidationError(
+            f"{run.manifest_path}: field {exc} is missing", hint="re-run `graspnerf train-baseline transporter`"
+        ) from exc
+    trained_on = "single-grasp" if grasp_ds.task == "single" else "multi-grasp"
+    return ModelLineage(path=str(run.path), fingerprint=fp, backbone=trained_on, head=PICK_HEAD, grasp_dataset=grasp_ds)

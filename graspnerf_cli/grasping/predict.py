@@ -31,15 +31,19 @@ def optimize_observation(
     cfg: OptimizeConfig,
     *,
     seed: int,
+    depth: np.ndarray | None = None,
 ) -> OptimizationResult:
     """rgb (V, H, W, 3) uint8, K (V, 3, 3), E (V, 4, 4) world-to-camera -> the method's result.
 
     Ω encodes the views once; the objective sums Θ over the first ``cfg.views`` of them (o_1 is the
     front camera, index 0). ``cfg.precision`` is resolved for the model's device (see
-    common/precision.py); callers that log it resolve it first.
+    common/precision.py); callers that log it resolve it first. ``depth`` (V, H, W) is ignored by
+    the NeRF models; a model with its own ``optimize_observation`` (baselines/transporter.py) gets it.
     """
     from ..training.load import encode_observations
 
+    if hasattr(model, "optimize_observation"):  # a baseline (the Transporter pick model) decides itself
+        return model.optimize_observation(rgb, intrinsics, extrinsics, workspace, cfg, seed=seed, depth=depth)
     check_views(cfg, int(rgb.shape[0]), "the observation")
     device = next(model.parameters()).device
     precision = resolve_precision(cfg.precision, device, warn=False)

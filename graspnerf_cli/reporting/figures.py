@@ -16,7 +16,7 @@ from ..common.atomic import atomic_path
 from ..grasping.eval_manifest import SceneResult
 from ..grasping.evaluate import read_results
 from .runs import EvalRun
-from .table import COLUMNS, ROWS
+from .table import COLUMNS, PICK_COLUMNS, ROWS
 
 METRICS = (("best_success_mm", "best-success"), ("lowest_from_5_mm", "lowest-from-5"))
 
@@ -43,7 +43,8 @@ def _config_label(run: EvalRun) -> str:
 
 
 def _config_order(run: EvalRun) -> int:
-    return COLUMNS.index(run.column) if run.column in COLUMNS else len(COLUMNS)
+    order = COLUMNS + PICK_COLUMNS
+    return order.index(run.column) if run.column in order else len(order)
 
 
 SYMLOG_TICKS = (0, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000)

@@ -1,7 +1,8 @@
 """The paper's Table 1 from eval runs: mean translation error (mm) per task × (grasp head × backbone).
 
 Rows are the tasks so, mo-A, mo-B, mo-C; the column groups are single-grasp and multi-grasp, each
-split into no-NeRF, single-NeRF and multi-NeRF; a best-success block and a lowest-from-5 block; the
+split into no-NeRF, single-NeRF and multi-NeRF, then the Transporter (RGB-D) baseline's group, split
+by the task it was trained on (single-grasp, multi-grasp data); a best-success block and a lowest-from-5 block; the
 best (lowest) of each row is bold; cells without a run are blank. Labels come from the manifests.
 One table is built per (method, objective); the cells are at the last recorded step.
 """
@@ -20,6 +21,9 @@ ROWS = ("so", "mo-A", "mo-B", "mo-C")
 HEADS = ("single-grasp", "multi-grasp")
 BACKBONES = ("no-NeRF", "single-NeRF", "multi-NeRF")
 COLUMNS = tuple((h, b) for h in HEADS for b in BACKBONES)
+PICK_HEAD = "Transporter (RGB-D)"  # grasping/lineage.py: the baseline that sees depth, by training task
+PICK_COLUMNS = tuple((PICK_HEAD, h) for h in HEADS)
+"""The Transporter baseline's column group; shown only when some eval run fills it."""
 BLOCKS = ("best-success", "lowest-from-5")
 
 
@@ -34,6 +38,7 @@ class Table1:
     stats: dict[tuple[str, str, tuple[str, str]], dict] = field(default_factory=dict)
     sources: dict[tuple[str, tuple[str, str]], str] = field(default_factory=dict)
     uniform: dict[str, float] = field(default_factory=dict)
+    columns: tuple[tuple[str, str], ...] = COLUMNS
 
     @property
     def title(self) -> str:
@@ -41,7 +46,7 @@ class Table1:
         return f"Table 1: mean translation error (mm), {self.method}, {view} objective, after step {self.step}"
 
     def best_column(self, block: str, row: str) -> tuple[str, str] | None:
-        vals = {c: self.cells[(block, row, c)] for c in COLUMNS if (block, row, c) in self.cells}
+        vals = {c: self.cells[(block, row, c)] for c in self.columns if (block, row, c) in self.cells}
         return min(vals, key=vals.get) if vals else None
 
 
@@ -51,15 +56,16 @@ def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
     for r in runs:
         groups.setdefault((r.manifest.method, r.manifest.views), []).append(r)
     order = {"gradient": 0, "cem": 1, "random": 2}
+    columns = COLUMNS + tuple(c for c in PICK_COLUMNS if any(r.column == c for r in runs))
     tables = []
     for (method, views), members in sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), -kv[0][1])):
         at = step if step is not None else min(r.manifest.config.record[-1] for r in members)
-        t = Table1(method=method, views=views, step=at)
+        t = Table1(method=method, views=views, step=at, columns=columns)
         uniform: dict[str, list[float]] = {}
         for r in members:
             m = r.manifest
             row, col = m.task_label, r.column
-            if col not in COLUMNS or row not in ROWS:
+            if col not in columns or row not in ROWS:
                 continue  # e.g. a mixed-NeRF backbone: not a Table 1 column (the json output keeps it)
             if (row, col) in t.sources:
                 raise UsageError(
@@ -90,14 +96,14 @@ def _fmt(v: float | None) -> str:
 def _rows(t: Table1, block: str):
     for row in ROWS:
         best = t.best_column(block, row)
-        yield row, [(t.cells.get((block, row, c)), c == best) for c in COLUMNS]
+        yield row, [(t.cells.get((block, row, c)), c == best) for c in t.columns]
 
 
 def to_markdown(tables: list[Table1]) -> str:
     out = []
-    header = "| task | " + " | ".join(f"{h} {b}" for h, b in COLUMNS) + " | random candidate |"
-    sep = "|---|" + "---:|" * (len(COLUMNS) + 1)
     for t in tables:
+        header = "| task | " + " | ".join(f"{h} {b}" for h, b in t.columns) + " | random candidate |"
+        sep = "|---|" + "---:|" * (len(t.columns) + 1)
         out.append(f"### {t.title}\n")
         for block in BLOCKS:
             out += [f"**{block}**\n", header, sep]
@@ -111,7 +117,8 @@ def to_markdown(tables: list[Table1]) -> str:
 def to_csv(tables: list[Table1]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["method", "views", "step", "block", "task", *[f"{h}/{b}" for h, b in COLUMNS], "random_candidate"])
+    columns = tables[0].columns if tables else COLUMNS  # build_tables gives every table the same columns
+    w.writerow(["method", "views", "step", "block", "task", *[f"{h}/{b}" for h, b in columns], "random_candidate"])
     for t in tables:
         for block in BLOCKS:
             for row, cells in _rows(t, block):
@@ -134,7 +141,7 @@ def to_json(tables: list[Table1]) -> str:
                         "stats": t.stats.get((block, row, (h, b))),
                         "run": t.sources.get((row, (h, b))),
                     }
-                    for h, b in COLUMNS
+                    for h, b in t.columns
                 }
                 for row in ROWS
             }
@@ -159,7 +166,7 @@ def to_rich(tables: list[Table1]):
         for block in BLOCKS:
             rt = Table(title=f"{t.title}: {block}", title_justify="left")
             rt.add_column("task")
-            for h, b in COLUMNS:
+            for h, b in t.columns:
                 rt.add_column(f"{h}\n{b}", justify="right")
             rt.add_column("random\ncandidate", justify="right", style="dim")
             for row, cells in _rows(t, block):

@@ -66,7 +66,8 @@ def load_backbone(run_dir: Path, device: torch.device | str = "cpu") -> tuple[Vi
 def load_grasp_model(run_dir: Path, device: torch.device | str = "cpu") -> tuple[GraspSuccessModel, GraspModelManifest]:
     """A transfer run -> (GraspSuccessModel in eval mode on ``device``, its GraspModelManifest).
 
-    A frozen-backbone run stores Ψ only; Ω and Φ come from the backbone run it names, whose
+    A `train-baseline transporter` run (kind ``pick_model``) loads as a PickModel instead, which
+    optimize/evaluate drive through the same ``optimize_observation``. A frozen-backbone run stores Ψ only; Ω and Φ come from the backbone run it names, whose
     fingerprint must still be the one recorded (else the grasp model would sit on other weights).
     """
     run = RunDir(Path(run_dir))
@@ -74,6 +75,11 @@ def load_grasp_model(run_dir: Path, device: torch.device | str = "cpu") -> tuple
         raise UsageError(
             f"grasp model run {run.path} does not exist", hint="pass a folder written by `graspnerf transfer`"
         )
+    if run.is_complete() and run.read_manifest_json().get("kind") == "pick_model":
+        # The Transporter baseline: a PickModel whose optimize_observation grasping/predict.py calls.
+        from ..baselines.train_pick import load_pick_model
+
+        return load_pick_model(run.path, device)  # type: ignore[return-value]
     check_kind(run, "grasp_model", "--model")
     manifest: GraspModelManifest = run.load_manifest(GraspModelManifest)  # type: ignore[assignment]
     state = run.load_weights()

@@ -1,0 +1,221 @@
+"""`graspnerf train-baseline transporter`: train the pick FCN on demonstrations; load it back.
+
+The run folder is a RunDir like every other stage's: weights.safetensors, metrics.jsonl,
+checkpoints/ and manifest.json (PickModelManifest, written last). The same dataset, demos and config
+give the same fingerprint: re-running is a no-op that says so; ``--force`` redoes it; ``--resume``
+continues from the last checkpoint (each step's batch and augmentation are drawn from (seed, step),
+so a resumed run takes the same steps as an uninterrupted one).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .. import __version__
+from ..common.atomic import fingerprint as json_fingerprint
+from ..common.errors import TrainingDivergedError, UsageError, ValidationError
+from ..common.progress import TrainingProgress
+from ..common.runs import RunDir, runs_root
+from ..common.torch_utils import pick_device, seed_everything
+from ..training.grasp_manifest import DatasetLink
+from .heightmap import check_has_depth, scene_heightmap
+from .pick_config import PickConfig
+from .pick_manifest import PICK_KIND, PickModelManifest
+from .transporter import PickModel, cells_to_mm, count_parameters, input_from, label_cell, se2_augment
+
+
+@dataclass
+class PickRequest:
+    data: str
+    config: PickConfig
+    out: Path | None = None
+    demos: int | None = None  # None: every scene of --data
+    resume: bool = False
+    force: bool = False
+    device: str = "auto"
+    store: Path | None = None
+    plain: bool | None = None
+
+
+def default_out(ref: str, cfg: PickConfig, demos: int | None) -> Path:
+    tail = f"--{demos}demos" if demos is not None else ""
+    return runs_root() / "baselines" / f"transporter--{ref.replace('@', '-')}--{cfg.preset}{tail}"
+
+
+def check_not_other_kind(run: RunDir) -> None:
+    """A folder holding another stage's run (or its checkpoints) is never trained into."""
+    if run.is_complete():
+        kind = run.read_manifest_json().get("kind")
+        if kind != PICK_KIND:
+            raise ValidationError(
+                f"{run.manifest_path} is a '{kind}' run, not a '{PICK_KIND}' one",
+                hint="pass a `graspnerf train-baseline transporter` run folder to --out, or a new folder",
+            )
+    elif run.latest_checkpoint_path() is not None:
+        kind = run.load_checkpoint().get("kind")
+        if kind != PICK_KIND:
+            raise ValidationError(
+                f"{run.path} holds checkpoints of a '{kind}' run, not a '{PICK_KIND}' one",
+                hint="pass a `graspnerf train-baseline transporter` run folder to --out, or a new folder",
+            )
+
+
+def train_pick(req: PickRequest, log=print) -> dict[str, Any]:
+    """Train (or skip, or resume) a pick-model run; returns a JSON-able summary."""
+    from ..data import open_dataset
+
+    cfg = req.config
+    dev = pick_device(req.device)
+    with open_dataset(req.data, store=req.store) as ds:
+        check_has_depth(ds)
+        n = len(ds) if req.demos is None else req.demos
+        if not 1 <= n <= len(ds):
+            raise UsageError(f"--demos {req.demos} is outside 1..{len(ds)} (the scenes of {ds.ref})")
+        model = PickModel(cfg, ds.workspace)  # a too-coarse heightmap fails here
+        fp = json_fingerprint(
+            {"kind": PICK_KIND, "config": cfg.model_dump(mode="json"), "data": ds.fingerprint, "demos": n}
+        )
+        out = Path(req.out) if req.out is not None else default_out(ds.ref, cfg, req.demos)
+        run = RunDir(out)
+        check_not_other_kind(run)
+        action = run.prepare(fp, force=req.force, resume=req.resume)
+        if action == "skip":
+            m = run.load_manifest(PickModelManifest)
+            return {"status": "skipped", "run": str(run.path), "fingerprint": fp, "final_loss": m.final_loss}
+        t0 = time.perf_counter()
+        colors, heights, labels = [], [], []
+        for i in range(n):
+            scene = ds[i]
+            if scene.grasp_object < 0:
+                raise ValidationError(
+                    f"dataset {ds.ref}: scene {i} has no demonstrated grasp",
+                    hint="train-baseline needs scenes with demonstrated grasps (gen-scenes writes them)",
+                )
+            hm = scene_heightmap(scene, model.grid, cfg.views)
+            colors.append(hm.color)
+            heights.append(hm.height)
+            labels.append(label_cell(model.grid, scene.grasp_x))
+        link = DatasetLink(ref=ds.ref, path=str(ds.path), fingerprint=ds.fingerprint, scenes=len(ds))
+        ws = ds.workspace
+    fuse_s = time.perf_counter() - t0
+    seed_everything(cfg.seed)
+    model = PickModel(cfg, ws).to(dev)  # re-seeded: the initial weights depend on the seed only
+    optim = torch.optim.Adam(model.net.parameters(), lr=cfg.lr)
+    step = 0
+    if action == "resume":
+        ckpt = run.load_checkpoint()
+        if ckpt.get("kind") != PICK_KIND or ckpt.get("fingerprint") != fp:
+            raise UsageError(
+                f"the checkpoint in {run.path} belongs to another config or other inputs",
+                hint="resume with the same options, or pass --force to start over",
+            )
+        model.net.load_state_dict(ckpt["net"])
+        optim.load_state_dict(ckpt["optim"])
+        step = int(ckpt["step"])
+        run.truncate_metrics(step)
+        t0 -= float(ckpt.get("wall_time_s", 0.0))
+    rows, cols = model.grid.shape
+    loss = float("nan")
+    with TrainingProgress(cfg.steps, "train-baseline transporter", plain=req.plain) as bar:
+        bar.log(
+            f"fused {n} heightmaps of {rows}x{cols} cells ({fuse_s:.1f} s); {count_parameters(model.net)} parameters"
+        )
+        if action == "resume":
+            bar.log(f"resuming from step {step}")
+        model.train()
+        while step < cfg.steps:
+            rng = np.random.default_rng([cfg.seed, step])
+            idx = rng.integers(0, n, size=cfg.batch)
+            xs, ys = [], []
+            for i in idx:
+                c, h, (r, k) = se2_augment(colors[i], heights[i], labels[i], cfg, rng)
+                xs.append(input_from(c, h, cfg))
+                ys.append(r * cols + k)
+            x = torch.as_tensor(np.stack(xs), device=dev)
+            y = torch.as_tensor(ys, device=dev, dtype=torch.long)
+            logits = model.net(x).flatten(1)
+            lo = F.cross_entropy(logits, y)
+            if not torch.isfinite(lo):
+                raise TrainingDivergedError(
+                    f"pick loss became {lo.item()} at step {step}", hint="lower --set lr=... and --resume"
+                )
+            optim.zero_grad(set_to_none=True)
+            lo.backward()
+            optim.step()
+            step += 1
+            loss = float(lo.item())
+            run.log_metrics({"step": step, "loss": loss})
+            bar.update(step, loss=loss)
+            if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+                run.save_checkpoint(
+                    step,
+                    {
+                        "kind": PICK_KIND,
+                        "step": step,
+                        "net": model.net.state_dict(),
+                        "optim": optim.state_dict(),
+                        "fingerprint": fp,
+                        "wall_time_s": time.perf_counter() - t0,
+                    },
+                )
+    model.eval()
+    with torch.no_grad():
+        errs = []
+        for i in range(n):
+            x = torch.as_tensor(input_from(colors[i], heights[i], cfg)[None], device=dev)
+            best = int(model.net(x).flatten(1).argmax(1).item())
+            errs.append(float(cells_to_mm(model.grid, np.array(best), np.array(labels[i][0] * cols + labels[i][1]))))
+    if not math.isfinite(loss):
+        loss = next((float(r["loss"]) for r in reversed(run.read_metrics()) if "loss" in r), float("nan"))
+    run.write_weights(model.net.state_dict(), metadata={"kind": PICK_KIND, "fingerprint": fp})
+    manifest = PickModelManifest(
+        graspnerf_version=__version__,
+        fingerprint=fp,
+        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        dataset=link,
+        demos=n,
+        workspace=(tuple(float(v) for v in ws.low), tuple(float(v) for v in ws.high)),
+        heightmap_shape=(rows, cols),
+        config=cfg,
+        parameters=count_parameters(model.net),
+        steps=step,
+        wall_time_s=time.perf_counter() - t0,
+        final_loss=loss,
+        train_top1_mm=float(np.mean(errs)),
+        device=str(dev),
+    )
+    run.write_manifest(manifest)
+    return {
+        "status": "trained",
+        "run": str(run.path),
+        "fingerprint": fp,
+        "steps": step,
+        "final_loss": loss,
+        "train_top1_mm": manifest.train_top1_mm,
+        "wall_time_s": manifest.wall_time_s,
+    }
+
+
+def load_pick_model(run_dir: Path, device: torch.device | str = "cpu") -> tuple[PickModel, PickModelManifest]:
+    """A pick-model run -> (PickModel in eval mode on ``device``, its manifest)."""
+    from ..training.load import check_kind, load_state
+
+    run = RunDir(Path(run_dir))
+    if not run.path.is_dir():
+        raise UsageError(f"pick model run {run.path} does not exist", hint="pass a folder written by `train-baseline`")
+    check_kind(run, PICK_KIND, "--model")
+    m: PickModelManifest = run.load_manifest(PickModelManifest)  # type: ignore[assignment]
+    model = PickModel(m.config, (np.asarray(m.workspace[0]), np.asarray(m.workspace[1])))
+    load_state(model.net, run.load_weights(), f"pick model weights {run.weights_path}")
+    for p in model.parameters():
+        p.requires_grad_(False)
+    return model.to(device).eval(), m

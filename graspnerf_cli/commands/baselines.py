@@ -1,0 +1,63 @@
+"""`graspnerf train-baseline transporter`: options -> graspnerf_cli.baselines.train_pick."""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+
+import typer
+
+from ..common.cli_support import err_console, handle_errors, print_json
+
+
+class BaselineChoice(str, Enum):
+    transporter = "transporter"
+
+
+class PresetChoice(str, Enum):
+    smoke = "smoke"
+    cpu = "cpu"
+    paper = "paper"
+
+
+@handle_errors
+def train_baseline(
+    baseline: BaselineChoice = typer.Argument(..., help="Which baseline: transporter (a pick FCN on a heightmap)."),
+    data: str = typer.Option(..., "--data", help="Training dataset REF with depth and demonstrated grasps."),
+    preset: PresetChoice = typer.Option(PresetChoice.cpu, "--preset", help="smoke (seconds), cpu (default), paper."),
+    out: Path | None = typer.Option(
+        None, "--out", help="Run folder. Default: runs/baselines/transporter--<data>--<preset>[--<N>demos]."
+    ),
+    demos: int | None = typer.Option(None, "--demos", help="Train on the first N scenes only (default: all)."),
+    set_: list[str] = typer.Option([], "--set", help="Override a config field, key=value (e.g. steps=200)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an unfinished run from its last checkpoint."),
+    force: bool = typer.Option(False, "--force", help="Redo the run even if an identical one exists."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+) -> None:
+    """Train a baseline grasp model; `transporter`: Ravens' pick network on the fused RGB-D heightmap."""
+    from ..baselines.pick_config import resolve_pick_config
+    from ..baselines.train_pick import PickRequest, train_pick
+
+    cfg = resolve_pick_config(preset.value, set_)
+    req = PickRequest(
+        data=data, config=cfg, out=out, demos=demos, resume=resume, force=force, device=device,
+        plain=True if json_out else None,
+    )  # fmt: skip
+    result = train_pick(req, log=lambda s: err_console.print(s, highlight=False))
+    if json_out:
+        print_json(result)
+        return
+    if result["status"] == "skipped":
+        err_console.print(f"[yellow]skipped[/]: {result['run']} already holds this run (pass --force to redo it)")
+    else:
+        err_console.print(
+            f"[green]trained[/] {result['run']} ({result['steps']} steps, loss {result['final_loss']:.3f}, "
+            f"training-set argmax error {result['train_top1_mm']:.1f} mm, {result['wall_time_s']:.0f} s)",
+            highlight=False,
+        )
+    typer.echo(str(result["run"]))  # the last line on stdout is the run folder
+
+
+def register(app: typer.Typer) -> None:
+    app.command("train-baseline")(train_baseline)
