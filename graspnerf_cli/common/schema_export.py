@@ -33,6 +33,9 @@ def manifest_models() -> dict[str, type[BaseModel]]:
 
     models["declutter_manifest"] = DeclutterManifest
     models["declutter_attempt"] = AttemptRecord
+    from ..baselines.pick_manifest import PickModelManifest
+
+    models["pick_model_manifest"] = PickModelManifest
     return models
 
 

@@ -185,6 +185,10 @@ def _chooser(model_dir, cfg, sim, device: str):
 
     dev = pick_device(device)
     model, _ = load_grasp_model(Path(model_dir), dev)
+    if not hasattr(model, "nerf"):  # the Transporter baseline needs depth, which declutter does not render yet
+        raise UsageError(
+            f"{model_dir} is a Transporter pick model: declutter does not run it yet", hint="evaluate it instead"
+        )
     sim_cfg = sim.config
     h, w = model.nerf.cfg.image_size
     if (h, w) != tuple(sim_cfg.image_size):

@@ -224,6 +224,11 @@ def render_heatmap(
 
     dev = pick_device(device)
     model, manifest = load_grasp_model(Path(model_run), dev)
+    if not isinstance(model, GraspSuccessModel):
+        raise UsageError(
+            f"{model_run} is a Transporter pick model: heatmap draws Θ of a NeRF grasp model",
+            hint="pass a `graspnerf transfer` run",
+        )
     with open_dataset(data) as ds:
         if len(ds) == 0:
             raise UsageError(f"dataset {ds.ref} is empty", hint="generate scenes with `graspnerf gen-scenes`")
