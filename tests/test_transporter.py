@@ -144,3 +144,16 @@ def test_bad_input_exits_2(single_dataset, smoke_grasp_model, tmp_path):  # noqa
     res = invoke(*base, "--data", single_dataset.path, "--demos", "0", "--out", tmp_path / "c")
     assert res.exit_code == 2 and "--demos" in res.stderr
     assert "Traceback" not in res.output
+
+
+def test_declutter_runs_the_pick_model_on_rendered_depth(pick_run, tmp_path):
+    from graspnerf_cli.grasping.declutter import read_attempts
+
+    out = tmp_path / "decl"
+    res = invoke("declutter", "--model", pick_run, "--set", "single", "--episodes", 1, "--image-size", "64x80",
+                 "--preset", "smoke", "--out", out, "--json")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert doc["model"]["head"] == "Transporter (RGB-D)"
+    attempts = read_attempts(out)
+    assert 1 <= len(attempts) <= 2 and doc["summary"]["attempts"] == len(attempts)

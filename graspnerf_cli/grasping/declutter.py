@@ -185,11 +185,18 @@ def _chooser(model_dir, cfg, sim, device: str):
 
     dev = pick_device(device)
     model, _ = load_grasp_model(Path(model_dir), dev)
-    if not hasattr(model, "nerf"):  # the Transporter baseline needs depth, which declutter does not render yet
-        raise UsageError(
-            f"{model_dir} is a Transporter pick model: declutter does not run it yet", hint="evaluate it instead"
-        )
     sim_cfg = sim.config
+    K, E = sim.intrinsics, sim.extrinsics
+    workspace = _workspace(sim_cfg)
+    if not hasattr(model, "nerf"):  # the Transporter baseline (baselines/): any image size, but it needs depth
+        check_views(cfg, len(sim_cfg.cameras), "the simulator")
+
+        def choose_rgbd(scene, rgb, seed):
+            res = optimize_observation(model, rgb, K, E, workspace, cfg, seed=seed, depth=scene.render_depth())
+            top = res.records[cfg.record[-1]]
+            return np.asarray(top.positions[0], dtype=np.float64), float(top.scores[0])
+
+        return choose_rgbd, str(dev)
     h, w = model.nerf.cfg.image_size
     if (h, w) != tuple(sim_cfg.image_size):
         raise UsageError(
@@ -198,8 +205,6 @@ def _chooser(model_dir, cfg, sim, device: str):
             hint=f"pass --image-size {h}x{w}",
         )
     check_views(cfg, len(sim_cfg.cameras), "the simulator")
-    K, E = sim.intrinsics, sim.extrinsics
-    workspace = _workspace(sim_cfg)
 
     def choose(scene, rgb, seed):
         res = optimize_observation(model, rgb, K, E, workspace, cfg, seed=seed)

@@ -112,6 +112,10 @@ class PhysicsScene:
         """(3, H, W, 3) uint8: the three cameras, through the renderer the datasets were made with."""
         return np.stack([self.world.render(cam)[0] for cam in self.sim.cameras])
 
+    def render_depth(self) -> np.ndarray:
+        """(3, H, W) float32 camera-frame z in metres of the three cameras (as the datasets store it)."""
+        return np.stack([cam.depth_from_buffer(self.world.render(cam)[1]) for cam in self.sim.cameras])
+
 
 def scene_placements(scene) -> list[Placement]:
     """The placements of a stored ``Scene``'s present objects, slot by slot (data/reader.py fields)."""
