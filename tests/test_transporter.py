@@ -157,3 +157,10 @@ def test_declutter_runs_the_pick_model_on_rendered_depth(pick_run, tmp_path):
     assert doc["model"]["head"] == "Transporter (RGB-D)"
     attempts = read_attempts(out)
     assert 1 <= len(attempts) <= 2 and doc["summary"]["attempts"] == len(attempts)
+
+
+def test_runs_list_shows_the_pick_run(pick_run):
+    res = invoke("runs", "list", "--dir", pick_run.parent, "--json")
+    assert res.exit_code == 0, res.output
+    rows = [r for r in json.loads(res.stdout) if r["path"] == str(pick_run)]
+    assert rows and rows[0]["kind"] == "pick" and "demos" in rows[0]["lineage"]

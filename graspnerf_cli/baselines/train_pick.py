@@ -64,7 +64,8 @@ def check_not_other_kind(run: RunDir) -> None:
         kind = run.load_checkpoint().get("kind")
         if kind != PICK_KIND:
             raise ValidationError(
-                f"{run.path} holds checkpoints of a '{kind}' run, not a '{PICK_KIND}' one",
+                f"{run.path} holds checkpoints of another kind of run ({kind or 'pretrain or transfer'}), "
+                f"not of a '{PICK_KIND}' one",
                 hint="pass a `graspnerf train-baseline transporter` run folder to --out, or a new folder",
             )
 

@@ -12,8 +12,10 @@ import typer
 from ..common.cli_support import console, err_console, handle_errors, print_json
 from ..common.errors import UsageError
 
-runs_app = typer.Typer(help="List the finished runs (pretrain, transfer, evaluate).", no_args_is_help=True)
-KINDS = {"backbone": "nerf", "grasp_model": "grasp", "eval": "eval"}
+runs_app = typer.Typer(
+    help="List the finished runs (pretrain, transfer, train-baseline, evaluate).", no_args_is_help=True
+)
+KINDS = {"backbone": "nerf", "grasp_model": "grasp", "pick_model": "pick", "eval": "eval"}
 
 
 def _age(seconds: float) -> str:
@@ -37,6 +39,10 @@ def _row(path: Path, root: Path, m: dict[str, Any], now: float) -> dict[str, Any
         ds = m.get("dataset") or {}
         lineage = f"backbone {Path(bb).name if bb else 'none'}, data {ds.get('ref', ds.get('path', '?'))}"
         metric = {"name": "heldout_top1", "value": (m.get("heldout") or {}).get("top1")}
+    elif kind == "pick":  # train-baseline transporter
+        ds = m.get("dataset") or {}
+        lineage = f"transporter, data {ds.get('ref', ds.get('path', '?'))}, {m.get('demos')} demos"
+        metric = {"name": "train_top1_mm", "value": m.get("train_top1_mm")}
     else:
         model = m.get("model") or {}
         lineage = (
@@ -73,7 +79,8 @@ def _fmt_metric(metric: dict[str, Any]) -> str:
     if v is None:
         return "n/a"
     return {"heldout_psnr_db": f"{v:.2f} dB PSNR", "heldout_top1": f"top-1 {v:.1%}",
-            "best_success_mean_mm": f"{v:.1f} mm best-success"}[metric["name"]]  # fmt: skip
+            "best_success_mean_mm": f"{v:.1f} mm best-success",
+            "train_top1_mm": f"{v:.1f} mm argmax-to-demo (train)"}[metric["name"]]  # fmt: skip
 
 
 @runs_app.command("list")
@@ -82,9 +89,10 @@ def list_cmd(
     root: Path | None = typer.Option(None, "--dir", help="Runs folder. Default: $GRASPNERF_RUNS, else ./runs."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON rows instead of a table."),
 ) -> None:
-    """List finished runs: kind (nerf, grasp, eval), name, lineage, key metric and age.
+    """List finished runs: kind (nerf, grasp, pick, eval), name, lineage, key metric and age.
 
-    Key metrics: nerf = held-out PSNR, grasp = held-out top-1, eval = best-success mean (mm) at the
+    Key metrics: nerf = held-out PSNR, grasp = held-out top-1, pick = mean x-y distance of the argmax
+    to the demonstrated cell on the training heightmaps (mm), eval = best-success mean (mm) at the
     last recorded step.
 
     [bold]Example[/]: GRASPNERF_RUNS=quickstart-out/runs graspnerf runs list --json
