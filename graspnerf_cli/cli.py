@@ -74,6 +74,8 @@ EXAMPLES = {
     "heatmap": "graspnerf heatmap --model runs/grasp/M --data multi-B-test --scene 0 --png fig3.png",
     "optimize": "graspnerf optimize --model runs/grasp/M --observation front.png left.png right.png cameras.json",
     "evaluate": "graspnerf evaluate --model runs/grasp/M --data multi-B-test --views 3   # prints the eval run folder",
+    "execute": "graspnerf execute --data multi-B-test --scene 0 --grasp 0.596 0.027 0.02 --json",
+    "declutter": "graspnerf declutter --model runs/grasp/M --set B --episodes 10   # GSR and DR",
     "report": "graspnerf report runs/eval --format markdown --figures figures/",
     "view": "graspnerf view --data multi-B-test --scene 0 --save scene.rrd && rerun scene.rrd",
     "datasets list": "graspnerf datasets list --json",

@@ -164,3 +164,18 @@ def test_runs_list_shows_the_pick_run(pick_run):
     assert res.exit_code == 0, res.output
     rows = [r for r in json.loads(res.stdout) if r["path"] == str(pick_run)]
     assert rows and rows[0]["kind"] == "pick" and "demos" in rows[0]["lineage"]
+
+
+def test_an_observation_without_depth_is_refused(pick_run, single_dataset):
+    from graspnerf_cli.common.errors import UsageError
+    from graspnerf_cli.grasping.config import OptimizeConfig
+    from graspnerf_cli.grasping.predict import optimize_observation
+
+    model, _ = load_grasp_model(pick_run)
+    s = single_dataset[0]
+    cfg = OptimizeConfig(candidates=16)
+    with pytest.raises(UsageError, match="needs depth"):
+        optimize_observation(model, s.rgb, s.intrinsics, s.extrinsics, single_dataset.workspace, cfg, seed=0)
+    res = optimize_observation(model, s.rgb, s.intrinsics, s.extrinsics, single_dataset.workspace, cfg, seed=0,
+                               depth=s.depth)  # fmt: skip
+    assert res.method == "transporter" and sorted(res.records) == list(cfg.record)
