@@ -14,6 +14,7 @@ import typer  # noqa: E402
 import typer.core  # noqa: E402
 
 from . import __version__
+from .commands import baselines as baseline_commands
 from .commands import data as data_commands
 from .commands import execute as execute_commands
 from .commands import grasp as grasp_commands
@@ -54,6 +55,7 @@ for module in (
     data_commands,
     nerf_commands,
     grasp_commands,
+    baseline_commands,
     optimize_commands,
     execute_commands,
     report_commands,
@@ -69,12 +71,13 @@ EXAMPLES = {
     "pretrain": "graspnerf pretrain --data multi-A-train --preset cpu   # prints the run folder",
     "render": "graspnerf render --model runs/nerf/multi-A-train--cpu --data multi-A-test --scene 0 --png fig2.png",
     "transfer": "graspnerf transfer --backbone runs/nerf/multi-A-train--cpu --data multi-B-train --preset cpu",
+    "train-baseline": "graspnerf train-baseline transporter --data multi-B-train --preset cpu   # prints the run folder",
     "heatmap": "graspnerf heatmap --model runs/grasp/M --data multi-B-test --scene 0 --png fig3.png",
     "optimize": "graspnerf optimize --model runs/grasp/M --observation front.png left.png right.png cameras.json",
     "evaluate": "graspnerf evaluate --model runs/grasp/M --data multi-B-test --views 3   # prints the eval run folder",
-    "report": "graspnerf report runs/eval --format markdown --figures figures/",
     "execute": "graspnerf execute --data multi-B-test --scene 0 --grasp 0.596 0.027 0.02 --json",
     "declutter": "graspnerf declutter --model runs/grasp/M --set B --episodes 10   # GSR and DR",
+    "report": "graspnerf report runs/eval --format markdown --figures figures/",
     "view": "graspnerf view --data multi-B-test --scene 0 --save scene.rrd && rerun scene.rrd",
     "datasets list": "graspnerf datasets list --json",
     "datasets show": "graspnerf datasets show multi-B-train --scene 0 --png scene.png",

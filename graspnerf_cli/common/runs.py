@@ -38,7 +38,13 @@ WEIGHTS = "weights.safetensors"
 METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
 
-_STAGE = {"backbone": "pretrain", "grasp_model": "transfer", "eval": "evaluate", "declutter": "declutter"}
+_STAGE = {
+    "backbone": "pretrain",
+    "grasp_model": "transfer",
+    "eval": "evaluate",
+    "declutter": "declutter",
+    "pick_model": "train-baseline",
+}
 
 
 class RunDir:
