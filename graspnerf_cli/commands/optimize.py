@@ -59,7 +59,7 @@ def _config(preset: str, **kw):
 
 
 def _log(quiet: bool):
-    return (lambda msg: None) if quiet else (lambda msg: err_console.print(msg, highlight=False))
+    return (lambda msg: None) if quiet else (lambda msg: err_console.print(msg, highlight=False, soft_wrap=True))
 
 
 @handle_errors
