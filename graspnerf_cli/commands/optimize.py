@@ -41,15 +41,19 @@ def _scenes(text: str | None) -> list[int] | None:
         ) from exc
 
 
-HALVING_HELP = "Successive halving: after each listed step drop the lower-scoring half, e.g. 2,4,6,8; 'off' = none."
+HALVING_HELP = (
+    "Successive halving: after each listed step drop the lower-scoring half, e.g. 2,4,6,8; 'off' = none "
+    "(cpu preset: 2,4,6,8 for gradient ascent)."
+)
 
 
 def _config(preset: str, **kw):
-    from ..grasping.config import PRESETS, make_config, parse_steps
+    from ..grasping.config import make_config, parse_steps, preset_values
 
     record = kw.pop("record")
     halving = kw.pop("halving", None)
-    values = {**PRESETS[preset], **{k: v for k, v in kw.items() if v is not None}}
+    preset_kw = preset_values(preset, kw.get("method") or "gradient", kw.get("steps"))
+    values = {**preset_kw, **{k: v for k, v in kw.items() if v is not None}}
     if record is not None:
         values["record"] = parse_steps(record)
     if halving is not None:
@@ -82,7 +86,7 @@ def optimize(
     nms_mm: float | None = typer.Option(None, "--nms-mm", help="Top five at least this many mm apart (0: paper)."),
     precision: PrecisionChoice = typer.Option(PrecisionChoice.auto, "--precision", help=PRECISION_HELP),
     preset: PresetChoice = typer.Option(
-        PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu: 2048; paper: 8192."
+        PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu: 2048, halving 2,4,6,8; paper: 8192."
     ),
     out: Path | None = typer.Option(None, "--out", help="Write the grasps: FILE.json, or FILE.h5 for many scenes."),
     force: bool = typer.Option(False, "--force", help="Redo even if --out holds this exact result."),
@@ -134,7 +138,7 @@ def evaluate(
     nms_mm: float | None = typer.Option(None, "--nms-mm", help="Top five at least this many mm apart (0: paper)."),
     precision: PrecisionChoice = typer.Option(PrecisionChoice.auto, "--precision", help=PRECISION_HELP),
     preset: PresetChoice = typer.Option(
-        PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu: 2048; paper: 8192."
+        PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu: 2048, halving 2,4,6,8; paper: 8192."
     ),
     out: Path | None = typer.Option(
         None, "--out", help="Eval run folder. Default: runs/eval/<model>--<data>--<method>-<views>v."

@@ -111,14 +111,26 @@ def make_config(**kwargs: object) -> OptimizeConfig:
         raise UsageError(what + msg, hint="see `graspnerf optimize --help`") from exc
 
 
-# Evaluation presets. `paper`: the paper's numbers. `cpu`: 2^11 candidates, because with the cpu-preset
-# network 2^13 x 16 steps x 3 views takes about 160 s per scene on a 2-core CPU (bench/optimize.py;
-# time is linear in the candidates). `smoke` proves the wiring quickly. Flags override any of them.
+# Evaluation presets. `paper`: the paper's numbers. `cpu`: 2^11 candidates with successive halving
+# after steps 2, 4, 6 and 8: a third of the Θ evaluations of 2^11 without it, at the same errors
+# (measured in docs/RESULTS.md, session 3). The halving applies to gradient ascent only; the other
+# methods take the rest of the preset. `smoke` proves the wiring quickly. Flags override any of them.
 PRESETS: dict[str, dict[str, object]] = {
     "smoke": {"candidates": 256, "chunk": 256},
-    "cpu": {"candidates": 2048},
+    "cpu": {"candidates": 2048, "halving": (2, 4, 6, 8)},
     "paper": {},
 }
+
+
+def preset_values(preset: str, method: str, steps: int | None = None) -> dict[str, object]:
+    """The preset's fields for ``method``: halving is gradient ascent's, so other methods drop it, and
+    a run of fewer ``steps`` keeps the preset's halving steps that still fall before its last step."""
+    values = dict(PRESETS[preset])
+    if method != "gradient":
+        values.pop("halving", None)
+    elif steps is not None and "halving" in values:
+        values["halving"] = tuple(h for h in values["halving"] if h < steps)  # type: ignore[union-attr]
+    return values
 
 
 def parse_steps(text: str, flag: str = "--record", example: str = "8,12,16") -> tuple[int, ...]:
