@@ -50,7 +50,7 @@ def test_without_rerun_it_says_how_to_install(monkeypatch, single_dataset) -> No
 
 def test_data_or_eval_exactly_once(single_dataset) -> None:
     res = runner.invoke(app, ["view", "--scene", "0"])
-    assert res.exit_code == 2 and "exactly one of --data or --eval" in res.stderr
+    assert res.exit_code == 2 and "exactly one of --data, --eval or --declutter" in res.stderr
 
 
 def test_fused_points_of_top_faces_lie_at_the_object_heights(single_dataset) -> None:
@@ -107,3 +107,21 @@ def test_view_eval_adds_candidates_and_trajectories(single_dataset, tmp_path) ->
     assert "Points3D:colors" in ents["/world/candidates/initial"]  # coloured by Θ
     res = runner.invoke(app, ["view", "--eval", str(ev), "--scene", "0", "--save", str(rrd)])
     assert res.exit_code == 2 and "was not evaluated" in res.stderr
+
+
+def test_view_declutter_plays_an_episode_on_the_attempt_timeline(tmp_path) -> None:
+    pytest.importorskip("rerun")
+    run = tmp_path / "oracle"
+    res = runner.invoke(app, ["declutter", "--method", "oracle", "--set", "B", "--episodes", "1",
+                              "--image-size", "64x80", "--out", str(run), "--json"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    rrd = tmp_path / "episode.rrd"
+    res = runner.invoke(app, ["view", "--declutter", str(run), "--episode", "0", "--save", str(rrd)])
+    assert res.exit_code == 0, res.output
+    assert res.stdout.strip().splitlines()[-1] == str(rrd)
+    ents = _rrd_entities(rrd)
+    want = {"/description", "/world/workspace", "/world/top_faces", "/world/attempts/current",
+            "/world/attempts/current/approach", "/world/attempts/history"}  # fmt: skip
+    assert want <= set(ents), want - set(ents)
+    res = runner.invoke(app, ["view", "--declutter", str(run), "--episode", "3", "--save", str(rrd)])
+    assert res.exit_code == 2 and "outside the run's 0..0" in res.stderr

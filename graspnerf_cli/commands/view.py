@@ -19,6 +19,10 @@ ANALYTICS_NOTE = (
 def view(
     data: str | None = typer.Option(None, "--data", help="Dataset REF whose scene to show (name, name@vK, folder)."),
     eval_run: Path | None = typer.Option(None, "--eval", help="Eval run folder: adds candidates and trajectories."),
+    declutter_run: Path | None = typer.Option(
+        None, "--declutter", help="Declutter run folder: plays one episode's executed grasps (--episode)."
+    ),
+    episode: int = typer.Option(0, "--episode", min=0, help="--declutter: the episode to play."),
     scene: int = typer.Option(0, "--scene", min=0, help="Scene index in the dataset (for --eval: an evaluated one)."),
     save: Path | None = typer.Option(
         None, "--save", help="Write the recording to FILE.rrd (open it later with `rerun FILE.rrd`)."
@@ -36,7 +40,8 @@ def view(
 ) -> None:
     """Show a scene in 3-D with rerun: the three cameras with their images, the coloured point cloud
     fused from depth, the top faces and the demonstrated grasp; with --eval, the initial candidates
-    (coloured by Θ) and the top five's trajectories on a `step` timeline you can scrub.
+    (coloured by Θ) and the top five's trajectories on a `step` timeline you can scrub; with
+    --declutter, one episode's executed grasps on an `attempt` timeline.
 
     Needs the optional extra: pip install -e '.[viz]'. Without --save or --spawn the recording is
     saved as view-<ref>-scene<N>.rrd. The last line on stdout is the .rrd path.
@@ -46,16 +51,24 @@ def view(
       graspnerf view --data single-test --scene 0 --save scene0.rrd && rerun scene0.rrd
 
       graspnerf view --eval runs/eval/M--single-test--gradient-3v --scene 0 --spawn
+
+      graspnerf view --declutter runs/declutter/M--B--gradient-3v --episode 2 --save ep2.rrd
     """
     from ..data.store import default_store
     from ..reporting import view3d
 
-    if (data is None) == (eval_run is None):
+    if sum(x is not None for x in (data, eval_run, declutter_run)) != 1:
         raise UsageError(
-            "give exactly one of --data or --eval", hint="e.g. graspnerf view --data single-test --scene 0"
+            "give exactly one of --data, --eval or --declutter",
+            hint="e.g. graspnerf view --data single-test --scene 0",
         )
     view3d.import_rerun()  # fail before any work when the extra is missing
-    if eval_run is not None:
+    if declutter_run is not None:
+        if png is not None:
+            raise UsageError("--png draws a dataset or eval scene; a declutter episode is rerun-only")
+        sc, ev = view3d.declutter_content(declutter_run, episode), None
+        stem = f"view-{Path(declutter_run).name}-episode{episode}"
+    elif eval_run is not None:
         sc, ev = view3d.eval_content(eval_run, scene, theta=theta, device=device)
         stem = f"view-{Path(eval_run).name}-scene{scene}"
     else:

@@ -77,6 +77,86 @@ class EvalContent:
     label: str
 
 
+@dataclass
+class DeclutterContent:
+    """What `view --declutter` shows: one episode's spawned top faces and its executed attempts."""
+
+    title: str
+    workspace: tuple[np.ndarray, np.ndarray]
+    faces: list[np.ndarray]  # (4, 3) quads of the objects spawned at the episode's start
+    attempts: list[Any]  # AttemptRecord, in order
+
+
+def declutter_content(run_dir: Path, episode: int) -> DeclutterContent:
+    """Episode ``episode`` of a declutter run: its objects rebuilt from the run's seeds (the same
+    generator as the run) and its attempts from attempts.jsonl."""
+    from ..common.runs import RunDir
+    from ..grasping.declutter_manifest import AttemptRecord, DeclutterManifest
+    from ..sim.tasks import sample_episode
+
+    run = RunDir(Path(run_dir))
+    m: DeclutterManifest = run.load_manifest(DeclutterManifest)  # type: ignore[assignment]
+    if not 0 <= episode < len(m.episode_seeds):
+        raise UsageError(f"--episode {episode} is outside the run's 0..{len(m.episode_seeds) - 1}")
+    try:
+        lines = (run.path / m.attempts_file).read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError as exc:
+        raise ValidationError(f"declutter run {run.path} has no {m.attempts_file}") from exc
+    attempts = [a for a in (AttemptRecord.model_validate_json(x) for x in lines if x.strip()) if a.episode == episode]
+    placements = sample_episode(m.sim, m.episode_seeds[episode], episode)[0].placements
+    faces = [q for pl in placements for q in pl.face_corners()]
+    ws = m.sim.workspace
+    ok = sum(a.outcome.success for a in attempts)
+    title = (
+        f"declutter {run.path.name}: episode {episode}, set {m.object_set}, {m.method}, "
+        f"{ok}/{len(attempts)} grasps succeeded"
+    )
+    return DeclutterContent(title, (np.asarray(ws.low), np.asarray(ws.high)), faces, attempts)
+
+
+def log_declutter(rec: Any, dc: DeclutterContent) -> list[str]:
+    """The episode on an ``attempt`` timeline: each executed grasp (green: lifted, red: failed, with its
+    reason), the attempts so far, and the objects spawned at the start."""
+    import rerun as rr
+
+    paths: list[str] = []
+
+    def log(path: str, *args: Any, **kw: Any) -> None:
+        rec.log(path, *args, **kw)
+        if path not in paths:
+            paths.append(path)
+
+    legend = [
+        f"# {dc.title}",
+        "",
+        "- **world/top_faces** (cyan): the objects spawned at the start of the episode;",
+        "- **world/attempts/current**: the attempt at the `attempt` timeline's position, green if the object",
+        "  was lifted and held, red otherwise (label: the outcome), arrow = approach d;",
+        "- **world/attempts/history**: every attempt up to that one.",
+    ]
+    log("description", rr.TextDocument("\n".join(legend), media_type=rr.MediaType.MARKDOWN), static=True)
+    log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    low, high = dc.workspace
+    log("world/workspace", rr.LineStrips3D(_box_strips(low, high), colors=[(160, 160, 160)], radii=0.001), static=True)
+    if dc.faces:
+        loops = [np.vstack([f, f[:1]]) for f in dc.faces]
+        log("world/top_faces", rr.LineStrips3D(loops, colors=[FACE_RGB], radii=0.0012), static=True)
+    xs, colors, labels = [], [], []
+    for a in dc.attempts:
+        rec.set_time("attempt", sequence=a.attempt)
+        x, d = np.asarray(a.x), np.asarray(a.d) / (np.linalg.norm(a.d) or 1.0)
+        color = (40, 200, 60) if a.outcome.success else (230, 40, 40)
+        label = f"attempt {a.attempt}: " + ("lifted" if a.outcome.success else a.outcome.reason or "failed")
+        xs.append(x), colors.append(color), labels.append(label)
+        log("world/attempts/current", rr.Points3D([x], colors=[color], radii=0.005, labels=[label]))
+        log(
+            "world/attempts/current/approach",
+            rr.Arrows3D(origins=[x - APPROACH_M * d], vectors=[APPROACH_M * d], colors=[color], radii=0.0015),
+        )
+        log("world/attempts/history", rr.Points3D(np.array(xs), colors=colors, radii=0.003, labels=labels))
+    return paths
+
+
 def camera_to_world(E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(R_cw (3, 3), centre (3,)) of a world-to-camera matrix: x_world = R_cw x_cam + centre."""
     R, t = E[:3, :3], E[:3, 3]
@@ -351,7 +431,9 @@ def log_recording(rec: Any, sc: SceneContent, ev: EvalContent | None = None) -> 
     return paths
 
 
-def write_recording(sc: SceneContent, ev: EvalContent | None, *, save: Path | None, spawn: bool) -> list[str]:
+def write_recording(
+    sc: SceneContent | DeclutterContent, ev: EvalContent | None, *, save: Path | None, spawn: bool
+) -> list[str]:
     """Log to a .rrd file (``save``) and/or a spawned viewer; returns the entity paths."""
     rr = import_rerun()
     rec = rr.RecordingStream("graspnerf")
@@ -363,7 +445,7 @@ def write_recording(sc: SceneContent, ev: EvalContent | None, *, save: Path | No
         rec.save(str(tmp))
     if spawn and save is None:
         rec.spawn()  # a viewer process, streaming as we log
-    paths = log_recording(rec, sc, ev)
+    paths = log_declutter(rec, sc) if isinstance(sc, DeclutterContent) else log_recording(rec, sc, ev)
     rec.disconnect()  # flushes every chunk to the file
     if save is not None:
         tmp.replace(save)
