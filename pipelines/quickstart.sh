@@ -35,7 +35,11 @@ case "$PRESET" in
       > "$HOME_DIR/pretrain-quick.json"
     PRETRAIN=(--preset smoke --steps 1500 --rays 256 --config "$HOME_DIR/pretrain-quick.json")
     TRANSFER_FROZEN=(--preset smoke --set epochs=40 --set eval_every_epochs=40)
-    TRANSFER=(--preset smoke --set epochs=8 --set eval_every_epochs=8)
+    # No-NeRF: the ViT-free CNN Θ with near-surface negatives (docs/RESULTS.md, session 3), the best
+    # of the two measured at this scale: so 7.4 / mo-A 9.4 mm against 16.6 / 30.6 for the ViT model.
+    TRANSFER=(--preset smoke --set epochs=12 --set eval_every_epochs=12 --set joint_model.vit_name=none
+              --set joint_model.local_dim=32 --set joint_model.local_layers=4 --set joint_model.mlp_width=128
+              --set joint_model.mlp_blocks=3 --set head.width=128 --set candidates=1024 --set near_negatives=256)
     EVAL=(--preset cpu --candidates 4096) ;;
   *) echo "unknown PRESET=$PRESET (use quick or smoke)" >&2; exit 2 ;;
 esac
