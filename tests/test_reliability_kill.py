@@ -19,7 +19,9 @@ from graspnerf_cli.common.locks import FolderLock
 from graspnerf_cli.common.runs import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+# The killed runs are compared with in-process runs to 1e-6: give the subprocesses the same number of
+# threads as this process, since float32 matmuls can round differently with another thread count.
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": str(torch.get_num_threads())}
 GEN = ["gen-scenes", "--set", "B", "--image-size", "64x80", "--shard-size", "1"]
 
 
