@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Copy the small outputs of finished runs under SRC into DST (for committing under results/):
-# eval runs (manifest.json, results.jsonl, timings.jsonl), model and backbone runs (manifest.json,
+# eval runs (manifest.json, results.jsonl, timings.jsonl), declutter runs (attempts.jsonl too), model and backbone runs (manifest.json,
 # metrics.jsonl). Never weights, checkpoints or datasets. `graspnerf report DST` reprints the tables.
 #
 #   bash pipelines/export_results.sh runs results/cpu
@@ -13,7 +13,7 @@ while IFS= read -r -d '' manifest; do
   run="$(dirname "$manifest")"
   rel="${run#"$src"}"; rel="${rel#/}"
   mkdir -p "$dst/$rel"
-  for f in manifest.json results.jsonl timings.jsonl metrics.jsonl; do
+  for f in manifest.json results.jsonl timings.jsonl metrics.jsonl attempts.jsonl; do
     [[ -f "$run/$f" ]] && cp "$run/$f" "$dst/$rel/$f"
   done
   n=$((n + 1))
