@@ -114,18 +114,38 @@ def declutter_content(run_dir: Path, episode: int) -> DeclutterContent:
     return DeclutterContent(title, (np.asarray(ws.low), np.asarray(ws.high)), faces, attempts)
 
 
+class _Logger:
+    """``rec.log`` that remembers the entity paths it wrote, in order."""
+
+    def __init__(self, rec: Any):
+        self.rec = rec
+        self.paths: list[str] = []
+
+    def __call__(self, path: str, *args: Any, **kw: Any) -> None:
+        self.rec.log(path, *args, **kw)
+        if path not in self.paths:
+            self.paths.append(path)
+
+    def frame(self, legend: list[str], workspace: tuple[np.ndarray, np.ndarray]) -> None:
+        """The legend page, the world's axes (z up) and the workspace box: what every recording opens with."""
+        import rerun as rr
+
+        self("description", rr.TextDocument("\n".join(legend), media_type=rr.MediaType.MARKDOWN), static=True)
+        self("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        low, high = workspace
+        self(
+            "world/workspace",
+            rr.LineStrips3D(_box_strips(low, high), colors=[(160, 160, 160)], radii=0.001),
+            static=True,
+        )
+
+
 def log_declutter(rec: Any, dc: DeclutterContent) -> list[str]:
     """The episode on an ``attempt`` timeline: each executed grasp (green: lifted, red: failed, with its
     reason), the attempts so far, and the objects spawned at the start."""
     import rerun as rr
 
-    paths: list[str] = []
-
-    def log(path: str, *args: Any, **kw: Any) -> None:
-        rec.log(path, *args, **kw)
-        if path not in paths:
-            paths.append(path)
-
+    log = _Logger(rec)
     legend = [
         f"# {dc.title}",
         "",
@@ -134,10 +154,7 @@ def log_declutter(rec: Any, dc: DeclutterContent) -> list[str]:
         "  was lifted and held, red otherwise (label: the outcome), arrow = approach d;",
         "- **world/attempts/history**: every attempt up to that one.",
     ]
-    log("description", rr.TextDocument("\n".join(legend), media_type=rr.MediaType.MARKDOWN), static=True)
-    log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    low, high = dc.workspace
-    log("world/workspace", rr.LineStrips3D(_box_strips(low, high), colors=[(160, 160, 160)], radii=0.001), static=True)
+    log.frame(legend, dc.workspace)
     if dc.faces:
         loops = [np.vstack([f, f[:1]]) for f in dc.faces]
         log("world/top_faces", rr.LineStrips3D(loops, colors=[FACE_RGB], radii=0.0012), static=True)
@@ -154,7 +171,7 @@ def log_declutter(rec: Any, dc: DeclutterContent) -> list[str]:
             rr.Arrows3D(origins=[x - APPROACH_M * d], vectors=[APPROACH_M * d], colors=[color], radii=0.0015),
         )
         log("world/attempts/history", rr.Points3D(np.array(xs), colors=colors, radii=0.003, labels=labels))
-    return paths
+    return log.paths
 
 
 def camera_to_world(E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -317,13 +334,7 @@ def log_recording(rec: Any, sc: SceneContent, ev: EvalContent | None = None) -> 
     """Log the content into a rerun RecordingStream; returns the entity paths written."""
     import rerun as rr
 
-    paths: list[str] = []
-
-    def log(path: str, *args: Any, **kw: Any) -> None:
-        rec.log(path, *args, **kw)
-        if path not in paths:
-            paths.append(path)
-
+    log = _Logger(rec)
     legend = [
         f"# {sc.title}",
         "",
@@ -343,10 +354,7 @@ def log_recording(rec: Any, sc: SceneContent, ev: EvalContent | None = None) -> 
             "- **world/trajectories/top1..5**, **world/candidates/top5**: the final top five, followed from step 0 "
             "(scrub the `step` timeline); **theta/top1..5**: their Θ.",
         ]
-    log("description", rr.TextDocument("\n".join(legend), media_type=rr.MediaType.MARKDOWN), static=True)
-    log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    low, high = sc.workspace
-    log("world/workspace", rr.LineStrips3D(_box_strips(low, high), colors=[(160, 160, 160)], radii=0.001), static=True)
+    log.frame(legend, sc.workspace)
     for cam in range(sc.rgb.shape[0]):
         name = CAMERA_NAMES[cam] if cam < len(CAMERA_NAMES) else f"cam{cam}"
         base = f"world/cameras/{name}"
@@ -399,7 +407,7 @@ def log_recording(rec: Any, sc: SceneContent, ev: EvalContent | None = None) -> 
             static=True,
         )
     if ev is None:
-        return paths
+        return log.paths
     rec.set_time("step", sequence=0)
     colors = (
         _viridis(ev.initial_theta) if ev.initial_theta is not None else np.full((len(ev.initial), 3), 150, np.uint8)
@@ -428,7 +436,7 @@ def log_recording(rec: Any, sc: SceneContent, ev: EvalContent | None = None) -> 
                 "world/candidates/top5",
                 rr.Points3D(pos, colors=[TOP5_RGB[j % 5] for j in range(len(pos))], radii=0.003),
             )
-    return paths
+    return log.paths
 
 
 def write_recording(
