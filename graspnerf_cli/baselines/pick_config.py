@@ -7,13 +7,13 @@ overridden with ``--set key=value``; the resolved config is stored in the run's 
 
 from __future__ import annotations
 
-import json
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 from pydantic import ValidationError as PydanticValidationError
 
 from ..common.errors import UsageError
+from ..common.overrides import apply_overrides
 
 PresetName = Literal["smoke", "cpu", "paper"]
 
@@ -50,23 +50,12 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def _coerce(value: str) -> Any:
-    try:
-        return json.loads(value)
-    except json.JSONDecodeError:
-        return value
-
-
 def resolve_pick_config(preset: str = "cpu", overrides: list[str] | None = None) -> PickConfig:
     """The preset's config with ``key=value`` overrides."""
     if preset not in PRESETS:
         raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
     data: dict[str, Any] = {"preset": preset, **PRESETS[preset]}
-    for item in overrides or []:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise UsageError(f"override '{item}' is not key=value", hint="e.g. --set steps=100")
-        data[key] = _coerce(value)
+    apply_overrides(data, overrides, "steps=100")
     try:
         return PickConfig.model_validate(data)
     except PydanticValidationError as exc:

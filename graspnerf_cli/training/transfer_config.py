@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic import ValidationError as PydanticValidationError
 
 from ..common.errors import UsageError
+from ..common.overrides import apply_overrides
 from ..model.grasp_head import GraspHeadConfig
 
 PresetName = Literal["smoke", "cpu", "paper"]
@@ -92,33 +93,12 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def _coerce(value: str) -> Any:
-    try:
-        return json.loads(value)
-    except json.JSONDecodeError:
-        return value
-
-
 def resolve_transfer_config(preset: str = "cpu", overrides: list[str] | None = None) -> TransferConfig:
     """The preset's config with ``key=value`` overrides (dotted keys reach into ``head``)."""
     if preset not in PRESETS:
         raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
     data: dict[str, Any] = json.loads(json.dumps({"preset": preset, **PRESETS[preset]}))  # deep copy
-    for item in overrides or []:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise UsageError(f"override '{item}' is not key=value", hint="e.g. --set epochs=10")
-        target = data
-        parts = key.split(".")
-        for depth, part in enumerate(parts[:-1]):
-            target = target.setdefault(part, {})
-            if not isinstance(target, dict):
-                group = ".".join(parts[: depth + 1])
-                raise UsageError(
-                    f"override '{item}': '{group}' was set to a value, so it has no field '{parts[depth + 1]}'",
-                    hint=f"set {group} as a whole or only its fields",
-                )
-        target[parts[-1]] = _coerce(value)
+    apply_overrides(data, overrides, "epochs=10")
     try:
         return TransferConfig.model_validate(data)
     except PydanticValidationError as exc:
