@@ -31,7 +31,7 @@ class CountingObjective:
 
 
 class ThetaObjective:
-    """Σ_{i in views} Θ(g = (x, d), o_i) of a GraspSuccessModel, with d fixed.
+    """Σ_{i in views} Θ(g = (x, d), o_i) of a GraspSuccessModel, with d fixed (Θ(g, {o_i}) if fused).
 
     feats (V, C, h, w) from ``model.encode`` (computed once per observation), K (V, 3, 3),
     E (V, 4, 4) world-to-camera. ``views`` picks the observations the sum runs over: (0,) is the
@@ -61,6 +61,11 @@ class ThetaObjective:
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         n = x.shape[0]
+        if getattr(self.model, "fused", False):  # Θ(g, {o_i}): one score over the views
+            xf = x.to(device=self.feats.device, dtype=self.feats.dtype)
+            with self.precision.autocast(self.feats.device):
+                theta = self.model.objective(self.feats, self.K, self.E, xf, self.d.view(1, 3).expand(n, 3))
+            return theta.to(device=x.device, dtype=x.dtype)
         xb = x.to(device=self.feats.device, dtype=self.feats.dtype).unsqueeze(0).expand(self.views, n, 3)
         db = self.d.view(1, 1, 3).expand(self.views, n, 3)
         with self.precision.autocast(self.feats.device):

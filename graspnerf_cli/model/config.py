@@ -35,13 +35,29 @@ class ModelConfig(BaseModel):
     mlp_width: int = Field(256, gt=0, description="Width of Φ's ResNet MLP blocks.")
     mlp_blocks: int = Field(4, gt=0, description="Number of pre-activation ResNet MLP blocks in Φ.")
     density_activation: Literal["softplus", "relu"] = Field("softplus", description="Activation of the density.")
+    # Conditioning on the views (pixelNeRF): one view per query, or all views pooled inside Φ.
+    conditioning: Literal["single", "fused"] = Field(
+        "single",
+        description="single: Φ sees one view (the paper; Θ is summed over views); fused: Φ's first "
+        "fused_blocks run per view, are pooled over the views (mean and variance), the rest is shared.",
+    )
+    fused_blocks: int = Field(1, ge=0, description="fused only: Φ blocks that run per view before the pooling.")
 
     @model_validator(mode="after")
     def _check(self) -> ModelConfig:
         h, w = self.image_size
         if h % 16 or w % 16 or h <= 0 or w <= 0:
             raise ValueError(f"image_size {self.image_size} must be positive and divisible by 16 (ViT patches)")
+        if self.conditioning == "fused" and self.fused_blocks >= self.mlp_blocks:
+            raise ValueError(
+                f"fused_blocks {self.fused_blocks} must be fewer than mlp_blocks {self.mlp_blocks} "
+                "(at least one block runs after the pooling)"
+            )
         return self
+
+    @property
+    def fused(self) -> bool:
+        return self.conditioning == "fused"
 
     @property
     def has_vit(self) -> bool:

@@ -98,6 +98,11 @@ class GraspSuccessModel(nn.Module):
         self.head = GraspHead(in_dim, self.head_cfg.width or phi_width, self.head_cfg.blocks)
         self.backbone_frozen = False
 
+    @property
+    def fused(self) -> bool:
+        """Whether Θ conditions on all views at once (ModelConfig.conditioning == 'fused')."""
+        return bool(getattr(self.nerf.cfg, "fused", False))
+
     def freeze_backbone(self) -> GraspSuccessModel:
         self.backbone_frozen = True
         for p in self.nerf.parameters():
@@ -137,6 +142,7 @@ class GraspSuccessModel(nn.Module):
     ) -> torch.Tensor:
         """Θ(g, o): feats (B, C, h, w), K (B, 3, 3), E (B, 4, 4) world-to-camera, x/d (B, P, 3) -> (B, P).
 
+        Fused conditioning: Θ(g, {o_1..o_V}) with feats (B, V, C, h, w), K (B, V, 3, 3), E (B, V, 4, 4).
         Differentiable in x (and in d). K and E may be numpy or float64; they follow feats.
         """
         K = torch.as_tensor(K, device=feats.device, dtype=x_world.dtype)
@@ -156,7 +162,11 @@ class GraspSuccessModel(nn.Module):
     def objective(
         self, feats: torch.Tensor, K: torch.Tensor, E: torch.Tensor, x_world: torch.Tensor, d_world: torch.Tensor
     ) -> torch.Tensor:
-        """Σ_i Θ(g, o_i) over the V views of one scene: feats (V, ...), x/d (P, 3) -> (P,)."""
+        """Σ_i Θ(g, o_i) over the V views of one scene: feats (V, ...), x/d (P, 3) -> (P,).
+
+        Fused conditioning: Θ(g, {o_1..o_V}), one score over all V views."""
+        if self.fused:
+            return self.theta(feats[None], K[None], E[None], x_world[None], d_world[None])[0]
         V = feats.shape[0]
         x = x_world.unsqueeze(0).expand(V, *x_world.shape)
         d = d_world.unsqueeze(0).expand(V, *d_world.shape)

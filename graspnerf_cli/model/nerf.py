@@ -25,6 +25,17 @@ class ResMLPBlock(nn.Module):
         return x + self.fc1(F.relu(self.fc0(F.relu(x))))
 
 
+def pool_views(x: torch.Tensor) -> torch.Tensor:
+    """(B, V, N, W) -> (B, N, 2W): mean and variance over the views, in at least fp32.
+
+    The variance is the explicit mean of squared deviations: torch.var over a middle axis was
+    measured to take most of a fused training step on a CPU."""
+    x = x.to(torch.promote_types(x.dtype, torch.float32))
+    mean = x.mean(1)
+    var = (x - mean.unsqueeze(1)).square().mean(1)
+    return torch.cat([mean, var], dim=-1)
+
+
 class NerfMLP(nn.Module):
     """Φ([γ(x_cam), γ(d_cam), feature]) -> rgb, sigma and the output of every block."""
 
@@ -35,14 +46,22 @@ class NerfMLP(nn.Module):
         self.blocks = nn.ModuleList(ResMLPBlock(cfg.mlp_width) for _ in range(cfg.mlp_blocks))
         self.fc_out = nn.Linear(cfg.mlp_width, 4)
         self.density_activation = cfg.density_activation
+        self.fused_blocks = cfg.fused_blocks if cfg.fused else None
+        if cfg.fused:
+            self.fc_pool = nn.Linear(2 * cfg.mlp_width, cfg.mlp_width)
 
     def forward(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, list[torch.Tensor]]:
-        """h (..., in_dim) -> rgb (..., 3) in [0, 1], sigma (..., ) >= 0, blocks: list of (..., width)."""
+        """h (..., in_dim) -> rgb (..., 3) in [0, 1], sigma (..., ) >= 0, blocks: list of (..., width).
+
+        Fused conditioning: h (B, V, N, in_dim), one slice per view -> outputs (B, N, ...); the
+        per-view blocks' outputs are given as their mean over the views."""
         x = self.fc_in(h)
         outs = []
-        for block in self.blocks:
+        for i, block in enumerate(self.blocks):
+            if i == self.fused_blocks:
+                x = self.fc_pool(pool_views(x))
             x = block(x)
-            outs.append(x)
+            outs.append(x.mean(1) if self.fused_blocks is not None and i < self.fused_blocks else x)
         raw = self.fc_out(F.relu(x))
         # Heads in at least fp32 even under bf16 autocast (sigmoid/softplus precision); float64 stays float64.
         raw = raw.to(torch.promote_types(raw.dtype, torch.float32))

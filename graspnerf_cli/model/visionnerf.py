@@ -81,8 +81,23 @@ class VisionNeRF(nn.Module):
     def query(
         self, feats: torch.Tensor, K: torch.Tensor, E: torch.Tensor, x_world: torch.Tensor, d_world: torch.Tensor
     ) -> NerfOutput:
-        """feats from encode; K (B, 3, 3) and E (B, 4, 4) world-to-camera of the source image; x, d (B, P, 3)."""
-        rgb, sigma, blocks = self.mlp(self.mlp_input(feats, K, E, x_world, d_world))
+        """feats from encode; K (B, 3, 3) and E (B, 4, 4) world-to-camera of the source image; x, d (B, P, 3).
+
+        Fused conditioning: feats (B, V, C, h, w), K (B, V, 3, 3), E (B, V, 4, 4) are V views of one
+        scene each, and x, d (B, P, 3) are queried in all of them; any V >= 1 works."""
+        if not self.cfg.fused:
+            rgb, sigma, blocks = self.mlp(self.mlp_input(feats, K, E, x_world, d_world))
+            return NerfOutput(rgb=rgb, sigma=sigma, blocks=blocks)
+        if feats.dim() != 5:
+            raise ValueError(f"a fused model takes feats (B, V, C, h, w), got shape {tuple(feats.shape)}")
+        B, V = feats.shape[:2]
+        P = x_world.shape[1]
+
+        def per_view(t: torch.Tensor) -> torch.Tensor:
+            return t.unsqueeze(1).expand(B, V, *t.shape[1:]).reshape(B * V, *t.shape[1:])
+
+        h = self.mlp_input(feats.flatten(0, 1), K.flatten(0, 1), E.flatten(0, 1), per_view(x_world), per_view(d_world))
+        rgb, sigma, blocks = self.mlp(h.view(B, V, P, -1))
         return NerfOutput(rgb=rgb, sigma=sigma, blocks=blocks)
 
     def field(self, feats: torch.Tensor, K: torch.Tensor, E: torch.Tensor):

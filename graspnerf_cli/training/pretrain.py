@@ -102,6 +102,12 @@ def _inputs(datasets) -> list[DatasetInput]:
 
 def _check_compatible(datasets, cfg: PretrainConfig) -> tuple[PretrainConfig, np.ndarray, np.ndarray]:
     """One image size and one workspace for all inputs; the model takes the data's image size."""
+    if cfg.model.fused:
+        raise UsageError(
+            "model.conditioning 'fused' cannot be pretrained in this version: the renderer conditions on one "
+            "source view",
+            hint="train a fused Θ jointly: graspnerf transfer --backbone none --set joint_model.conditioning=fused",
+        )
     sizes = {tuple(d.image_size) for d in datasets}
     spaces = {(tuple(d.workspace.low), tuple(d.workspace.high)) for d in datasets}
     if len(sizes) > 1:

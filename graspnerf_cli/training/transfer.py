@@ -52,6 +52,7 @@ __all__ = [
 ]
 
 HELDOUT_SEED = 1_000_003  # held-out candidates use their own stream: the same for every run
+VIEW_SUBSET_STREAM = 7_000_001  # a fused step draws its view subset from its own stream
 
 
 @dataclass
@@ -199,6 +200,12 @@ class TransferTrainer:
             if self.cfg.joint_model:
                 raise UsageError("joint_model only applies to --backbone none", hint="Ω, Φ come from the backbone run")
             nerf, self.backbone_manifest = load_backbone(req.backbone, "cpu")
+            if nerf.cfg.fused:
+                raise ValidationError(
+                    f"backbone {req.backbone} has conditioning 'fused', but frozen transfer caches one view's "
+                    "features at a time (conditioning 'single')",
+                    hint="use a single-view backbone, or train a fused Θ with --backbone none",
+                )
             self.model = GraspSuccessModel(nerf, self.cfg.head).freeze_backbone()
         else:
             model_cfg = joint_model_config(self.cfg.preset, self.ds.image_size, self.cfg.joint_model)
@@ -232,7 +239,12 @@ class TransferTrainer:
 
         self.trainable = [p for p in self.model.parameters() if p.requires_grad]
         self.optim = torch.optim.Adam(self.trainable, lr=self.cfg.lr)
-        self.steps_per_epoch = math.ceil(self.train.observations / self.cfg.obs_per_step)
+        # A fused Θ trains on whole scenes (all their views at once); obs_per_step stays the images per step.
+        self.fused = self.model.fused
+        self.views = self.train.rgb.shape[1]
+        self.batch_units = max(1, self.cfg.obs_per_step // self.views) if self.fused else self.cfg.obs_per_step
+        self.units = self.train.scenes if self.fused else self.train.observations
+        self.steps_per_epoch = math.ceil(self.units / self.batch_units)
         self.total_steps = self.steps_per_epoch * self.cfg.epochs
         self.dtype = next(self.model.parameters()).dtype
         self.cache = self.held_cache = None
@@ -264,10 +276,18 @@ class TransferTrainer:
         self.encoder_seconds = time.perf_counter() - t0
 
     def batch(
-        self, obs_set: ObservationSet, cache: FeatureCache | None, obs: np.ndarray, rng_of, near: int = 0
+        self,
+        obs_set: ObservationSet,
+        cache: FeatureCache | None,
+        obs: np.ndarray,
+        rng_of,
+        near: int = 0,
+        views: np.ndarray | None = None,
     ) -> tuple:
-        """feats (B, C, h, w), K (B, 3, 3), E (B, 4, 4), x (B, N, 3), d (B, N, 3) for observations obs."""
-        scene, cam = obs_set.split(obs)
+        """feats (B, C, h, w), K (B, 3, 3), E (B, 4, 4), x (B, N, 3), d (B, N, 3) for observations obs.
+
+        Fused: obs are scene indices, and feats (B, V, C, h, w), K (B, V, 3, 3), E (B, V, 4, 4)."""
+        scene, cam = (obs, None) if self.fused else obs_set.split(obs)
         x = np.stack(
             [
                 sample_candidates(
@@ -285,6 +305,15 @@ class TransferTrainer:
             ]
         )
         dev, dt = self.device, self.dtype
+        if self.fused:  # observations are scenes: every view, or the subset ``views``
+            sel = np.asarray(views if views is not None else range(self.views))
+            rgb = obs_set.rgb[scene][:, sel]
+            K = torch.as_tensor(obs_set.K[scene][:, sel], device=dev, dtype=dt)
+            E = torch.as_tensor(obs_set.E[scene][:, sel], device=dev, dtype=dt)
+            feats = self.model.encode(images_to_tensor(rgb.reshape(-1, *rgb.shape[2:]), dev, dt))
+            xt = torch.as_tensor(x, device=dev, dtype=dt)
+            d = torch.as_tensor(DOWN, device=dev, dtype=dt).expand_as(xt)
+            return feats.view(len(scene), len(sel), *feats.shape[1:]), K, E, xt, d
         K = torch.as_tensor(obs_set.K[scene, cam], device=dev, dtype=dt)
         E = torch.as_tensor(obs_set.E[scene, cam], device=dev, dtype=dt)
         if cache is not None:
@@ -297,15 +326,21 @@ class TransferTrainer:
 
     # -- steps ---------------------------------------------------------------------------------
     def train_step(self, epoch: int, b: int, perm: np.ndarray) -> float:
-        B = self.cfg.obs_per_step
+        B = self.batch_units
         obs = perm[b * B : (b + 1) * B]
         self.model.train()
 
         def rng_of(k: int) -> np.random.Generator:
             return np.random.default_rng([self.cfg.seed, epoch, b, k])
 
+        views = None
+        if self.fused and self.cfg.view_subsets:
+            vr = np.random.default_rng([self.cfg.seed, epoch, b, VIEW_SUBSET_STREAM])
+            views = np.sort(vr.choice(self.views, size=int(vr.integers(1, self.views + 1)), replace=False))
         with self.precision.autocast(self.device):
-            feats, K, E, x, d = self.batch(self.train, self.cache, obs, rng_of, near=self.cfg.near_negatives)
+            feats, K, E, x, d = self.batch(
+                self.train, self.cache, obs, rng_of, near=self.cfg.near_negatives, views=views
+            )
             logits = self.model.theta(feats, K, E, x, d)  # (B, N)
         target = torch.zeros(len(obs), dtype=torch.long, device=self.device)
         loss = F.cross_entropy(logits.float(), target)
@@ -325,9 +360,9 @@ class TransferTrainer:
             return None
         self.model.eval()
         ranks = []
-        n = self.held.observations
-        for start in range(0, n, self.cfg.obs_per_step):
-            obs = np.arange(start, min(n, start + self.cfg.obs_per_step))
+        n = self.held.scenes if self.fused else self.held.observations
+        for start in range(0, n, self.batch_units):
+            obs = np.arange(start, min(n, start + self.batch_units))
 
             def rng_of(k: int, obs=obs) -> np.random.Generator:
                 return np.random.default_rng([HELDOUT_SEED, int(obs[k])])
@@ -412,7 +447,7 @@ def execute(tr: TransferTrainer) -> dict[str, Any]:
                 progress.log(f"resuming from step {step}")
             while step < tr.total_steps:
                 epoch, b = divmod(step, tr.steps_per_epoch)
-                perm = np.random.default_rng([tr.cfg.seed, epoch]).permutation(tr.train.observations)
+                perm = np.random.default_rng([tr.cfg.seed, epoch]).permutation(tr.units)
                 loss = tr.train_step(epoch, b, perm)
                 step += 1
                 record: dict[str, Any] = {"step": step, "epoch": epoch + 1, "loss": loss}

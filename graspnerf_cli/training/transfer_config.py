@@ -55,6 +55,11 @@ class TransferConfig(BaseModel):
         default_factory=dict,
         description="--backbone none only: ModelConfig fields over the pretrain preset's (e.g. vit_name: none)",
     )
+    view_subsets: bool = Field(
+        True,
+        description="fused models only: each step conditions on a random non-empty subset of the views, "
+        "so that Θ(g, {o_i}) works for --views 1 and 3",
+    )
     precision: Literal["auto", "fp32", "bf16"] = Field(
         "auto", description="bf16 autocast for Θ's layers, or fp32; auto = bf16 where the hardware runs it natively"
     )
