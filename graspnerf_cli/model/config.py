@@ -28,6 +28,11 @@ class ModelConfig(BaseModel):
     # Ω, local branch: a small CNN at H/2.
     local_dim: int = Field(32, gt=0, description="Channels of the local (CNN) feature at H/2.")
     local_layers: int = Field(2, ge=0, description="Residual 3x3 conv layers of the local CNN after its stem.")
+    local_downsample: Literal[1, 2, 4] = Field(
+        1,
+        description="The local CNN reads the image average-pooled by this factor: each feature pixel sees "
+        "more of the scene, and the CNN is cheaper (its map is upsampled to H/2 when there is a ViT).",
+    )
     # Φ
     pe_freqs: int = Field(6, ge=0, description="M: frequencies of the positional encoding of x.")
     pe_freqs_dir: int = Field(4, ge=0, description="Frequencies of the positional encoding of d.")

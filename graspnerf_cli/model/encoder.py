@@ -101,8 +101,11 @@ class LocalBranch(nn.Module):
         super().__init__()
         self.stem = nn.Conv2d(3, cfg.local_dim, 3, stride=2, padding=1)
         self.layers = nn.ModuleList(ResidualConv(cfg.local_dim) for _ in range(cfg.local_layers))
+        self.downsample = cfg.local_downsample
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
+        if self.downsample > 1:
+            images = F.avg_pool2d(images, self.downsample)
         x = self.stem(images * 2.0 - 1.0)
         for layer in self.layers:
             x = layer(x)
@@ -110,7 +113,8 @@ class LocalBranch(nn.Module):
 
 
 class Encoder(nn.Module):
-    """Ω: images (B, 3, H, W) in [0, 1] -> features (B, global_dim + local_dim, H/2, W/2)."""
+    """Ω: images (B, 3, H, W) in [0, 1] -> features (B, global_dim + local_dim, H/2, W/2)
+    (H/2k, W/2k without a ViT and with local_downsample k)."""
 
     def __init__(self, cfg: ModelConfig):
         super().__init__()
@@ -126,5 +130,9 @@ class Encoder(nn.Module):
         if tuple(images.shape[-2:]) != tuple(self.cfg.image_size):
             raise ValueError(f"images of size {tuple(images.shape[-2:])}, the model expects {self.cfg.image_size}")
         if self.global_branch is None:
-            return self.local_branch(images)
-        return torch.cat([self.global_branch(images), self.local_branch(images)], dim=1)
+            return self.local_branch(images)  # (B, C, H/2k, W/2k): sample_features reads any map size
+        glob = self.global_branch(images)
+        local = self.local_branch(images)
+        if local.shape[-2:] != glob.shape[-2:]:
+            local = F.interpolate(local, size=glob.shape[-2:], mode="bilinear", align_corners=False)
+        return torch.cat([glob, local], dim=1)
