@@ -157,3 +157,12 @@ def test_pretrain_refuses_fused_conditioning(multi_dataset, tmp_path):
     )
     assert res.exit_code == 2 and "fused" in res.output and "--backbone none" in res.output
     assert not (tmp_path / "nerf" / "manifest.json").exists()
+
+
+def test_three_views_of_a_two_image_observation_names_the_missing_view():
+    from graspnerf_cli.common.errors import UsageError
+    from graspnerf_cli.grasping.config import OptimizeConfig
+    from graspnerf_cli.grasping.predict import check_views
+
+    with pytest.raises(UsageError, match=r"gives 2 \(missing: view 3\)"):
+        check_views(OptimizeConfig(views=3), 2, "the observation")

@@ -17,7 +17,8 @@ from .result import OptimizationResult
 def check_views(cfg: OptimizeConfig, available: int, where: str) -> None:
     if cfg.views > available:
         raise UsageError(
-            f"--views {cfg.views} needs {cfg.views} cameras but {where} gives {available}",
+            f"--views {cfg.views} needs {cfg.views} cameras but {where} gives {available} "
+            f"(missing: view {', '.join(str(v) for v in range(available + 1, cfg.views + 1))})",
             hint="pass --views 1, or give every camera's image and calibration",
         )
 
