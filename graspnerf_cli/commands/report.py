@@ -26,6 +26,7 @@ def report(
     out: Path | None = typer.Option(None, "--out", help="Also write the table (in --format) to this file."),
     figures: Path | None = typer.Option(None, "--figures", help="Write PNG figures (Fig. 4, 5, 6) into this folder."),
     scene: int | None = typer.Option(None, "--scene", help="Scene for the trajectory figure (default: the first)."),
+    episode: int = typer.Option(0, "--episode", min=0, help="Declutter episode for the episode-strip figure."),
 ) -> None:
     """Print Table 1 (best-success and lowest-from-5, mean mm; best of each row in bold) from eval runs,
     and the GSR/DR table from declutter runs."""
@@ -70,8 +71,11 @@ def report(
         for path in write_figures(loaded, figures, scene=scene):
             print(f"wrote {path}", file=sys.stderr)
     if figures is not None and declutter_runs:
-        path = declutter_report.success_figure(declutter_runs, figures)
-        print(f"wrote {path}", file=sys.stderr)
+        from ..reporting.episode_strip import write_strips
+
+        strips = write_strips(declutter_runs, figures, episode=episode, log=lambda s: print(s, file=sys.stderr))
+        for path in [declutter_report.success_figure(declutter_runs, figures), *strips]:
+            print(f"wrote {path}", file=sys.stderr)
 
 
 def register(app: typer.Typer) -> None:

@@ -10,10 +10,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pydantic
 
-from ..common.errors import GraspNerfError
+from ..common.errors import GraspNerfError, ValidationError
 from ..common.runs import MANIFEST, RunDir
-from ..grasping.declutter_manifest import DeclutterManifest
+from ..grasping.declutter_manifest import AttemptRecord, DeclutterManifest
 from .table import ROWS
 
 METHOD_ORDER = {"gradient": 0, "cem": 1, "random": 2, "oracle": 3}
@@ -29,6 +30,34 @@ class DeclutterRun:
     def model_label(self) -> str:
         m = self.manifest.model
         return "oracle" if m is None else f"{m.head} / {m.backbone}"
+
+
+def load_attempts(path: Path, manifest: DeclutterManifest) -> list[AttemptRecord]:
+    """The attempts of a declutter run, checked: a missing, unreadable or corrupt attempts file, or one
+    holding another number of attempts than the manifest counts, is a ValidationError (exit 2) naming it."""
+    f = Path(path) / manifest.attempts_file
+    hint = "re-run `graspnerf declutter` with the same options and --force"
+    try:
+        text = f.read_text(encoding="utf-8")
+    except FileNotFoundError as exc:
+        raise ValidationError(f"declutter run {path} has no {manifest.attempts_file}", hint=hint) from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValidationError(f"cannot read {f}: {exc}", hint=hint) from exc
+    out = []
+    for n, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            out.append(AttemptRecord.model_validate_json(line))
+        except pydantic.ValidationError as exc:
+            err = exc.errors()[0]
+            where = ".".join(str(x) for x in err["loc"]) or "the line"
+            raise ValidationError(f"{f} line {n} is not an attempt record ({where}: {err['msg']})", hint=hint) from exc
+    if len(out) != manifest.summary.attempts:
+        raise ValidationError(
+            f"{f} holds {len(out)} attempt(s) but the manifest counts {manifest.summary.attempts}", hint=hint
+        )
+    return out
 
 
 def _kind(path: Path) -> str | None:
@@ -158,13 +187,12 @@ def success_by_error(errors_mm, success, bins=ERROR_BINS_MM) -> list[tuple[str, 
 def success_figure(runs: list[DeclutterRun], out: Path) -> Path:
     """declutter-success-vs-error.png: success rate of the executed grasps against the translation error
     and against the x-y error at the moment of the attempt, one line per run."""
-    from ..grasping.declutter import read_attempts
     from .figures import _plt, _save
 
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for r in runs:
-        attempts = read_attempts(r.path)
+        attempts = load_attempts(r.path, r.manifest)
         ok = [a.outcome.success for a in attempts]
         label = f"{r.manifest.task_label} {r.model_label} {r.manifest.method}"
         for ax, errors in zip(

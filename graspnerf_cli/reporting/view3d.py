@@ -91,18 +91,15 @@ def declutter_content(run_dir: Path, episode: int) -> DeclutterContent:
     """Episode ``episode`` of a declutter run: its objects rebuilt from the run's seeds (the same
     generator as the run) and its attempts from attempts.jsonl."""
     from ..common.runs import RunDir
-    from ..grasping.declutter_manifest import AttemptRecord, DeclutterManifest
+    from ..grasping.declutter_manifest import DeclutterManifest
     from ..sim.tasks import sample_episode
+    from .declutter import load_attempts
 
     run = RunDir(Path(run_dir))
     m: DeclutterManifest = run.load_manifest(DeclutterManifest)  # type: ignore[assignment]
     if not 0 <= episode < len(m.episode_seeds):
         raise UsageError(f"--episode {episode} is outside the run's 0..{len(m.episode_seeds) - 1}")
-    try:
-        lines = (run.path / m.attempts_file).read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError as exc:
-        raise ValidationError(f"declutter run {run.path} has no {m.attempts_file}") from exc
-    attempts = [a for a in (AttemptRecord.model_validate_json(x) for x in lines if x.strip()) if a.episode == episode]
+    attempts = [a for a in load_attempts(run.path, m) if a.episode == episode]
     placements = sample_episode(m.sim, m.episode_seeds[episode], episode)[0].placements
     faces = [q for pl in placements for q in pl.face_corners()]
     ws = m.sim.workspace
