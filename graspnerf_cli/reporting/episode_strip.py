@@ -13,6 +13,7 @@ object) and the objects lost after it. A difference is kept on the panel and in 
 
 from __future__ import annotations
 
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -154,29 +155,30 @@ def _panel_title(a: ReplayedAttempt) -> str:
     return f"attempt {rec.attempt}: {what}\nerror {rec.translation_error_mm:.1f} mm (x-y {rec.xy_error_mm:.1f} mm)"
 
 
-def episode_strip_figure(replay: EpisodeReplay, out: Path) -> Path:
-    """One panel per attempt (camera image before it, the grasp marked: green lifted, red failed; the
-    line is the last 5 cm of the approach) and a last panel with the table at the end."""
-    from .figures import _plt, _save
+def strip_figure(replay: EpisodeReplay):
+    """The matplotlib figure: one panel per attempt (the camera image before it, the grasp marked: green
+    lifted, red failed; the line is the last 5 cm of the approach) and a last panel with the table at the end."""
+    from .figures import _plt
 
     plt = _plt()
     n = len(replay.attempts) + 1
     cam = replay.camera
     u0, u1, v0, v1 = replay.view
-    fig, axes = plt.subplots(1, n, figsize=(3.1 * n, 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(3.1 * n, 3.6), squeeze=False, layout="constrained")
     for ax, a in zip(axes[0], replay.attempts, strict=False):
         colour = "lime" if a.record.outcome.success else "red"
         ax.imshow(a.rgb, interpolation="nearest")
         ax.plot(a.approach_uv[:, 0], a.approach_uv[:, 1], "-", color=colour, lw=1.5)
-        ax.plot(*a.uv, "o", ms=11, mfc="none", mec=colour, mew=2)
+        ax.plot(*a.uv, "o", ms=11, mfc="none", mec=colour, mew=2, gid="grasp")
         ax.plot(*a.uv, "+", ms=7, color=colour, mew=1.5)
         if a.contact_uv is not None:
             ax.plot(*a.contact_uv, "o", ms=3.5, color=colour, mec="black", mew=0.5)
         inside = u0 <= a.uv[0] <= u1 and v0 <= a.uv[1] <= v1
         title = _panel_title(a) + ("" if inside else "\n(grasp outside the drawn view)")
-        if a.differences:
-            title += "\nREPLAY DIFFERS: " + "; ".join(a.differences)
-        ax.set_title(title, fontsize=8, color="firebrick" if a.differences else "black")
+        ax.set_title(title, fontsize=8)
+        if a.differences:  # below the image, in red
+            text = "REPLAY DIFFERS:\n" + "\n".join(textwrap.fill(t, 44) for t in a.differences)
+            ax.set_xlabel(text, fontsize=8, color="firebrick")
     last = axes[0, -1]
     last.imshow(replay.final_rgb, interpolation="nearest")
     last.set_title(f"end of the episode\n{replay.final_left} object(s) left on the table", fontsize=8)
@@ -200,8 +202,13 @@ def episode_strip_figure(replay: EpisodeReplay, out: Path) -> Path:
         f"red failed), line = last {APPROACH_DRAWN * 100:.0f} cm of the approach, dot = first contact; {check}",
         fontsize=9,
     )
-    fig.tight_layout()
-    return _save(fig, out)
+    return fig
+
+
+def episode_strip_figure(replay: EpisodeReplay, out: Path) -> Path:
+    from .figures import _save
+
+    return _save(strip_figure(replay), out)
 
 
 def write_strips(runs: list[DeclutterRun], out_dir: Path, *, episode: int = 0, log=print) -> list[Path]:
