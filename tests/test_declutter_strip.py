@@ -161,3 +161,14 @@ def test_a_missing_or_corrupt_attempts_file_exits_2(oracle_run, tmp_path, damage
     want = {"missing": "has no attempts.jsonl", "garbage": "line 3", "field": "line 1", "truncated": "holds 4"}[damage]
     assert want in res.stderr
     assert not (tmp_path / "figs" / "declutter-episode-damaged-episode0.png").exists()
+
+
+def test_a_run_rendered_with_egl_replays_here(oracle_run, tmp_path):
+    """A run made with the EGL renderer replays: with EGL where it loads (as here, Mesa), else the CPU renderer."""
+    run_dir = tmp_path / "egl"
+    shutil.copytree(oracle_run, run_dir)
+    m = json.loads((run_dir / "manifest.json").read_text())
+    m["sim"]["renderer"] = "egl"
+    (run_dir / "manifest.json").write_text(json.dumps(m))
+    replay = replay_episode(_run(run_dir), 0)
+    assert replay.first_difference is None and len(replay.attempts) == 5

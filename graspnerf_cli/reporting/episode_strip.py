@@ -85,7 +85,14 @@ def replay_episode(run: DeclutterRun, episode: int = 0, camera: int = 0) -> Epis
     records = sorted((a for a in load_attempts(run.path, m) if a.episode == episode), key=lambda a: a.attempt)
     placements = sample_episode(m.sim, m.episode_seeds[episode], episode)[0].placements
     out: list[ReplayedAttempt] = []
-    with Simulator(m.sim) as sim:
+    try:
+        sim = Simulator(m.sim)
+    except UsageError:
+        if m.sim.renderer != "egl":
+            raise
+        # No EGL here: the CPU renderer draws the same scene (K holds for both; physics does not render).
+        sim = Simulator(m.sim.model_copy(update={"renderer": "tiny"}))
+    with sim:
         cam = sim.cameras[camera]
         scene = PhysicsScene(sim, placements)
         for rec in records:
