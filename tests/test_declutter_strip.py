@@ -141,7 +141,7 @@ def test_a_replay_that_differs_from_the_record_is_said_not_hidden(oracle_run, tm
     assert "differs from its record at attempt 2" in res.stderr
 
 
-@pytest.mark.parametrize("damage", ["missing", "garbage", "field", "truncated"])
+@pytest.mark.parametrize("damage", ["missing", "garbage", "field", "truncated", "renumbered"])
 def test_a_missing_or_corrupt_attempts_file_exits_2(oracle_run, tmp_path, damage):
     run_dir = tmp_path / "damaged"
     shutil.copytree(oracle_run, run_dir)
@@ -153,18 +153,26 @@ def test_a_missing_or_corrupt_attempts_file_exits_2(oracle_run, tmp_path, damage
         f.write_text("".join(lines[:2]) + "{not json\n" + "".join(lines[3:]))
     elif damage == "field":
         f.write_text(lines[0].replace('"objects_left":', '"objects_lef":') + "".join(lines[1:]))
-    else:
+    elif damage == "truncated":
         f.write_text("".join(lines[:-1]))
+    else:  # the right count, but attempt 1 twice and no attempt 3
+        f.write_text("".join(lines[:3]) + lines[3].replace('"attempt":3,', '"attempt":1,') + "".join(lines[4:]))
     res = invoke("report", run_dir, "--figures", tmp_path / "figs")
     assert res.exit_code == 2, res.output
     assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.output
-    want = {"missing": "has no attempts.jsonl", "garbage": "line 3", "field": "line 1", "truncated": "holds 4"}[damage]
+    want = {
+        "missing": "has no attempts.jsonl",
+        "garbage": "line 3",
+        "field": "line 1",
+        "truncated": "holds 4",
+        "renumbered": "episode 0 has attempts [0, 1, 1, 2, 4]",
+    }[damage]
     assert want in res.stderr
     assert not (tmp_path / "figs" / "declutter-episode-damaged-episode0.png").exists()
 
 
 def test_a_run_rendered_with_egl_replays_here(oracle_run, tmp_path):
-    """A run made with the EGL renderer replays: with EGL where it loads (as here, Mesa), else the CPU renderer."""
+    """A run made with the EGL renderer replays with the CPU renderer (the same scene; no EGL loaded)."""
     run_dir = tmp_path / "egl"
     shutil.copytree(oracle_run, run_dir)
     m = json.loads((run_dir / "manifest.json").read_text())

@@ -32,11 +32,14 @@ class DeclutterRun:
         return "oracle" if m is None else f"{m.head} / {m.backbone}"
 
 
+REDO_HINT = "re-run `graspnerf declutter` with the same options and --force"
+
+
 def load_attempts(path: Path, manifest: DeclutterManifest) -> list[AttemptRecord]:
     """The attempts of a declutter run, checked: a missing, unreadable or corrupt attempts file, or one
     holding another number of attempts than the manifest counts, is a ValidationError (exit 2) naming it."""
     f = Path(path) / manifest.attempts_file
-    hint = "re-run `graspnerf declutter` with the same options and --force"
+    hint = REDO_HINT
     try:
         text = f.read_text(encoding="utf-8")
     except FileNotFoundError as exc:

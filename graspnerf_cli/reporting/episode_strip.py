@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..common.errors import UsageError
+from ..common.errors import UsageError, ValidationError
 from ..grasping.declutter_manifest import AttemptRecord
 from ..sim.cameras import Camera
 from ..sim.execute import GraspOutcome
-from .declutter import DeclutterRun, load_attempts
+from .declutter import REDO_HINT, DeclutterRun, load_attempts
 
 ERROR_TOLERANCE_MM = 0.5  # the replayed translation error must match the recorded one this closely
 APPROACH_DRAWN = 0.05  # m of the approach line drawn back along -d from x
@@ -64,6 +64,10 @@ class EpisodeReplay:
         return [a.replayed.object_slot for a in self.attempts if a.replayed.success]
 
 
+def _verdict(o: GraspOutcome) -> tuple:
+    return o.success, o.reason, o.object_slot
+
+
 def _outcome_text(o: GraspOutcome) -> str:
     if o.success:
         return f"lifted slot {o.object_slot}"
@@ -83,16 +87,19 @@ def replay_episode(run: DeclutterRun, episode: int = 0, camera: int = 0) -> Epis
     if not 0 <= episode < len(m.episode_seeds):
         raise UsageError(f"--episode {episode} is outside the episodes 0..{len(m.episode_seeds) - 1} of {run.path}")
     records = sorted((a for a in load_attempts(run.path, m) if a.episode == episode), key=lambda a: a.attempt)
+    counted = next((e.attempts for e in m.summary.per_episode if e.episode == episode), None)
+    if (counted is not None and counted != len(records)) or [a.attempt for a in records] != list(range(len(records))):
+        raise ValidationError(
+            f"{run.path / m.attempts_file}: episode {episode} has attempts {[a.attempt for a in records]}, "
+            f"the manifest counts {counted}",
+            hint=REDO_HINT,
+        )
     placements = sample_episode(m.sim, m.episode_seeds[episode], episode)[0].placements
     out: list[ReplayedAttempt] = []
-    try:
-        sim = Simulator(m.sim)
-    except UsageError:
-        if m.sim.renderer != "egl":
-            raise
-        # No EGL here: the CPU renderer draws the same scene (K holds for both; physics does not render).
-        sim = Simulator(m.sim.model_copy(update={"renderer": "tiny"}))
-    with sim:
+    # Always the CPU renderer: it draws the same scene as EGL (K holds for both, and rendering does not
+    # touch the physics), and loading Mesa's EGL into the report's process can crash a later import of
+    # triton (both bring an LLVM).
+    with Simulator(m.sim.model_copy(update={"renderer": "tiny"})) as sim:
         cam = sim.cameras[camera]
         scene = PhysicsScene(sim, placements)
         for rec in records:
@@ -107,11 +114,7 @@ def replay_episode(run: DeclutterRun, episode: int = 0, camera: int = 0) -> Epis
                     diffs.append(f"error {err:.1f} mm, recorded {rec.translation_error_mm:.1f} mm")
             replayed = execute_grasp(scene, x, d, m.gripper)
             want = rec.outcome
-            if (replayed.success, replayed.reason, replayed.object_slot) != (
-                want.success,
-                want.reason,
-                want.object_slot,
-            ):
+            if _verdict(replayed) != _verdict(want):
                 diffs.append(f"outcome {_outcome_text(replayed)}, recorded {_outcome_text(want)}")
             # Follow the record (declutter's order): what it lifted goes, the scene settles, the lost go.
             if want.success:
