@@ -29,9 +29,9 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from graspnerf_cli.common.precision import native_bf16
 from graspnerf_cli.grasping import make_config
+from graspnerf_cli.grasping.methods import run_method
 from graspnerf_cli.grasping.metrics import MM, scene_quads, translation_error
 from graspnerf_cli.grasping.objective import ThetaObjective
-from graspnerf_cli.grasping.optimize import run_method
 from graspnerf_cli.grasping.predict import optimize_observation
 
 
@@ -73,7 +73,7 @@ def time_scene(model, rgb, K, E, ws, cfg, reps: int = 1) -> float:
 def count_flops(model, rgb, K, E, ws, cfg, probe: int = 512) -> float:
     """Matmul FLOPs of one optimisation: Ω once plus Θ's share, which is exactly linear in the Θ
     evaluations (cfg.evaluations, halving included), counted at ``probe`` candidates and scaled."""
-    from graspnerf_cli.training.load import encode_observations
+    from graspnerf_cli.inference.load import encode_observations
 
     with FlopCounterMode(display=False) as enc:
         feats = encode_observations(model, rgb, K, E)
@@ -86,7 +86,7 @@ def count_flops(model, rgb, K, E, ws, cfg, probe: int = 512) -> float:
 
 def compare_methods(model, data: str, scenes: int, cfg_kw: dict) -> dict:
     from graspnerf_cli.data import open_dataset
-    from graspnerf_cli.training.load import encode_observations
+    from graspnerf_cli.inference.load import encode_observations
 
     out: dict[str, list[float]] = {"gradient": [], "cem": [], "random": []}
     with open_dataset(data) as ds:
@@ -122,7 +122,7 @@ def main() -> None:
     args = ap.parse_args()
 
     if args.model is not None:
-        from graspnerf_cli.training.load import load_grasp_model
+        from graspnerf_cli.inference.load import load_grasp_model
 
         model, _ = load_grasp_model(args.model, "cpu")
         image_size = tuple(model.nerf.cfg.image_size)

@@ -76,3 +76,42 @@ def multi_dataset(dataset_store: Path) -> Iterator:
 def make_generation_config():
     """Factory: ``make_generation_config("B", 2, name=..., seed=..., shard_size=...)`` -> GenerationConfig."""
     return small_generation_config
+
+
+# The smoke runs shared by the transfer, heatmap, evaluate and reliability tests, made with the real
+# CLI on the session's fixture datasets. Both sit at fixed paths under the session's base temp folder.
+
+
+@pytest.fixture(scope="session")
+def smoke_backbone(tmp_path_factory: pytest.TempPathFactory, multi_dataset) -> Path:
+    """`graspnerf pretrain --preset smoke` on the multi-B fixture (64x80 images)."""
+    out = tmp_path_factory.getbasetemp() / "runs" / "backbone-smoke"
+    res = _invoke("pretrain", "--preset", "smoke", "--data", multi_dataset.path, "--out", out, "--json")
+    assert res.exit_code == 0, res.output
+    return out
+
+
+@pytest.fixture(scope="session")
+def smoke_grasp_model(tmp_path_factory: pytest.TempPathFactory, smoke_backbone: Path, single_dataset) -> Path:
+    """`graspnerf transfer --preset smoke` on the single fixture with the smoke backbone frozen."""
+    out = tmp_path_factory.getbasetemp() / "runs" / "grasp-smoke"
+    res = _invoke(
+        "transfer",
+        "--backbone",
+        smoke_backbone,
+        "--data",
+        single_dataset.path,
+        "--preset",
+        "smoke",
+        "--out",
+        out,
+        "--json",
+    )
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def _invoke(*args):
+    from grasp_fixtures import invoke  # imported late: graspnerf_cli (torch) loads after the env above
+
+    return invoke(*args)

@@ -10,7 +10,7 @@ import typer
 from typer.testing import CliRunner
 
 from graspnerf_cli.cli import app
-from graspnerf_cli.common.schema_export import export_schemas, manifest_models, stale_schemas
+from graspnerf_cli.commands.schema_export import export_schemas, manifest_models, stale_schemas
 
 runner = CliRunner()
 REPO = Path(__file__).resolve().parents[1]

@@ -1,4 +1,3 @@
-# ruff: noqa: F811  (pytest fixtures imported from grasp_fixtures are arguments by design)
 """Executed suction grasps (`graspnerf execute`) and clutter removal (`graspnerf declutter`), against the
 geometry of real fixture scenes and the real pybullet."""
 
@@ -8,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from grasp_fixtures import invoke, smoke_backbone, smoke_grasp_model  # noqa: F401 (fixtures)
+from grasp_fixtures import invoke
 
 from graspnerf_cli.grasping.execute_scene import execute_on_scene
 from graspnerf_cli.sim import CATALOG, Simulator

@@ -1,17 +1,16 @@
 """`graspnerf heatmap`: the grid, the max over heights, and the Fig. 3 PNG."""
-# ruff: noqa: F811  (pytest fixtures imported from grasp_fixtures are arguments by design)
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import torch
-from grasp_fixtures import invoke, json_out, smoke_backbone, smoke_grasp_model  # noqa: F401 (fixtures)
+from grasp_fixtures import invoke, json_out
 
 from graspnerf_cli.common.errors import UsageError
+from graspnerf_cli.inference.heatmap import HeatmapResult, evaluate_grid, grid_axes, max_on_object
+from graspnerf_cli.inference.load import encode_observations, load_grasp_model
 from graspnerf_cli.training.candidates import DOWN
-from graspnerf_cli.training.heatmap import HeatmapResult, evaluate_grid, grid_axes, max_on_object
-from graspnerf_cli.training.load import encode_observations, load_grasp_model
 
 
 def test_grid_axes_square_cells_inside_the_workspace():
@@ -129,7 +128,7 @@ def test_heatmap_bad_input(smoke_grasp_model, single_dataset, tmp_path):
 def test_heatmap_figure_has_a_legend_in_every_panel_and_names_the_unit(tmp_path, monkeypatch):
     import matplotlib.pyplot as plt
 
-    from graspnerf_cli.training.heatmap import HeatmapResult, draw_figure
+    from graspnerf_cli.inference.heatmap import HeatmapResult, draw_figure
 
     closed = []
     monkeypatch.setattr(plt, "close", lambda fig=None: closed.append(fig))

@@ -1,5 +1,4 @@
 """The precision policy, successive halving, distinct top-k (NMS) and sharded evaluation under torchrun."""
-# ruff: noqa: F811  (pytest fixtures imported from grasp_fixtures are arguments by design)
 
 from __future__ import annotations
 
@@ -12,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from grasp_fixtures import smoke_backbone, smoke_grasp_model  # noqa: F401 (fixtures)
 from typer.testing import CliRunner
 
 from graspnerf_cli.cli import app
@@ -79,7 +77,7 @@ def test_geometry_stays_fp32_under_bf16_autocast() -> None:
 
 
 def test_bf16_theta_scores_stay_fp32_and_close(smoke_grasp_model, single_dataset) -> None:
-    from graspnerf_cli.training.load import encode_observations, load_grasp_model
+    from graspnerf_cli.inference.load import encode_observations, load_grasp_model
 
     model, _ = load_grasp_model(smoke_grasp_model, "cpu")
     scene = single_dataset[0]

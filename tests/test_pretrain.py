@@ -13,8 +13,8 @@ from typer.testing import CliRunner
 from graspnerf_cli.cli import app
 from graspnerf_cli.common.errors import ValidationError
 from graspnerf_cli.common.runs import RunDir
+from graspnerf_cli.inference.load import load_backbone
 from graspnerf_cli.training.backbone_manifest import BackboneManifest
-from graspnerf_cli.training.load import load_backbone
 
 runner = CliRunner()
 

@@ -1,4 +1,5 @@
-"""Data-parallel pretraining: 2 CPU processes under torchrun (gloo) for a few smoke steps."""
+"""Data-parallel pretraining: 2 CPU processes under torchrun (gloo) for a few smoke steps; the ranks
+draw different views."""
 
 import json
 import os
@@ -7,6 +8,8 @@ import sys
 
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.training.backbone_manifest import BackboneManifest
+from graspnerf_cli.training.nerf_data import heldout_split, load_views
+from graspnerf_cli.training.pretrain import _choose_views
 
 
 def test_torchrun_two_processes(multi_dataset, tmp_path):
@@ -23,5 +26,11 @@ def test_torchrun_two_processes(multi_dataset, tmp_path):
     assert manifest.world_size == 2 and manifest.metrics.steps == 4
     lines = [r for r in RunDir(out).read_metrics() if "loss" in r]
     assert [r["step"] for r in lines] == [1, 2, 3, 4]  # only rank 0 writes
-    # each process drew its own scene: twice the rays per step of one process
     assert json.loads(proc.stdout[proc.stdout.index("{") :])["status"] == "trained"
+    # Per rank: each process draws its own (scene, source, target) at every step, seeded by (seed,
+    # step, rank), so the two ranks train on different views (data-parallel, not a duplicate run).
+    cfg = manifest.config
+    views = load_views([multi_dataset])
+    train_idx, _ = heldout_split(views, cfg.val_scenes)
+    draws = {rank: [_choose_views(views, train_idx, cfg, step, rank)[1:] for step in range(4)] for rank in (0, 1)}
+    assert draws[0] != draws[1]

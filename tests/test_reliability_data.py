@@ -9,7 +9,7 @@ from pathlib import Path
 
 import h5py
 import pytest
-from grasp_fixtures import invoke, smoke_backbone, smoke_grasp_model  # noqa: F401  (session fixtures)
+from grasp_fixtures import invoke
 
 from graspnerf_cli.common.atomic import fingerprint
 from graspnerf_cli.common.errors import DataCorruptionError, ValidationError
@@ -140,7 +140,7 @@ def test_flipped_byte_fails_every_training_and_evaluation_open(copy_store, multi
     assert not (tmp_path / "bb").exists() and not (tmp_path / "g").exists()
 
 
-def test_flipped_byte_fails_evaluate_and_optimize(copy_store, smoke_grasp_model, tmp_path):  # noqa: F811
+def test_flipped_byte_fails_evaluate_and_optimize(copy_store, smoke_grasp_model, tmp_path):
     _flip_grasp_x_byte(_version(copy_store) / "shard-00001.h5")
     data = _version(copy_store)
     res = invoke("evaluate", "--model", smoke_grasp_model, "--data", data, "--preset", "smoke", "--out", tmp_path / "e")

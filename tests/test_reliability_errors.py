@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from grasp_fixtures import invoke, smoke_backbone, smoke_grasp_model  # noqa: F401  (session fixtures)
+from grasp_fixtures import invoke
 from safetensors.torch import save_file
 
 from graspnerf_cli.common.atomic import atomic_path
@@ -46,8 +46,8 @@ def _transfer_args(backbone, data):
 
 @pytest.mark.parametrize("damage", ["shape", "no_optim", "no_step", "no_trainable", "bad_step"])
 def test_transfer_resume_with_a_checkpoint_that_does_not_fit(
-    smoke_grasp_model,  # noqa: F811
-    smoke_backbone,  # noqa: F811
+    smoke_grasp_model,
+    smoke_backbone,
     single_dataset,
     tmp_path,
     damage,
@@ -66,7 +66,7 @@ def test_transfer_resume_with_a_checkpoint_that_does_not_fit(
     _one_line_error(res, 2, "does not fit this run", str(path))
 
 
-def test_pretrain_checkpoint_without_step(smoke_backbone, multi_dataset, tmp_path):  # noqa: F811
+def test_pretrain_checkpoint_without_step(smoke_backbone, multi_dataset, tmp_path):
     part = _unfinished_copy(smoke_backbone, tmp_path / "part")
     path = RunDir(part).latest_checkpoint_path()
     state = torch.load(path, weights_only=True)
@@ -106,14 +106,14 @@ def test_vit_weights_that_are_not_weights_only_or_truncated(multi_dataset, singl
     _one_line_error(res, 2, "not a readable weights-only checkpoint")
 
 
-def test_set_seed_negative_and_group_then_field(smoke_backbone, single_dataset, tmp_path):  # noqa: F811
+def test_set_seed_negative_and_group_then_field(smoke_backbone, single_dataset, tmp_path):
     args = [*_transfer_args(smoke_backbone, single_dataset.path), "--out", tmp_path / "g"]
     _one_line_error(invoke(*args, "--set", "seed=-5"), 2, "seed")
     _one_line_error(invoke(*args, "--set", "head=3", "--set", "head.width=4"), 2, "head.width=4")
     assert not (tmp_path / "g").exists()
 
 
-def test_brackets_in_an_error_are_printed(smoke_backbone, single_dataset, tmp_path):  # noqa: F811
+def test_brackets_in_an_error_are_printed(smoke_backbone, single_dataset, tmp_path):
     args = [*_transfer_args(smoke_backbone, single_dataset.path), "--out", tmp_path / "g"]
     res = invoke(*args, "--set", "near_distance=[0.03,0.01]")
     _one_line_error(res, 2, "near_distance must be [min, max]")

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from grasp_fixtures import invoke, smoke_backbone  # noqa: F401  (session fixtures)
+from grasp_fixtures import invoke
 from safetensors.torch import load_file
 
 from graspnerf_cli.common.locks import FolderLock
@@ -157,7 +157,7 @@ def _weights(run: Path) -> dict[str, torch.Tensor]:
     return load_file(str(run / "weights.safetensors"))
 
 
-def test_sigkill_during_pretrain_then_resume_equals_uninterrupted(smoke_backbone, multi_dataset, tmp_path):  # noqa: F811
+def test_sigkill_during_pretrain_then_resume_equals_uninterrupted(smoke_backbone, multi_dataset, tmp_path):
     out = tmp_path / "bb"
     proc = _cli("pretrain", "--preset", "smoke", "--data", multi_dataset.path, "--out", out)
     _wait_for(lambda: (out / "checkpoints" / "ckpt-00000002.pt").exists(), proc)
@@ -172,7 +172,7 @@ def test_sigkill_during_pretrain_then_resume_equals_uninterrupted(smoke_backbone
 
 
 @pytest.mark.parametrize("epochs", [4])
-def test_sigkill_during_transfer_then_resume_equals_uninterrupted(smoke_backbone, single_dataset, tmp_path, epochs):  # noqa: F811
+def test_sigkill_during_transfer_then_resume_equals_uninterrupted(smoke_backbone, single_dataset, tmp_path, epochs):
     args = ["transfer", "--backbone", smoke_backbone, "--data", single_dataset.path, "--preset", "smoke"]
     args += ["--set", f"epochs={epochs}"]
     ref = tmp_path / "ref"

@@ -8,12 +8,12 @@ import os
 import shutil
 from pathlib import Path
 
-from grasp_fixtures import invoke, smoke_backbone, smoke_grasp_model  # noqa: F401  (session fixtures)
+from grasp_fixtures import invoke
 
 from graspnerf_cli.grasping.lineage import read_lineage
 
 
-def test_evaluate_from_a_relative_cwd_records_absolute_paths(smoke_grasp_model, single_dataset, tmp_path, monkeypatch):  # noqa: F811
+def test_evaluate_from_a_relative_cwd_records_absolute_paths(smoke_grasp_model, single_dataset, tmp_path, monkeypatch):
     # Everything given relative to a working directory, as in the quickstart.
     work = tmp_path / "work"
     work.mkdir()
@@ -32,7 +32,7 @@ def test_evaluate_from_a_relative_cwd_records_absolute_paths(smoke_grasp_model, 
     assert lineage.grasp_dataset.fingerprint == man["model"]["grasp_dataset"]["fingerprint"]
 
 
-def test_relative_paths_resolve_against_the_manifest_folder(smoke_grasp_model, smoke_backbone, tmp_path, monkeypatch):  # noqa: F811
+def test_relative_paths_resolve_against_the_manifest_folder(smoke_grasp_model, smoke_backbone, tmp_path, monkeypatch):
     model = tmp_path / "deep" / "model"
     shutil.copytree(smoke_grasp_model, model)
     path = model / "manifest.json"

@@ -10,12 +10,8 @@ from graspnerf_cli.cli import app
 runner = CliRunner()
 
 
-def test_render_writes_grid_and_psnrs(multi_dataset, tmp_path):
-    out = tmp_path / "run"
-    r = runner.invoke(
-        app, ["pretrain", "--data", str(multi_dataset.path), "--preset", "smoke", "--out", str(out), "--json"]
-    )
-    assert r.exit_code == 0, r.output
+def test_render_writes_grid_and_psnrs(multi_dataset, smoke_backbone, tmp_path):
+    out = smoke_backbone  # `pretrain --preset smoke` on the multi-B fixture (conftest.py)
     png = tmp_path / "grid.png"
     r = runner.invoke(
         app,

@@ -1,5 +1,4 @@
 """`graspnerf transfer`: frozen backbone, features once, lineage, resume, the no-NeRF baseline, bad input."""
-# ruff: noqa: F811  (pytest fixtures imported from grasp_fixtures are arguments by design)
 
 from __future__ import annotations
 
@@ -11,12 +10,12 @@ import h5py
 import numpy as np
 import pytest
 import torch
-from grasp_fixtures import invoke, json_out, smoke_backbone, smoke_grasp_model  # noqa: F401 (fixtures)
+from grasp_fixtures import invoke, json_out
 
 from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.common.runs import RunDir
-from graspnerf_cli.training.load import load_backbone, load_grasp_model
+from graspnerf_cli.inference.load import load_backbone, load_grasp_model
 from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer, execute
 from graspnerf_cli.training.transfer_config import resolve_transfer_config
 

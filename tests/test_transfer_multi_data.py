@@ -1,12 +1,11 @@
 """`graspnerf transfer --data A --data B`: several training datasets, concatenated; lineage names all."""
-# ruff: noqa: F811  (pytest fixtures imported from grasp_fixtures are arguments by design)
 
 from __future__ import annotations
 
 import json
 
 import pytest
-from grasp_fixtures import invoke, smoke_backbone  # noqa: F401 (fixtures)
+from grasp_fixtures import invoke
 
 from graspnerf_cli.data import generate_dataset, open_dataset
 from graspnerf_cli.grasping.lineage import read_lineage

@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import pytest
 import torch
-from grasp_fixtures import invoke, json_out, smoke_backbone, smoke_grasp_model  # noqa: F401 (fixtures)
+from grasp_fixtures import invoke, json_out
 
 from graspnerf_cli.baselines.heightmap import Grid, scene_heightmap
 from graspnerf_cli.baselines.pick_config import resolve_pick_config
@@ -18,7 +18,7 @@ from graspnerf_cli.baselines.transporter import label_cell, peaks, se2_augment
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.grasping.eval_manifest import EvalManifest
 from graspnerf_cli.grasping.evaluate import read_results
-from graspnerf_cli.training.load import load_grasp_model
+from graspnerf_cli.inference.load import load_grasp_model
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +127,7 @@ def test_resume_reaches_the_same_weights(single_dataset, tmp_path):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_bad_input_exits_2(single_dataset, smoke_grasp_model, tmp_path):  # noqa: F811
+def test_bad_input_exits_2(single_dataset, smoke_grasp_model, tmp_path):
     base = ["train-baseline", "transporter", "--preset", "smoke"]
     nodepth = tmp_path / "nodepth" / "v1"
     shutil.copytree(single_dataset.path, nodepth)

@@ -4,19 +4,17 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from ..training.grasp_manifest import DatasetLink
+from ..common.run_manifest import DatasetLink, RunManifest
 from .pick_config import PickConfig
 
 PICK_KIND = "pick_model"
 PICK_MANIFEST_SCHEMA = 1
 
 
-class PickModelManifest(BaseModel):
+class PickModelManifest(RunManifest):
     """The manifest of a Transporter-style pick-model run."""
-
-    model_config = ConfigDict(extra="forbid")
 
     kind: Literal["pick_model"] = PICK_KIND
     baseline: Literal["transporter"] = "transporter"

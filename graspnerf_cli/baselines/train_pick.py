@@ -24,9 +24,10 @@ from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.progress import TrainingProgress
+from ..common.run_manifest import DatasetLink
 from ..common.runs import RunDir, runs_root
 from ..common.torch_utils import pick_device, seed_everything
-from ..training.grasp_manifest import DatasetLink
+from ..model.load import load_state
 from .heightmap import check_has_depth, scene_heightmap
 from .pick_config import PickConfig
 from .pick_manifest import PICK_KIND, PickModelManifest
@@ -106,7 +107,7 @@ def train_pick(req: PickRequest, log=print) -> dict[str, Any]:
             colors.append(hm.color)
             heights.append(hm.height)
             labels.append(label_cell(model.grid, scene.grasp_x))
-        link = DatasetLink(ref=ds.ref, path=str(ds.path), fingerprint=ds.fingerprint, scenes=len(ds))
+        link = DatasetLink.of(ds)
         ws = ds.workspace
     fuse_s = time.perf_counter() - t0
     seed_everything(cfg.seed)
@@ -210,12 +211,10 @@ def train_pick(req: PickRequest, log=print) -> dict[str, Any]:
 
 def load_pick_model(run_dir: Path, device: torch.device | str = "cpu") -> tuple[PickModel, PickModelManifest]:
     """A pick-model run -> (PickModel in eval mode on ``device``, its manifest)."""
-    from ..training.load import check_kind, load_state
-
     run = RunDir(Path(run_dir))
     if not run.path.is_dir():
         raise UsageError(f"pick model run {run.path} does not exist", hint="pass a folder written by `train-baseline`")
-    check_kind(run, PICK_KIND, "--model")
+    run.check_kind(PICK_KIND, "--model")
     m: PickModelManifest = run.load_manifest(PickModelManifest)  # type: ignore[assignment]
     model = PickModel(m.config, (np.asarray(m.workspace[0]), np.asarray(m.workspace[1])))
     load_state(model.net, run.load_weights(), f"pick model weights {run.weights_path}")

@@ -137,8 +137,8 @@ def peaks(scores: np.ndarray, points: np.ndarray, k: int, radius: float) -> np.n
 class PickModel(nn.Module):
     """A trained pick network with what inference needs: the grid and its config.
 
-    ``optimize_observation`` makes it a drop-in for the NeRF grasp models in optimize/evaluate
-    (grasping/predict.py dispatches to it): the same top five is the record at every recorded step.
+    `grasping.predict.optimize_observation` drives it as a drop-in for the NeRF grasp models in
+    optimize/evaluate (``predict`` gives the top five, the record at every recorded step).
     """
 
     def __init__(self, cfg: PickConfig, workspace: Any):
@@ -167,36 +167,6 @@ class PickModel(nn.Module):
         pts = hm.points()
         idx = peaks(scores, pts, k, self.cfg.nms_mm / 1000.0)
         return pts.reshape(-1, 3)[idx], scores.reshape(-1)[idx].astype(np.float64)
-
-    def optimize_observation(self, rgb, intrinsics, extrinsics, workspace, cfg, *, seed: int, depth=None):
-        from ..grasping.optimize import Box, initial_candidates
-        from ..grasping.result import OptimizationResult, TopK
-
-        if depth is None:
-            raise UsageError(
-                "the Transporter pick model needs depth images, and this observation has none",
-                hint="evaluate or optimize it on a dataset (--data), which stores depth",
-            )
-        if cfg.views != self.cfg.views:
-            raise UsageError(
-                f"--views {cfg.views}: this pick model fuses {self.cfg.views} cameras into its heightmap",
-                hint=f"pass --views {self.cfg.views}",
-            )
-        if tuple(cfg.direction) != (0.0, 0.0, -1.0):
-            raise UsageError("the pick model grasps from above only: d = (0, 0, -1)", hint="leave --direction out")
-        box = Box.of(workspace)
-        if not (np.allclose(box.low.numpy(), self.grid.low) and np.allclose(box.high.numpy(), self.grid.high)):
-            raise UsageError("the observation's workspace differs from the one the pick model was trained on")
-        hm = self.heightmap(rgb, depth, intrinsics, extrinsics)
-        pos, sc = self.predict(hm, cfg.top_k)
-        top = TopK(positions=pos, scores=sc)
-        return OptimizationResult(
-            method="transporter",
-            records={step: top for step in cfg.record},
-            evaluations=int(hm.height.size),
-            # The same uniform candidates the NeRF methods start from: the report's random-candidate column.
-            initial=initial_candidates(box, cfg, seed).double().numpy(),
-        )
 
 
 def label_cell(grid: Grid, grasp_x: np.ndarray) -> tuple[int, int]:

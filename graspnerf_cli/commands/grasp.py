@@ -108,7 +108,7 @@ def heatmap(
     json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
 ) -> None:
     """Draw the paper's Fig. 3: the scene, Σ_i Θ(g, o_i) seen from above, and the top cells."""
-    from ..training.heatmap import render_heatmap
+    from ..inference.heatmap import render_heatmap
 
     if views not in (1, 3):
         raise UsageError(f"--views {views} is not 1 or 3")

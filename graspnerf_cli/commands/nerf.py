@@ -120,7 +120,7 @@ def render(
     as_json: bool = typer.Option(False, "--json", help="Print the PSNRs as JSON on stdout."),
 ) -> None:
     """From each camera as the source, render the other two views; print the PSNR of each pair."""
-    from ..training.render_views import render_scene
+    from ..inference.render_views import render_scene
 
     out = render_scene(model, data, scene, png, device.value)
     if as_json:

@@ -8,7 +8,7 @@ import typer
 
 from ..common.cli_support import console, handle_errors
 from ..common.errors import ValidationError
-from ..common.schema_export import export_schemas, stale_schemas
+from .schema_export import export_schemas, stale_schemas
 
 schema_app = typer.Typer(help="Export or check the JSON Schemas of the manifests (schemas/).", no_args_is_help=True)
 

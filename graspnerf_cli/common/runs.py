@@ -21,6 +21,7 @@ from pydantic import ValidationError as PydanticValidationError
 from .atomic import atomic_path, ensure_writable_dir, write_bytes_atomic, write_json_atomic, write_text_atomic
 from .errors import StorageError, UsageError, ValidationError, one_line, storage_failure
 from .locks import LOCK_NAME, FolderLock
+from .run_manifest import RunManifest, schema_version_problem
 
 MANIFEST = "manifest.json"
 RUNS_ENV = "GRASPNERF_RUNS"
@@ -84,7 +85,10 @@ class RunDir:
             raise ValidationError(f"{self.manifest_path} is not valid JSON: {exc.msg} at line {exc.lineno}") from exc
 
     def load_manifest(self, model: type[BaseModel]) -> BaseModel:
+        """The manifest as ``model``; a `RunManifest` of another schema version is refused first."""
         data = self.read_manifest_json()
+        if isinstance(model, type) and issubclass(model, RunManifest):
+            self._check_schema_version(data, model)
         try:
             return model.model_validate(data)
         except PydanticValidationError as exc:
@@ -94,6 +98,35 @@ class RunDir:
                 f"{self.manifest_path}: field '{where}': {first['msg']}",
                 hint=f"expected a {model.__name__}",
             ) from exc
+
+    def check_kind(self, expected: str, flag: str) -> dict[str, Any]:
+        """The manifest JSON, after checking its ``kind`` is ``expected`` (``flag`` names the option to fix)."""
+        data = self.read_manifest_json()
+        kind = data.get("kind")
+        if kind != expected:
+            raise ValidationError(
+                f"{self.manifest_path} is a '{kind}' manifest, not a '{expected}' one",
+                hint=f"pass a {expected} run folder to {flag}",
+            )
+        return data
+
+    def _check_schema_version(self, data: dict[str, Any], model: type[RunManifest]) -> None:
+        problem = schema_version_problem(data, model)
+        if problem is None:
+            return
+        found, expected = problem
+        kind = data.get("kind") or model.expected_kind()
+        stage = _STAGE.get(kind, kind)
+        rerun = f"re-run `graspnerf {stage} --force` into it (or into a new --out) to write schema version {expected}"
+        if found is not None and found > expected:
+            hint = f"it was written by a newer graspnerf: upgrade graspnerf to read it, or {rerun}"
+        else:
+            hint = f"it was written by an older graspnerf: {rerun}"
+        raise ValidationError(
+            f"{self.manifest_path}: {kind} manifest has schema_version {found if found is not None else 'missing'}, "
+            f"but this graspnerf reads schema_version {expected}",
+            hint=hint,
+        )
 
     def prepare(self, fingerprint: str, *, kind: str, force: bool, resume: bool) -> str:
         """Lock the folder and decide what to do with it: 'skip' (identical finished run), 'resume' or 'fresh'.

@@ -7,9 +7,10 @@ Notebook use::
         scene = ds[0]            # Scene: rgb (3, H, W, 3) uint8, depth (3, H, W) float32, ...
 """
 
+from ..sim.config import Workspace, WorkspaceArrays
 from .layout import MAX_FACES, MAX_OBJECTS, SHARD_SCHEMA_VERSION
 from .manifest import DatasetManifest, GenerationConfig
-from .reader import Dataset, Scene, Workspace, open_dataset
+from .reader import Dataset, Scene, open_dataset
 from .seeds import episode_seed
 from .store import DatasetRef, default_store, resolve_ref
 from .verify import verify_dataset
@@ -26,6 +27,7 @@ __all__ = [
     "GenerationResult",
     "Scene",
     "Workspace",
+    "WorkspaceArrays",
     "default_store",
     "episode_seed",
     "generate_dataset",

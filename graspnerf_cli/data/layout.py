@@ -12,6 +12,12 @@ import numpy as np
 
 from ..sim.catalog import MAX_FACES, MAX_OBJECTS
 
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]*$"
+"""A dataset name: letters, digits, '.', '_', '-', not starting with '.'; no separators, so it is one folder."""
+NAME_MAX = 128
+SHARD_PATTERN = r"^shard-\d{5}\.h5$"
+"""A shard's file name in a manifest: a bare name inside its version folder."""
+
 SHARD_SCHEMA_VERSION = 1
 """Bumped whenever a dataset name, dtype, shape or meaning changes; shards carry it as an attribute."""
 

@@ -12,8 +12,14 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from ..common.atomic import fingerprint
 from ..common.errors import ValidationError
 from ..sim import SimConfig
-from .layout import IMAGE_COMPRESSION, IMAGE_COMPRESSION_LEVEL, SHARD_SCHEMA_VERSION
-from .store import NAME_MAX, NAME_PATTERN, SHARD_PATTERN
+from .layout import (
+    IMAGE_COMPRESSION,
+    IMAGE_COMPRESSION_LEVEL,
+    NAME_MAX,
+    NAME_PATTERN,
+    SHARD_PATTERN,
+    SHARD_SCHEMA_VERSION,
+)
 
 Task = Literal["single", "multi"]
 ObjectSet = Literal["single", "A", "B", "C", "R"]

@@ -7,23 +7,17 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import h5py
 import numpy as np
 
 from ..common.errors import DataCorruptionError, ValidationError
+from ..sim.config import WorkspaceArrays
 from .layout import ATTR_SCHEMA, FIELDS, SCALAR_FIELDS, SHARD_SCHEMA_VERSION
 from .manifest import DatasetManifest, load_manifest
 from .shardio import H5_READ_ERRORS, structure_problems
 from .store import MANIFEST_NAME, DatasetRef, resolve_ref, shard_path
-
-
-class Workspace(NamedTuple):
-    """Axis-aligned workspace box in the world frame, metres: low (3,), high (3,) float64."""
-
-    low: np.ndarray
-    high: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -90,9 +84,8 @@ class Dataset:
         return self.manifest.dataset_fingerprint
 
     @property
-    def workspace(self) -> Workspace:
-        ws = self.manifest.config.sim.workspace
-        return Workspace(np.asarray(ws.low, dtype=np.float64), np.asarray(ws.high, dtype=np.float64))
+    def workspace(self) -> WorkspaceArrays:
+        return self.manifest.config.sim.workspace.arrays()
 
     @property
     def image_size(self) -> tuple[int, int]:

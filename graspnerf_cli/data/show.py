@@ -10,6 +10,7 @@ import numpy as np
 
 from ..common.atomic import write_bytes_atomic
 from ..common.errors import UsageError
+from ..sim.cameras import project_points
 from .reader import Dataset, Scene
 
 CAMERA_NAMES = ("front", "left", "right")
@@ -78,15 +79,6 @@ def get_scene(ds: Dataset, index: int) -> Scene:
     return ds[index]
 
 
-def project(points: np.ndarray, K: np.ndarray, E: np.ndarray) -> np.ndarray:
-    """World points (N, 3) -> pixels (N, 2) as (u = column, v = row), with OpenCV's convention."""
-    rvec, _ = cv2.Rodrigues(np.ascontiguousarray(E[:3, :3], dtype=np.float64))
-    uv, _ = cv2.projectPoints(
-        np.asarray(points, np.float64).reshape(-1, 1, 3), rvec, E[:3, 3].astype(np.float64), K.astype(np.float64), None
-    )
-    return uv.reshape(-1, 2)
-
-
 AXIS_LEN_M = 0.05  # the drawn world axes: 5 cm each
 AXIS_RGB = ((230, 40, 40), (40, 200, 40), (60, 110, 255))  # x red, y green, z blue
 TITLE_H = 34
@@ -106,7 +98,7 @@ def _axes_origin(scene: Scene, workspace: tuple[np.ndarray, np.ndarray] | None) 
             pts = np.stack([o, *(o + AXIS_LEN_M * np.eye(3))])
             if all(
                 np.all((uv >= 0) & (uv <= [w - 1, h - 1]))
-                for uv in (project(pts, scene.intrinsics[c], scene.extrinsics[c]) for c in range(3))
+                for uv in (project_points(pts, scene.intrinsics[c], scene.extrinsics[c]) for c in range(3))
             ):
                 return o
     return None
@@ -176,16 +168,16 @@ def render_scene_png(
             return np.round((uv + 0.5) * s - 0.5).astype(np.int32)
 
         for quad in scene.top_face_polygons():
-            cv2.polylines(big, [to_big(project(quad, K, E))], True, FACE_COLOR, 1, cv2.LINE_AA)
+            cv2.polylines(big, [to_big(project_points(quad, K, E))], True, FACE_COLOR, 1, cv2.LINE_AA)
         if origin is not None:
-            ends = to_big(project(np.stack([origin, *(origin + AXIS_LEN_M * np.eye(3))]), K, E))
+            ends = to_big(project_points(np.stack([origin, *(origin + AXIS_LEN_M * np.eye(3))]), K, E))
             for i, (col, name) in enumerate(zip(AXIS_RGB, "xyz", strict=True)):
                 cv2.arrowedLine(
                     big, tuple(map(int, ends[0])), tuple(map(int, ends[i + 1])), col, 2, cv2.LINE_AA, 0, 0.2
                 )
                 org = (int(ends[i + 1][0]) + 3, int(ends[i + 1][1]) - 3)
                 cv2.putText(big, name, org, FONT, 0.55, col, 2, cv2.LINE_AA)
-        u, v = to_big(project(scene.grasp_x[None], K, E))[0]
+        u, v = to_big(project_points(scene.grasp_x[None], K, E))[0]
         r = max(6, 3 * s)
         cv2.circle(big, (int(u), int(v)), r, GRASP_COLOR, 2, cv2.LINE_AA)
         cv2.drawMarker(big, (int(u), int(v)), GRASP_COLOR, cv2.MARKER_CROSS, 2 * r, 2, cv2.LINE_AA)

@@ -13,15 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..common.errors import UsageError
+from .layout import NAME_MAX, NAME_PATTERN, SHARD_PATTERN
 
 STORE_ENV = "GRASPNERF_DATASETS"
 MANIFEST_NAME = "manifest.json"
-NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]*$"
-"""A dataset name: letters, digits, '.', '_', '-', not starting with '.'; no separators, so it is one folder."""
-NAME_MAX = 128
 NAME_RE = re.compile(NAME_PATTERN)
-SHARD_PATTERN = r"^shard-\d{5}\.h5$"
-"""A shard's file name in a manifest: a bare name inside its version folder."""
 SHARD_RE = re.compile(SHARD_PATTERN)
 _VERSION_RE = re.compile(r"^v(\d+)$")
 _PARTIAL_RE = re.compile(r"^\.v(\d+)\.partial$")

@@ -15,8 +15,9 @@ import torch
 
 from .config import OptimizeConfig
 from .objective import CountingObjective, Objective
-from .optimize import Box, initial_candidates, scores_only
+from .optimize import scores_only
 from .result import OptimizationResult, rank, top_k
+from .search_space import Box, initial_candidates
 
 
 def random_best(

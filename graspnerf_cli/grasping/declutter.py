@@ -53,13 +53,6 @@ def oracle_grasp(scene: PhysicsScene) -> np.ndarray:
     return centres[best]
 
 
-def _workspace(sim_cfg: SimConfig):
-    from ..data.reader import Workspace
-
-    ws = sim_cfg.workspace
-    return Workspace(np.asarray(ws.low, dtype=np.float64), np.asarray(ws.high, dtype=np.float64))
-
-
 def default_declutter_dir(model_dir: Path | None, object_set: str, method: str, views: int) -> Path:
     name = "oracle" if model_dir is None else Path(model_dir).resolve().name
     return Path("runs") / "declutter" / f"{name}--{object_set}--{method}-{views}v"
@@ -185,14 +178,14 @@ def _chooser(model_dir, cfg, sim, device: str):
     if cfg is None:
         return (lambda scene, rgb, seed: (oracle_grasp(scene), None)), "cpu"
     from ..common.torch_utils import pick_device
-    from ..training.load import load_grasp_model
+    from ..inference.load import load_grasp_model
     from .predict import check_views, optimize_observation
 
     dev = pick_device(device)
     model, _ = load_grasp_model(Path(model_dir), dev)
     sim_cfg = sim.config
     K, E = sim.intrinsics, sim.extrinsics
-    workspace = _workspace(sim_cfg)
+    workspace = sim_cfg.workspace.arrays()
     if not hasattr(model, "nerf"):  # the Transporter baseline (baselines/): any image size, but it needs depth
         check_views(cfg, len(sim_cfg.cameras), "the simulator")
 

@@ -6,6 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..common.run_manifest import RunManifest
 from ..sim.config import SimConfig
 from ..sim.execute import GraspOutcome, GripperConfig
 from .config import OptimizeConfig
@@ -68,11 +69,9 @@ class DeclutterSummary(BaseModel):
     per_episode: list[EpisodeSummary]
 
 
-class DeclutterManifest(BaseModel):
+class DeclutterManifest(RunManifest):
     """manifest.json of a declutter run: the model by lineage (None for the oracle), the method, the
     resolved configs (optimiser, simulator, gripper), the seeds and the summary. Attempts: attempts.jsonl."""
-
-    model_config = ConfigDict(extra="forbid")
 
     kind: Literal["declutter"] = "declutter"
     schema_version: int = DECLUTTER_SCHEMA

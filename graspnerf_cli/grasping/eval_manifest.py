@@ -6,6 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..common.run_manifest import RunManifest
 from .config import OptimizeConfig
 from .lineage import DatasetInfo, ModelLineage
 
@@ -47,11 +48,9 @@ class EvalSummary(BaseModel):
     seconds_per_scene: float
 
 
-class EvalManifest(BaseModel):
+class EvalManifest(RunManifest):
     """manifest.json of an eval run: the model and dataset by reference and fingerprint, the
     method and objective, the resolved config, and the summary. Per-scene results: results.jsonl."""
-
-    model_config = ConfigDict(extra="forbid")
 
     kind: Literal["eval"] = "eval"
     schema_version: int = EVAL_SCHEMA

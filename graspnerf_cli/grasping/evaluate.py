@@ -176,8 +176,8 @@ def _evaluate(stack, model_dir, data_ref, out, cfg, dev, info, *, preset, scenes
     import torch
 
     from ..data import open_dataset
+    from ..inference.load import load_grasp_model
     from ..training import ddp
-    from ..training.load import load_grasp_model
 
     lineage = read_lineage(model_dir)  # broken lineage fails here, before any work
     precision = resolve_precision(cfg.precision, dev)

@@ -31,7 +31,7 @@ def optimize_grasps(
     """Returns (output, 'skip' | 'fresh'); writes ``out`` (JSON, or HDF5 for *.h5) if given."""
     from ..common.torch_utils import pick_device
     from ..data import open_dataset
-    from ..training.load import load_grasp_model
+    from ..inference.load import load_grasp_model
 
     if (data_ref is None) == (not observation):
         raise UsageError("give either --data or --observation", hint="see `graspnerf optimize --help`")

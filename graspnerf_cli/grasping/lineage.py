@@ -17,6 +17,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..common.errors import UsageError, ValidationError
+from ..common.run_manifest import DatasetLink
 from ..common.runs import RunDir, recorded_path
 
 TASK_LABELS = {"single": "so", "A": "mo-A", "B": "mo-B", "C": "mo-C", "R": "mo-R"}
@@ -99,19 +100,11 @@ def dataset_info(
     )
 
 
-def _backbone_datasets(manifest: dict[str, Any], refs: list[str], manifest_dir: Path) -> list[DatasetInfo]:
-    """The datasets a backbone run names: dict links (with path/fingerprint) or plain REFs."""
-    entries = manifest.get("datasets") or manifest.get("dataset") or refs
-    if isinstance(entries, dict):
-        entries = [entries]
-    infos = []
-    for e in entries:
-        if isinstance(e, dict):
-            where = recorded_path(e["path"], manifest_dir) if e.get("path") else e["ref"]
-            infos.append(dataset_info(where, expected_fingerprint=e.get("fingerprint"), ref=e.get("ref")))
-        else:
-            infos.append(dataset_info(str(e)))
-    return infos
+def _linked(link: DatasetLink, manifest_dir: Path) -> DatasetInfo:
+    """A run's recorded dataset link, read again: its path (relative to the run's own folder, or
+    absolute), else its ref in the store; the fingerprint must be unchanged."""
+    where = recorded_path(link.path, manifest_dir) if link.path else link.ref
+    return dataset_info(where, expected_fingerprint=link.fingerprint, ref=link.ref)
 
 
 def _nerf_label(datasets: list[DatasetInfo]) -> str:
@@ -142,61 +135,56 @@ def sets_label(datasets: list[DatasetInfo]) -> str:
 
 
 def read_lineage(run_dir: Path) -> ModelLineage:
-    """Check a grasp-model run's lineage (backbone present, fingerprint unchanged) and label it."""
+    """Check a grasp-model run's lineage (backbone present, fingerprint unchanged) and label it.
+
+    Every manifest on the way is read through its own model (`GraspModelManifest`,
+    `BackboneManifest`, `PickModelManifest`), so a field that is missing or of another schema
+    version is reported as such, and nothing is guessed from optional keys.
+    """
+    from ..baselines.pick_manifest import PickModelManifest
+    from ..training.backbone_manifest import BackboneManifest
+    from ..training.grasp_manifest import GraspModelManifest
+
     run = RunDir(Path(run_dir).absolute())
     if not run.path.is_dir():
         raise UsageError(
             f"grasp model run {run.path} does not exist", hint="pass a folder written by `graspnerf transfer`"
         )
-    m = run.read_manifest_json()
-    if m.get("kind") == "pick_model":
-        return _pick_lineage(run, m)
-    if m.get("kind") != "grasp_model":
+    kind = run.read_manifest_json().get("kind")
+    if kind == "pick_model":
+        return _pick_lineage(run, run.load_manifest(PickModelManifest))  # type: ignore[arg-type]
+    if kind != "grasp_model":
         raise ValidationError(
-            f"{run.manifest_path} is a '{m.get('kind')}' manifest, not a 'grasp_model' one",
+            f"{run.manifest_path} is a '{kind}' manifest, not a 'grasp_model' one",
             hint="pass a transfer run folder to --model",
         )
-    try:
-        links = m.get("datasets") or [m["dataset"]]
-        grasp_dss = [
-            dataset_info(
-                recorded_path(ds["path"], run.path) if ds.get("path") else ds["ref"],
-                expected_fingerprint=ds.get("fingerprint"),
-                ref=ds.get("ref"),
-            )
-            for ds in links
-        ]
-        grasp_ds = grasp_dss[0]
-        link = m.get("backbone")
-        mode = m.get("backbone_mode")
-    except (KeyError, TypeError, AttributeError) as exc:
-        raise ValidationError(
-            f"{run.manifest_path}: field {exc} is missing", hint="re-run `graspnerf transfer`"
-        ) from exc
+    m: GraspModelManifest = run.load_manifest(GraspModelManifest)  # type: ignore[assignment]
+    grasp_dss = [_linked(link, run.path) for link in (m.datasets or [m.dataset])]
     head = _head_label(grasp_dss)
-    grasp = dict(grasp_dataset=grasp_ds, grasp_datasets=grasp_dss, grasp_sets=sets_label(grasp_dss))
-    if mode == "joint" or link is None:
-        return ModelLineage(path=str(run.path), fingerprint=m["fingerprint"], backbone="no-NeRF", head=head, **grasp)
-    bb = RunDir(recorded_path(link["path"], run.path))
+    grasp = dict(grasp_dataset=grasp_dss[0], grasp_datasets=grasp_dss, grasp_sets=sets_label(grasp_dss))
+    link = m.backbone
+    if m.backbone_mode == "joint" or link is None:
+        return ModelLineage(path=str(run.path), fingerprint=m.fingerprint, backbone="no-NeRF", head=head, **grasp)
+    bb = RunDir(recorded_path(link.path, run.path))
     if not bb.is_complete():
         raise ValidationError(
             f"backbone run {bb.path} named by {run.manifest_path} is missing",
             hint="restore it, or re-run `graspnerf transfer` on an existing backbone",
         )
-    bm = bb.read_manifest_json()
-    if bm.get("fingerprint") != link["fingerprint"]:
+    bm: BackboneManifest = bb.load_manifest(BackboneManifest)  # type: ignore[assignment]
+    if bm.fingerprint != link.fingerprint:
         raise ValidationError(
             f"backbone run {bb.path} changed since grasp model {run.path} was trained "
-            f"(fingerprint {str(bm.get('fingerprint'))[:12]} != {link['fingerprint'][:12]})",
+            f"(fingerprint {bm.fingerprint[:12]} != {link.fingerprint[:12]})",
             hint="re-run `graspnerf transfer` on the current backbone",
         )
-    bds = _backbone_datasets(bm, list(link.get("datasets") or []), bb.path)
+    bds = [_linked(d, bb.path) for d in bm.datasets]
     return ModelLineage(
         path=str(run.path),
-        fingerprint=m["fingerprint"],
+        fingerprint=m.fingerprint,
         backbone=_nerf_label(bds),
         head=head,
-        backbone_run={"path": str(bb.path), "fingerprint": link["fingerprint"]},
+        backbone_run={"path": str(bb.path), "fingerprint": link.fingerprint},
         backbone_datasets=bds,
         **grasp,
     )
@@ -206,14 +194,9 @@ PICK_HEAD = "Transporter (RGB-D)"
 """The head label of the Transporter baseline: it fuses depth, which the NeRF models never see."""
 
 
-def _pick_lineage(run: RunDir, m: dict[str, Any]) -> ModelLineage:
-    try:
-        ds = m["dataset"]
-        grasp_ds = dataset_info(ds.get("path") or ds["ref"], expected_fingerprint=ds.get("fingerprint"))
-        fp = m["fingerprint"]
-    except (KeyError, TypeError, AttributeError) as exc:
-        raise ValidationError(
-            f"{run.manifest_path}: field {exc} is missing", hint="re-run `graspnerf train-baseline transporter`"
-        ) from exc
+def _pick_lineage(run: RunDir, m: Any) -> ModelLineage:
+    grasp_ds = _linked(m.dataset, run.path)
     trained_on = "single-grasp" if grasp_ds.task == "single" else "multi-grasp"
-    return ModelLineage(path=str(run.path), fingerprint=fp, backbone=trained_on, head=PICK_HEAD, grasp_dataset=grasp_ds)
+    return ModelLineage(
+        path=str(run.path), fingerprint=m.fingerprint, backbone=trained_on, head=PICK_HEAD, grasp_dataset=grasp_ds
+    )

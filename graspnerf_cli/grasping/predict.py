@@ -6,12 +6,15 @@ from typing import Any
 
 import numpy as np
 
+from ..baselines.transporter import PickModel
 from ..common.errors import UsageError
 from ..common.precision import resolve_precision
+from ..model.load import encode_observations
 from .config import OptimizeConfig
+from .methods import run_method
 from .objective import ThetaObjective
-from .optimize import run_method
-from .result import OptimizationResult
+from .result import OptimizationResult, TopK
+from .search_space import Box, initial_candidates
 
 
 def check_views(cfg: OptimizeConfig, available: int, where: str) -> None:
@@ -38,12 +41,10 @@ def optimize_observation(
     Ω encodes the views once; the objective sums Θ over the first ``cfg.views`` of them (o_1 is the
     front camera, index 0). ``cfg.precision`` is resolved for the model's device (see
     common/precision.py); callers that log it resolve it first. ``depth`` (V, H, W) is ignored by
-    the NeRF models; a model with its own ``optimize_observation`` (baselines/transporter.py) gets it.
+    the NeRF models; the Transporter pick model (baselines/transporter.py) needs it.
     """
-    from ..training.load import encode_observations
-
-    if hasattr(model, "optimize_observation"):  # a baseline (the Transporter pick model) decides itself
-        return model.optimize_observation(rgb, intrinsics, extrinsics, workspace, cfg, seed=seed, depth=depth)
+    if isinstance(model, PickModel):  # the Transporter baseline predicts its grasps itself
+        return pick_observation(model, rgb, intrinsics, extrinsics, workspace, cfg, seed=seed, depth=depth)
     check_views(cfg, int(rgb.shape[0]), "the observation")
     device = next(model.parameters()).device
     precision = resolve_precision(cfg.precision, device, warn=False)
@@ -53,3 +54,42 @@ def optimize_observation(
         model, feats, intrinsics, extrinsics, views=range(cfg.views), direction=cfg.direction, precision=precision
     )
     return run_method(objective, workspace, cfg, seed=seed)
+
+
+def pick_observation(
+    model: PickModel,
+    rgb: np.ndarray,
+    intrinsics: np.ndarray,
+    extrinsics: np.ndarray,
+    workspace: Any,
+    cfg: OptimizeConfig,
+    *,
+    seed: int,
+    depth: np.ndarray | None,
+) -> OptimizationResult:
+    """The Transporter pick model as a method: its top five is the record at every recorded step."""
+    if depth is None:
+        raise UsageError(
+            "the Transporter pick model needs depth images, and this observation has none",
+            hint="evaluate or optimize it on a dataset (--data), which stores depth",
+        )
+    if cfg.views != model.cfg.views:
+        raise UsageError(
+            f"--views {cfg.views}: this pick model fuses {model.cfg.views} cameras into its heightmap",
+            hint=f"pass --views {model.cfg.views}",
+        )
+    if tuple(cfg.direction) != (0.0, 0.0, -1.0):
+        raise UsageError("the pick model grasps from above only: d = (0, 0, -1)", hint="leave --direction out")
+    box = Box.of(workspace)
+    if not (np.allclose(box.low.numpy(), model.grid.low) and np.allclose(box.high.numpy(), model.grid.high)):
+        raise UsageError("the observation's workspace differs from the one the pick model was trained on")
+    hm = model.heightmap(rgb, depth, intrinsics, extrinsics)
+    pos, sc = model.predict(hm, cfg.top_k)
+    top = TopK(positions=pos, scores=sc)
+    return OptimizationResult(
+        method="transporter",
+        records={step: top for step in cfg.record},
+        evaluations=int(hm.height.size),
+        # The same uniform candidates the NeRF methods start from: the report's random-candidate column.
+        initial=initial_candidates(box, cfg, seed).double().numpy(),
+    )

@@ -259,7 +259,7 @@ def eval_content(run_dir: Path, scene: int, *, theta: bool, device: str = "cpu")
     from ..data import open_dataset
     from ..grasping.eval_manifest import EvalManifest
     from ..grasping.evaluate import read_results
-    from ..grasping.optimize import Box, initial_candidates
+    from ..grasping.search_space import Box, initial_candidates
 
     run = RunDir(Path(run_dir))
     manifest: EvalManifest = run.load_manifest(EvalManifest)  # type: ignore[assignment]
@@ -303,7 +303,7 @@ def _theta_on(model_dir: Path, sc: SceneContent, x: np.ndarray, cfg: Any, device
     from ..common.torch_utils import pick_device
     from ..grasping.objective import ThetaObjective
     from ..grasping.optimize import scores_only
-    from ..training.load import encode_observations, load_grasp_model
+    from ..inference.load import encode_observations, load_grasp_model
 
     if not (model_dir / "manifest.json").is_file():
         raise UsageError(f"the eval run's model {model_dir} is not there", hint="pass --no-theta to skip Θ")

@@ -93,9 +93,19 @@ class Camera:
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """(N, 3) world points -> (N, 2) pixel (u, v)."""
-        cam = points @ self.extrinsics[:3, :3].T + self.extrinsics[:3, 3]
-        uv = cam @ self.K.T
-        return uv[:, :2] / uv[:, 2:3]
+        return project_points(points, self.K, self.extrinsics)
+
+
+def project_points(points: np.ndarray, K: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """World points (N, 3) -> pixels (N, 2) as (u = column, v = row): the OpenCV pinhole, no distortion.
+
+    K (3, 3), E (4, 4) world-to-camera. The one numpy projection (`model/visionnerf.project` is the
+    torch one); it agrees with ``cv2.projectPoints`` to rounding (tests/test_sim_cameras.py).
+    """
+    E = np.asarray(E, dtype=np.float64)
+    cam = np.asarray(points, dtype=np.float64).reshape(-1, 3) @ E[:3, :3].T + E[:3, 3]
+    uvw = cam @ np.asarray(K, dtype=np.float64).T
+    return uvw[:, :2] / uvw[:, 2:3]
 
 
 def build_camera(spec: CameraSpec, height: int, width: int, renderer: str) -> Camera:

@@ -5,8 +5,9 @@ It is embedded in every dataset manifest, so it is frozen, JSON-serialisable and
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, NamedTuple
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_serializer, model_validator
 
 from .catalog import OBJECT_SETS
@@ -31,6 +32,20 @@ class Workspace(BaseModel):
         if not all(lo < hi for lo, hi in zip(self.low, self.high, strict=True)):
             raise ValueError(f"workspace low {self.low} must be below high {self.high} on every axis")
         return self
+
+    def arrays(self) -> WorkspaceArrays:
+        """The same box as float64 arrays, the form readers and the optimiser work with."""
+        return WorkspaceArrays(np.asarray(self.low, dtype=np.float64), np.asarray(self.high, dtype=np.float64))
+
+
+class WorkspaceArrays(NamedTuple):
+    """A `Workspace` as arrays: low (3,), high (3,) float64, world frame, metres; unpacks as (low, high).
+
+    `Dataset.workspace` returns it; `grasping.search_space.Box` holds it as tensors on a device.
+    """
+
+    low: np.ndarray
+    high: np.ndarray
 
 
 class CameraSpec(BaseModel):

@@ -1,27 +1,24 @@
-"""BackboneManifest: what `graspnerf pretrain` writes last into its run folder (its presence = complete)."""
+"""BackboneManifest: what `graspnerf pretrain` writes last into its run folder (its presence = complete),
+and `load_backbone`, which reads such a run back."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal
 
+import torch
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..common.errors import UsageError
+from ..common.run_manifest import DatasetLink, RunManifest
+from ..common.runs import RunDir
 from ..model.config import ModelConfig
+from ..model.load import load_state
+from ..model.visionnerf import VisionNeRF
 from ..model.vit_weights import VitInit
 from .presets import PretrainConfig
 
 BACKBONE_SCHEMA_VERSION = 1
-
-
-class DatasetInput(BaseModel):
-    """One input dataset, by reference and content fingerprint (lineage)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    ref: str = Field(description="Resolved REF, e.g. multi-A-train@v1.")
-    path: str = Field(description="The version folder it was read from.")
-    fingerprint: str = Field(description="The dataset's content fingerprint (sha256 over shard hashes).")
-    scenes: int = Field(description="Scenes in the dataset.")
 
 
 class BackboneMetrics(BaseModel):
@@ -54,16 +51,14 @@ class BackboneMetrics(BaseModel):
     rays_per_s: float = Field(description="Training rays per second over all processes.")
 
 
-class BackboneManifest(BaseModel):
+class BackboneManifest(RunManifest):
     """A trained VisionNeRF (Ω + Φ): config, lineage and final metrics."""
-
-    model_config = ConfigDict(extra="forbid")
 
     kind: Literal["backbone"] = "backbone"
     schema_version: int = BACKBONE_SCHEMA_VERSION
     fingerprint: str = Field(description="sha256 of (inputs, config, code version, ViT init): the skip key.")
-    datasets: list[DatasetInput] = Field(description="Training datasets.")
-    val_datasets: list[DatasetInput] = Field(description="--val-data datasets; empty: held out from training.")
+    datasets: list[DatasetLink] = Field(description="Training datasets.")
+    val_datasets: list[DatasetLink] = Field(description="--val-data datasets; empty: held out from training.")
     heldout: str = Field(description="How the held-out scenes were chosen.")
     workspace_low: tuple[float, float, float]
     workspace_high: tuple[float, float, float]
@@ -78,3 +73,17 @@ class BackboneManifest(BaseModel):
     def model(self) -> ModelConfig:
         """Shapes of Ω and Φ (what VisionNeRF(cfg) needs to load weights.safetensors)."""
         return self.config.model
+
+
+def load_backbone(run_dir: Path, device: torch.device | str = "cpu") -> tuple[VisionNeRF, BackboneManifest]:
+    """A pretrain run -> (VisionNeRF in eval mode on ``device``, its BackboneManifest)."""
+    run = RunDir(Path(run_dir))
+    if not run.path.is_dir():
+        raise UsageError(
+            f"backbone run {run.path} does not exist", hint="pass a folder written by `graspnerf pretrain`"
+        )
+    run.check_kind("backbone", "--backbone")
+    manifest: BackboneManifest = run.load_manifest(BackboneManifest)  # type: ignore[assignment]
+    nerf = VisionNeRF(manifest.model)
+    load_state(nerf, run.load_weights(), f"backbone weights {run.weights_path}")
+    return nerf.to(device).eval(), manifest

@@ -2,29 +2,30 @@
 
 Lineage: dataset (ref + fingerprint) -> backbone run (path + fingerprint, itself naming its
 datasets) -> grasp model (this manifest). With ``--backbone none`` the backbone entry is absent
-and ``backbone_mode`` is ``"joint"``.
+and ``backbone_mode`` is ``"joint"``. `load_transfer_run` reads such a run back (inference/load.py
+dispatches every grasp-model kind).
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Literal
 
+import torch
 from pydantic import BaseModel, ConfigDict, Field
 
+from ..common.errors import ValidationError
+from ..common.run_manifest import DatasetLink, RunManifest
+from ..common.runs import RunDir, recorded_path
 from ..model.config import ModelConfig
+from ..model.grasp_head import GraspSuccessModel
+from ..model.load import load_state
+from ..model.visionnerf import VisionNeRF
 from ..model.vit_weights import VitInit
+from .backbone_manifest import load_backbone
 from .transfer_config import TransferConfig
 
 GRASP_MANIFEST_SCHEMA = 1
-
-
-class DatasetLink(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    ref: str = Field(description="dataset reference 'name@vK' as resolved when the run was made")
-    path: str = Field(description="the dataset version folder")
-    fingerprint: str = Field(description="the dataset's content fingerprint (sha256 over its shards)")
-    scenes: int = Field(ge=0)
 
 
 class BackboneLink(BaseModel):
@@ -45,10 +46,8 @@ class HeldoutMetrics(BaseModel):
     random_top1: float = Field(description="what a candidate chosen at random would get: 1 / candidates")
 
 
-class GraspModelManifest(BaseModel):
+class GraspModelManifest(RunManifest):
     """The manifest of a grasp-model run (`graspnerf transfer`)."""
-
-    model_config = ConfigDict(extra="forbid")
 
     kind: Literal["grasp_model"] = "grasp_model"
     schema_version: int = GRASP_MANIFEST_SCHEMA
@@ -82,3 +81,38 @@ class GraspModelManifest(BaseModel):
     final_loss: float
     heldout: HeldoutMetrics | None = None
     extra: dict[str, Any] = Field(default_factory=dict)
+
+
+def load_transfer_run(
+    run_dir: Path, device: torch.device | str = "cpu"
+) -> tuple[GraspSuccessModel, GraspModelManifest]:
+    """A transfer run -> (GraspSuccessModel in eval mode on ``device``, its GraspModelManifest).
+
+    A frozen-backbone run stores Ψ only; Ω and Φ come from the backbone run it names, whose
+    fingerprint must still be the one recorded (else the grasp model would sit on other weights).
+    """
+    run = RunDir(Path(run_dir))
+    run.check_kind("grasp_model", "--model")
+    manifest: GraspModelManifest = run.load_manifest(GraspModelManifest)  # type: ignore[assignment]
+    state = run.load_weights()
+    if manifest.weights_contents == "head":
+        if manifest.backbone is None:
+            raise ValidationError(f"{run.manifest_path}: weights hold Ψ only but no backbone run is named")
+        nerf, bb = load_backbone(recorded_path(manifest.backbone.path, run.path), device)
+        if bb.fingerprint != manifest.backbone.fingerprint:
+            raise ValidationError(
+                f"backbone run {manifest.backbone.path} changed since this grasp model was trained "
+                f"(fingerprint {bb.fingerprint[:12]} != {manifest.backbone.fingerprint[:12]})",
+                hint="re-run `graspnerf transfer` on the current backbone",
+            )
+        model = GraspSuccessModel(nerf, manifest.config.head)
+        head = {k[len("head.") :]: v for k, v in state.items() if k.startswith("head.")}
+        load_state(model.head, head, f"grasp head weights {run.weights_path}")
+    else:
+        model = GraspSuccessModel(VisionNeRF(manifest.model), manifest.config.head)
+        load_state(model, state, f"grasp model weights {run.weights_path}")
+    # Nothing trains after loading: gradients flow only to x (and d) when the caller asks for them.
+    model.freeze_backbone()
+    for p in model.head.parameters():
+        p.requires_grad_(False)
+    return model.to(device).eval(), manifest

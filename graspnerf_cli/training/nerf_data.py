@@ -81,10 +81,5 @@ def depth_cosines(E: np.ndarray, dirs: torch.Tensor) -> torch.Tensor:
     return dirs @ axis
 
 
-def image_tensor(rgb: np.ndarray, device: torch.device) -> torch.Tensor:
-    """(H, W, 3) uint8 -> (1, 3, H, W) float in [0, 1]."""
-    return torch.from_numpy(rgb).to(device).permute(2, 0, 1)[None].float() / 255.0
-
-
 def psnr(mse: float) -> float:
     return float(-10.0 * np.log10(max(mse, 1e-12)))

@@ -26,16 +26,18 @@ from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError, one_line
 from ..common.precision import Precision, resolve_precision
 from ..common.progress import TrainingProgress
+from ..common.run_manifest import DatasetLink
 from ..common.runs import RunDir, run_path, runs_root
 from ..common.torch_utils import pick_device, seed_everything
 from ..data.store import check_name
 from ..model.config import RenderConfig
+from ..model.grasp_head import images_to_tensor
 from ..model.render import RenderOutput, render_rays, terminated_depth
 from ..model.visionnerf import VisionNeRF
 from ..model.vit_weights import VitInit, init_vit
 from . import ddp
-from .backbone_manifest import BackboneManifest, BackboneMetrics, DatasetInput
-from .nerf_data import Views, box_rays, depth_cosines, heldout_split, image_tensor, load_views, psnr
+from .backbone_manifest import BackboneManifest, BackboneMetrics
+from .nerf_data import Views, box_rays, depth_cosines, heldout_split, load_views, psnr
 from .presets import PretrainConfig
 
 
@@ -94,10 +96,6 @@ def _open(refs: list[str], flag: str):
             raise ValidationError(f"{flag} {ds.ref} has no scenes", hint="generate scenes with `graspnerf gen-scenes`")
         out.append(ds)
     return out
-
-
-def _inputs(datasets) -> list[DatasetInput]:
-    return [DatasetInput(ref=d.ref, path=str(d.path), fingerprint=d.fingerprint, scenes=len(d)) for d in datasets]
 
 
 def _check_compatible(datasets, cfg: PretrainConfig) -> tuple[PretrainConfig, np.ndarray, np.ndarray]:
@@ -174,7 +172,7 @@ class _EvalSet:
         err_all, err_obj = [], []
         for it in self.items:
             for s in range(views.rgb.shape[1]):
-                img = image_tensor(views.rgb[it.scene, s], device)
+                img = images_to_tensor(views.rgb[it.scene, s][None], device)
                 K = torch.from_numpy(views.K[it.scene, s]).float()[None].to(device)
                 E = torch.from_numpy(views.E[it.scene, s]).float()[None].to(device)
                 o, d, near, far = (r[None].to(device) for r in it.rays)
@@ -240,7 +238,7 @@ def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, r
     gt = torch.from_numpy(views.rgb[i, t].reshape(-1, 3)[pix].astype(np.float32) / 255.0)[None].to(device)
     gen = torch.Generator(device=device).manual_seed(int(rng.integers(1 << 62)))
     batch = dict(
-        image=image_tensor(views.rgb[i, s], device),
+        image=images_to_tensor(views.rgb[i, s][None], device),
         K=torch.from_numpy(views.K[i, s]).float()[None].to(device),
         E=torch.from_numpy(views.E[i, s]).float()[None].to(device),
         origins=o[pix].float()[None].to(device),
@@ -312,7 +310,7 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
     cfg = cfg.model_copy(update={"precision": precision.name})  # the fingerprint and manifest say what ran
     box_low = low - cfg.render.box_margin
     box_high = high + cfg.render.box_margin
-    inputs, val_inputs = _inputs(datasets), _inputs(val_datasets)
+    inputs, val_inputs = [DatasetLink.of(d) for d in datasets], [DatasetLink.of(d) for d in val_datasets]
     run = RunDir(req.out or default_out([d.ref for d in datasets], cfg.preset))
 
     seed_everything(cfg.seed)

@@ -29,15 +29,17 @@ from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError, one_line
 from ..common.precision import resolve_precision
 from ..common.progress import TrainingProgress
+from ..common.run_manifest import DatasetLink
 from ..common.runs import RunDir, run_path, runs_root
 from ..common.torch_utils import pick_device, seed_everything
 from ..data.store import check_name
 from ..model.config import ModelConfig
 from ..model.grasp_head import GraspSuccessModel, images_to_tensor
+from ..model.load import encode_observations
 from ..model.visionnerf import VisionNeRF
+from .backbone_manifest import load_backbone
 from .candidates import DOWN, demonstrated_faces, other_top_faces, sample_candidates
-from .grasp_manifest import BackboneLink, DatasetLink, GraspModelManifest, HeldoutMetrics
-from .load import encode_observations, load_backbone, load_grasp_model
+from .grasp_manifest import BackboneLink, GraspModelManifest, HeldoutMetrics
 from .multi_data import open_training_data
 from .transfer_config import TransferConfig
 
@@ -45,9 +47,7 @@ __all__ = [
     "ObservationSet",
     "TransferRequest",
     "TransferTrainer",
-    "encode_observations",
     "execute",
-    "load_grasp_model",
     "run_transfer",
 ]
 
@@ -353,10 +353,6 @@ class TransferTrainer:
         (self.model.head if self.frozen else self.model).load_state_dict(state)
 
 
-def _link(ds: Any) -> DatasetLink:
-    return DatasetLink(ref=ds.ref, path=str(ds.path), fingerprint=ds.fingerprint, scenes=len(ds))
-
-
 def run_transfer(req: TransferRequest) -> dict[str, Any]:
     """Train (or skip, or resume) a grasp-model run; returns a JSON-able summary."""
     return execute(TransferTrainer(req))
@@ -459,9 +455,9 @@ def execute(tr: TransferTrainer) -> dict[str, Any]:
             else None,
             vit_init=tr.vit_init,
             model=tr.model.nerf.cfg,
-            dataset=_link(tr.datasets[0]),
-            datasets=[_link(d) for d in tr.datasets] if len(tr.datasets) > 1 else None,
-            val_dataset=_link(tr.val_ds) if tr.val_ds is not None else None,
+            dataset=DatasetLink.of(tr.datasets[0]),
+            datasets=[DatasetLink.of(d) for d in tr.datasets] if len(tr.datasets) > 1 else None,
+            val_dataset=DatasetLink.of(tr.val_ds) if tr.val_ds is not None else None,
             heldout_scenes=tr.heldout_scenes,
             config=tr.cfg,
             weights_contents=contents,

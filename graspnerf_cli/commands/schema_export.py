@@ -1,4 +1,7 @@
-"""Export the JSON Schema of every manifest model into ``schemas/``. Never write schemas by hand."""
+"""Export the JSON Schema of every manifest model into ``schemas/`` (`graspnerf schema`). Never by hand.
+
+It lives with the command because it imports every stage's manifest models: in `common/` it would
+import upward into every stage."""
 
 from __future__ import annotations
 
@@ -7,7 +10,7 @@ from pathlib import Path
 
 from pydantic import BaseModel
 
-from .atomic import write_text_atomic
+from ..common.atomic import write_text_atomic
 
 
 def manifest_models() -> dict[str, type[BaseModel]]:

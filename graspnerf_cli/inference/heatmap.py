@@ -18,7 +18,8 @@ import torch
 from ..common.atomic import atomic_path
 from ..common.errors import UsageError
 from ..model.grasp_head import GraspSuccessModel
-from .candidates import DOWN, point_in_quads
+from ..sim.cameras import project_points
+from ..training.candidates import DOWN, point_in_quads
 
 
 @dataclass
@@ -95,13 +96,6 @@ def max_on_object(result: HeatmapResult, faces: list[np.ndarray]) -> bool:
     return bool(point_in_quads(top, np.stack(faces), check_height=False)[0])
 
 
-def _project(points: np.ndarray, K: np.ndarray, E: np.ndarray) -> np.ndarray:
-    """World points (N, 3) -> pixels (N, 2) (u = column, v = row; OpenCV pinhole, no distortion)."""
-    cam = points @ E[:3, :3].T + E[:3, 3]
-    uvw = cam @ K.T
-    return uvw[:, :2] / uvw[:, 2:3]
-
-
 THETA_UNIT = "logit units"
 THETA_NOTE = "Θ sums Ψ's logits at 4 points along d: dimensionless, higher = likelier success"
 
@@ -132,11 +126,11 @@ def draw_figure(
     grasp_mark = {"marker": "X", "s": 110, "c": "magenta", "edgecolors": "black", "linewidths": 0.8, "zorder": 5}
     ax0.imshow(rgb)
     for quad in faces:
-        uv = _project(np.asarray(quad, dtype=np.float64), K, E)
+        uv = project_points(np.asarray(quad, dtype=np.float64), K, E)
         ax0.add_patch(Polygon(uv, closed=True, fill=False, edgecolor="cyan", linewidth=1.2))
     handles0 = [Line2D([], [], color="cyan", lw=2, label="top face (ground truth)")]
     if grasp_x is not None:
-        uv = _project(np.asarray(grasp_x, dtype=np.float64)[None], K, E)[0]
+        uv = project_points(np.asarray(grasp_x, dtype=np.float64)[None], K, E)[0]
         ax0.scatter([uv[0]], [uv[1]], **grasp_mark)
         handles0.append(
             Line2D([], [], marker="X", ms=10, mfc="magenta", mec="black", ls="none", label="demonstrated grasp")

@@ -11,9 +11,10 @@ import torch
 
 from ..common.atomic import atomic_path
 from ..common.errors import UsageError, ValidationError
+from ..model.grasp_head import images_to_tensor
 from ..model.render import render_rays
 from ..model.visionnerf import VisionNeRF
-from .nerf_data import box_rays, image_tensor, psnr
+from ..training.nerf_data import box_rays, psnr
 
 
 @torch.no_grad()
@@ -27,7 +28,7 @@ def render_view(
     device = next(model.parameters()).device
     h, w = model.cfg.image_size
     o, d, near, far, hit = box_rays(K_tgt, E_tgt, low, high, (h, w))
-    feats = model.encode(image_tensor(src_rgb, device))
+    feats = model.encode(images_to_tensor(src_rgb[None], device))
     K = torch.from_numpy(K_src).float()[None].to(device)
     E = torch.from_numpy(E_src).float()[None].to(device)
     field = model.field(feats, K, E)
@@ -68,7 +69,7 @@ def render_scene(run: Path, data_ref: str, scene_index: int, png: Path | None, d
     """Render all 6 (source, target) pairs of one scene; write a PNG grid; return the PSNRs (box pixels)."""
     from ..common.torch_utils import pick_device
     from ..data import open_dataset
-    from .load import load_backbone
+    from ..training.backbone_manifest import load_backbone
 
     model, manifest = load_backbone(Path(run), pick_device(device))
     with open_dataset(data_ref) as ds:

@@ -1,0 +1,66 @@
+"""What every run manifest shares: the `RunManifest` base with its checked ``schema_version``, and the
+one `DatasetLink` type by which a run names a dataset it read (lineage).
+
+A manifest class declares ``kind: Literal[...]`` and ``schema_version: int = <ITS VERSION>``; the
+field's default is the version this code writes and the only one it reads. `RunDir.load_manifest`
+checks it before validating anything else, so a run written by an older or newer graspnerf fails
+with one message that names both versions and the fix (as LeRobot's version check does), instead of
+a field error somewhere inside.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class RunManifest(BaseModel):
+    """Base of every run folder's ``manifest.json`` (backbone, grasp_model, eval, declutter, pick_model).
+
+    It adds no fields (so the bytes and JSON Schemas of the manifests stay as they were); it gives
+    every manifest the same reading rules: unknown fields are refused, and `expected_schema_version`
+    is what `RunDir.load_manifest` compares the stored ``schema_version`` against.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    @classmethod
+    def expected_schema_version(cls) -> int:
+        """The schema version this code writes and reads (the ``schema_version`` field's default)."""
+        return int(cls.model_fields["schema_version"].default)
+
+    @classmethod
+    def expected_kind(cls) -> str:
+        return str(cls.model_fields["kind"].default)
+
+    @property
+    def code_version_written(self) -> str:
+        """The graspnerf version that wrote the run, whichever field spells it (``graspnerf_version``;
+        a backbone manifest calls it ``code_version``)."""
+        return str(getattr(self, "graspnerf_version", None) or getattr(self, "code_version", ""))
+
+
+def schema_version_problem(data: dict[str, Any], model: type[RunManifest]) -> tuple[int | None, int] | None:
+    """(found, expected) when ``data``'s schema_version is not the one ``model`` reads, else None."""
+    expected = model.expected_schema_version()
+    found = data.get("schema_version")
+    if found == expected and type(found) is int:
+        return None
+    return (found if type(found) is int else None), expected
+
+
+class DatasetLink(BaseModel):
+    """One dataset a run read, by reference and content fingerprint (lineage)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    ref: str = Field(description="The dataset reference 'name@vK' as resolved when the run was made.")
+    path: str = Field(description="The dataset version folder it was read from.")
+    fingerprint: str = Field(description="The dataset's content fingerprint (sha256 over its shards' hashes).")
+    scenes: int = Field(ge=0, description="Scenes in the dataset.")
+
+    @classmethod
+    def of(cls, ds: Any) -> DatasetLink:
+        """The link to an open `data.Dataset` (anything with ref, path, fingerprint and a length)."""
+        return cls(ref=ds.ref, path=str(ds.path), fingerprint=ds.fingerprint, scenes=len(ds))

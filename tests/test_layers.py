@@ -1,0 +1,110 @@
+"""Package boundaries: no import cycle between modules, and no package imports one above it.
+
+The order (lowest first) is the one docs/CONTRACTS.md states. Imports inside functions count too:
+a lazy import is still a dependency.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+from typing import get_args
+
+import graspnerf_cli
+
+LAYERS = [
+    "common",
+    "sim",
+    "data",
+    "model",
+    "training",
+    "baselines",
+    "inference",
+    "grasping",
+    "reporting",
+    "commands",
+    "cli",
+    "__main__",
+]
+ROOT = Path(graspnerf_cli.__file__).parent
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for path in ROOT.rglob("*.py"):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(("graspnerf_cli", *parts))] = path
+    return out
+
+
+def _imports(mods: dict[str, Path]) -> dict[str, set[str]]:
+    edges: dict[str, set[str]] = {}
+    for name, path in mods.items():
+        pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        found: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)]
+                    target = ".".join(base) + (f".{node.module}" if node.module else "")
+                else:
+                    target = node.module or ""
+                for alias in node.names:
+                    sub = f"{target}.{alias.name}"
+                    found.add(sub if sub in mods else target)
+            elif isinstance(node, ast.Import):
+                found.update(a.name for a in node.names)
+        edges[name] = {t for t in found if t in mods and t != name}
+    return edges
+
+
+def _layer(module: str) -> int | None:
+    parts = module.split(".")
+    if len(parts) == 1:
+        return None  # graspnerf_cli/__init__.py (the version): importable from anywhere
+    return LAYERS.index(parts[1])
+
+
+def test_every_package_has_a_layer() -> None:
+    assert {m.split(".")[1] for m in _modules() if "." in m} <= set(LAYERS)
+
+
+def test_no_import_from_a_lower_package_into_a_higher_one() -> None:
+    bad = []
+    for a, targets in _imports(_modules()).items():
+        for b in targets:
+            la, lb = _layer(a), _layer(b)
+            if la is not None and lb is not None and lb > la:
+                bad.append(f"{a} imports {b}")
+    assert not bad, "\n".join(sorted(bad))
+
+
+def test_no_module_import_cycle() -> None:
+    edges = _imports(_modules())
+    state: dict[str, int] = {}
+    cycles = []
+
+    def visit(node: str, stack: list[str]) -> None:
+        state[node] = 1
+        for nxt in sorted(edges[node]):
+            if state.get(nxt) == 1:
+                cycles.append(
+                    " -> ".join(stack[stack.index(nxt) :] + [node, nxt]) if nxt in stack else f"{node} -> {nxt}"
+                )
+            elif nxt not in state:
+                visit(nxt, [*stack, node])
+        state[node] = 2
+
+    for node in sorted(edges):
+        if node not in state:
+            visit(node, [])
+    assert not cycles, "\n".join(cycles)
+
+
+def test_method_registry_names_the_configs_methods() -> None:
+    from graspnerf_cli.grasping.config import Method
+    from graspnerf_cli.grasping.methods import METHODS
+
+    assert tuple(METHODS) == get_args(Method)
