@@ -171,13 +171,14 @@ def read_lineage(run_dir: Path) -> ModelLineage:
             f"backbone run {bb.path} named by {run.manifest_path} is missing",
             hint="restore it, or re-run `graspnerf transfer` on an existing backbone",
         )
-    bm: BackboneManifest = bb.load_manifest(BackboneManifest)  # type: ignore[assignment]
-    if bm.fingerprint != link.fingerprint:
+    found = bb.read_manifest_json().get("fingerprint")  # a replaced run says so before its fields are read
+    if found != link.fingerprint:
         raise ValidationError(
             f"backbone run {bb.path} changed since grasp model {run.path} was trained "
-            f"(fingerprint {bm.fingerprint[:12]} != {link.fingerprint[:12]})",
+            f"(fingerprint {str(found)[:12]} != {link.fingerprint[:12]})",
             hint="re-run `graspnerf transfer` on the current backbone",
         )
+    bm: BackboneManifest = bb.load_manifest(BackboneManifest)  # type: ignore[assignment]
     bds = [_linked(d, bb.path) for d in bm.datasets]
     return ModelLineage(
         path=str(run.path),
