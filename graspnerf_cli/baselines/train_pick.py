@@ -25,7 +25,7 @@ from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.progress import TrainingProgress
 from ..common.run_manifest import DatasetLink
-from ..common.runs import RunDir, runs_root
+from ..common.runs import RunDir, resume_checkpoint, runs_root
 from ..common.torch_utils import pick_device, seed_everything
 from ..model.load import load_state
 from .heightmap import check_has_depth, scene_heightmap
@@ -115,16 +115,13 @@ def train_pick(req: PickRequest, log=print) -> dict[str, Any]:
     optim = torch.optim.Adam(model.net.parameters(), lr=cfg.lr)
     step = 0
     if action == "resume":
-        ckpt = run.load_checkpoint()
-        if ckpt.get("kind") != PICK_KIND or ckpt.get("fingerprint") != fp:
-            raise UsageError(
-                f"the checkpoint in {run.path} belongs to another config or other inputs",
-                hint="resume with the same options, or pass --force to start over",
-            )
-        model.net.load_state_dict(ckpt["net"])
-        optim.load_state_dict(ckpt["optim"])
-        step = int(ckpt["step"])
-        run.truncate_metrics(step)
+
+        def restore(ckpt: dict[str, Any]) -> int:
+            model.net.load_state_dict(ckpt["net"])
+            optim.load_state_dict(ckpt["optim"])
+            return int(ckpt["step"])
+
+        step, ckpt = resume_checkpoint(run, fp, restore, cfg.steps, kind=PICK_KIND)
         t0 -= float(ckpt.get("wall_time_s", 0.0))
     rows, cols = model.grid.shape
     loss = float("nan")

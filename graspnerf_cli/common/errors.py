@@ -33,6 +33,10 @@ class ValidationError(GraspNerfError):
     exit_code = 2
 
 
+class CheckpointError(ValidationError):
+    """A checkpoint that ``--resume`` cannot continue from: another run's, or one that does not fit."""
+
+
 class DataCorruptionError(GraspNerfError):
     """A file whose bytes or structure do not match its manifest: exit code 3."""
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ from pydantic import BaseModel
 from pydantic import ValidationError as PydanticValidationError
 
 from .atomic import atomic_path, ensure_writable_dir, write_bytes_atomic, write_json_atomic, write_text_atomic
-from .errors import StorageError, UsageError, ValidationError, one_line, storage_failure
+from .errors import CheckpointError, StorageError, UsageError, ValidationError, one_line, storage_failure
 from .locks import LOCK_NAME, FolderLock
 from .run_manifest import RunManifest, schema_version_problem
 
@@ -316,6 +317,44 @@ class RunDir:
 
     def write_manifest(self, manifest: BaseModel) -> None:
         write_text_atomic(self.manifest_path, manifest.model_dump_json(indent=2) + "\n")
+
+
+def resume_checkpoint(
+    run: RunDir,
+    fingerprint: str,
+    restore: Callable[[dict[str, Any]], int],
+    total_steps: int,
+    *,
+    kind: str | None = None,
+    truncate_metrics: bool = True,
+) -> tuple[int, dict[str, Any]]:
+    """Continue ``run`` from its latest checkpoint (what every training stage's ``--resume`` does).
+
+    The checkpoint must be this run's (its ``fingerprint``, and its ``kind`` when given); ``restore``
+    loads its state into the stage's model and optimiser and returns its step, which must lie in
+    0..``total_steps``. metrics.jsonl is cut back to that step. Returns (step, checkpoint). Anything
+    that does not fit is one `CheckpointError` (exit 2) naming the file.
+    """
+    path = run.latest_checkpoint_path()
+    ckpt = run.load_checkpoint()
+    if ckpt.get("fingerprint") != fingerprint or (kind is not None and ckpt.get("kind") != kind):
+        raise CheckpointError(
+            f"checkpoint {path} belongs to another config or other inputs",
+            hint="resume with the same options, or pass --force to start over",
+        )
+    try:
+        step = int(restore(ckpt))
+        if not 0 <= step <= total_steps:
+            raise ValueError(f"step {step} is outside 0..{total_steps}")
+    except (KeyError, RuntimeError, ValueError, TypeError) as exc:
+        what = f"field {exc} is missing" if isinstance(exc, KeyError) else one_line(exc)
+        raise CheckpointError(
+            f"checkpoint {path} does not fit this run: {what}",
+            hint="delete it to fall back to the previous one, or start over with --force",
+        ) from exc
+    if truncate_metrics:
+        run.truncate_metrics(step)
+    return step, ckpt
 
 
 def recorded_path(value: str | Path, manifest_dir: Path) -> Path:

@@ -23,11 +23,11 @@ from torch import nn
 
 from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
-from ..common.errors import TrainingDivergedError, UsageError, ValidationError, one_line
+from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.precision import Precision, resolve_precision
 from ..common.progress import TrainingProgress
 from ..common.run_manifest import DatasetLink
-from ..common.runs import RunDir, run_path, runs_root
+from ..common.runs import RunDir, resume_checkpoint, run_path, runs_root
 from ..common.torch_utils import pick_device, seed_everything
 from ..data.store import check_name
 from ..model.config import RenderConfig
@@ -355,26 +355,13 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
         opt = torch.optim.Adam([{"params": enc_params, "lr": 0.0}, {"params": list(model.mlp.parameters()), "lr": 0.0}])
         start = 0
         if status == "resume":
-            ckpt = run.load_checkpoint()
-            if ckpt.get("fingerprint") != fp:
-                raise ValidationError(
-                    f"checkpoint {run.latest_checkpoint_path()} belongs to another config or inputs",
-                    hint="resume with the same options, or pass --force to start over",
-                )
-            try:
+
+            def restore(ckpt: dict[str, Any]) -> int:
                 model.load_state_dict(ckpt["model"])
                 opt.load_state_dict(ckpt["optimizer"])
-                start = int(ckpt["step"])
-                if not 0 <= start <= cfg.steps:
-                    raise ValueError(f"step {start} is outside 0..{cfg.steps}")
-            except (KeyError, RuntimeError, ValueError, TypeError) as exc:
-                what = f"field {exc} is missing" if isinstance(exc, KeyError) else one_line(exc)
-                raise ValidationError(
-                    f"checkpoint {run.latest_checkpoint_path()} does not fit the model: {what}",
-                    hint="delete it to fall back to the previous one, or start over with --force",
-                ) from exc
-            if info.is_main:
-                run.truncate_metrics(start)
+                return int(ckpt["step"])
+
+            start, _ = resume_checkpoint(run, fp, restore, cfg.steps, truncate_metrics=info.is_main)
 
         window: list[tuple[float, float]] = []
         depth_window: list[float] = []

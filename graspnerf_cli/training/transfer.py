@@ -26,11 +26,11 @@ import torch.nn.functional as F
 
 from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
-from ..common.errors import TrainingDivergedError, UsageError, ValidationError, one_line
+from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.precision import resolve_precision
 from ..common.progress import TrainingProgress
 from ..common.run_manifest import DatasetLink
-from ..common.runs import RunDir, run_path, runs_root
+from ..common.runs import RunDir, resume_checkpoint, run_path, runs_root
 from ..common.torch_utils import pick_device, seed_everything
 from ..data.store import check_name
 from ..model.config import ModelConfig
@@ -407,25 +407,13 @@ def execute(tr: TransferTrainer) -> dict[str, Any]:
 
         step = 0
         if action == "resume":
-            ckpt = run.load_checkpoint()
-            if ckpt.get("fingerprint") != fp:
-                raise UsageError(
-                    f"the checkpoint in {run.path} belongs to another config or other inputs",
-                    hint="resume with the same options, or pass --force to start over",
-                )
-            try:
+
+            def restore(ckpt: dict[str, Any]) -> int:
                 tr.load_trainable_state(ckpt["trainable"])
                 tr.optim.load_state_dict(ckpt["optim"])
-                step = int(ckpt["step"])
-                if not 0 <= step <= tr.total_steps:
-                    raise ValueError(f"step {step} is outside 0..{tr.total_steps}")
-            except (KeyError, RuntimeError, ValueError, TypeError) as exc:
-                what = f"field {exc} is missing" if isinstance(exc, KeyError) else one_line(exc)
-                raise ValidationError(
-                    f"checkpoint {run.latest_checkpoint_path()} does not fit this run: {what}",
-                    hint="delete it to fall back to the previous one, or start over with --force",
-                ) from exc
-            run.truncate_metrics(step)
+                return int(ckpt["step"])
+
+            step, _ = resume_checkpoint(run, fp, restore, tr.total_steps)
 
         t0 = time.perf_counter()
         tr.build_caches()
