@@ -25,22 +25,18 @@ FORCE_FLAG=()
 case "$PRESET" in
   smoke) # wiring only: tiny data, a few steps
     TRAIN_EP=4; TEST_SO=2; TASKS=(single-test)
-    PRETRAIN=(--preset smoke); TRANSFER=(--preset smoke --set epochs=1); TRANSFER_FROZEN=("${TRANSFER[@]}")
+    PRETRAIN=(--preset smoke); TRANSFER=(--preset smoke --override epochs=1); TRANSFER_FROZEN=("${TRANSFER[@]}")
     EVAL=(--preset smoke --candidates 256) ;;
   quick) # real numbers in minutes on a CPU: the smoke-sized network, trained for longer
     TRAIN_EP=20; TEST_SO=6; TASKS=(single-test multi-A-test)
-    mkdir -p "$HOME_DIR"
-    # Held-out PSNR only at the end (the smoke preset evaluates every 3 steps).
-    echo '{"eval_every": 1000, "eval_scenes": 4, "val_scenes": 4, "checkpoint_every": 100, "log_every": 10}' \
-      > "$HOME_DIR/pretrain-quick.json"
-    PRETRAIN=(--preset smoke --steps 1500 --rays 256 --config "$HOME_DIR/pretrain-quick.json")
-    TRANSFER_FROZEN=(--preset smoke --set epochs=40 --set eval_every_epochs=40)
-    # No-NeRF: the ViT-free CNN Θ with near-surface negatives (docs/RESULTS.md, session 3), the best
-    # of the two measured at this scale: so 7.4 / mo-A 9.4 mm against 16.6 / 30.6 for the ViT model.
-    TRANSFER=(--preset smoke --set epochs=12 --set eval_every_epochs=12 --set joint_model.vit_name=none
-              --set joint_model.local_dim=32 --set joint_model.local_layers=4 --set joint_model.mlp_width=128
-              --set joint_model.mlp_blocks=3 --set head.width=128 --set candidates=1024 --set near_negatives=256)
-    EVAL=(--preset cpu --candidates 4096) ;;
+    # The `quick` presets are in graspnerf_cli/presets.py (`graspnerf pretrain --help` lists them):
+    # pretrain 1500 steps with held-out PSNR only at the end; the frozen head 40 epochs; no-NeRF is the
+    # ViT-free CNN Θ with near-surface negatives (`quick-nonerf`, the better of the two measured at
+    # this scale: docs/RESULTS.md, session 3); evaluation: the cpu preset with 4096 candidates.
+    PRETRAIN=(--preset quick)
+    TRANSFER_FROZEN=(--preset quick)
+    TRANSFER=(--preset quick-nonerf)
+    EVAL=(--preset quick) ;;
   *) echo "unknown PRESET=$PRESET (use quick or smoke)" >&2; exit 2 ;;
 esac
 GEN=(--image-size 64x80 --shard-size 50)

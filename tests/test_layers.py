@@ -21,6 +21,7 @@ LAYERS = [
     "baselines",
     "inference",
     "grasping",
+    "presets",
     "reporting",
     "commands",
     "cli",

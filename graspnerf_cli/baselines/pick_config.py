@@ -7,13 +7,13 @@ overridden with ``--set key=value``; the resolved config is stored in the run's 
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
-from pydantic import ValidationError as PydanticValidationError
 
 from ..common.errors import UsageError
-from ..common.overrides import apply_overrides
+from ..common.overrides import resolve_config
 
 PresetName = Literal["smoke", "cpu", "paper"]
 
@@ -50,15 +50,21 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def resolve_pick_config(preset: str = "cpu", overrides: list[str] | None = None) -> PickConfig:
-    """The preset's config with ``key=value`` overrides."""
+def resolve_pick_config(
+    preset: str = "cpu",
+    overrides: list[str] | None = None,
+    *,
+    config_file: Path | None = None,
+    base: dict[str, Any] | None = None,
+) -> PickConfig:
+    """The preset's config < ``base`` < ``config_file`` < ``key=value`` overrides."""
     if preset not in PRESETS:
         raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
-    data: dict[str, Any] = {"preset": preset, **PRESETS[preset]}
-    apply_overrides(data, overrides, "steps=100")
-    try:
-        return PickConfig.model_validate(data)
-    except PydanticValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise UsageError(f"pick config field '{where}': {first['msg']}", hint="fix the --set value") from exc
+    return resolve_config(
+        PickConfig,
+        [{"preset": preset, **PRESETS[preset]}, base or {}],
+        config_file=config_file,
+        overrides=overrides,
+        what="pick",
+        example="steps=100",
+    )

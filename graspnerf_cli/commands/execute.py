@@ -11,7 +11,16 @@ from ..common.cli_support import console, err_console, handle_errors, print_json
 from ..common.errors import UsageError
 from .choices import PRECISION_HELP, PrecisionChoice
 from .data import SetChoice, parse_image_size
-from .optimize import HALVING_HELP, PresetChoice, _config, _views
+from .optimize import (
+    CONFIG_OPTION,
+    HALVING_HELP,
+    OPT_PRESET_HELP,
+    OVERRIDE_OPTION,
+    PresetChoice,
+    _base_preset,
+    _config,
+    _views,
+)
 
 
 class DeclutterMethod(str, Enum):
@@ -29,13 +38,21 @@ def execute(
     direction: tuple[float, float, float] = typer.Option(
         (0.0, 0.0, -1.0), "--direction", help="Unit approach direction DX DY DZ (paper: 0 0 -1)."
     ),
+    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
+    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
     json_out: bool = typer.Option(False, "--json", help="Print the outcome as one JSON document."),
 ) -> None:
-    """Rebuild a dataset scene in pybullet and execute one suction grasp (guarded move, suction, lift)."""
-    from ..grasping.execute_scene import execute_on_scene
-    from ..sim.execute import REASON_TEXT
+    """Rebuild a dataset scene in pybullet and execute one suction grasp (guarded move, suction, lift).
 
-    doc = execute_on_scene(data, scene, grasp, direction)
+    --config / --override set the gripper and protocol (GripperConfig fields, e.g. cup_radius=0.01)."""
+    from ..common.overrides import resolve_config
+    from ..grasping.execute_scene import execute_on_scene
+    from ..sim.execute import REASON_TEXT, GripperConfig
+
+    gripper = resolve_config(
+        GripperConfig, [], config_file=config, overrides=override, what="gripper", example="cup_radius=0.01"
+    )
+    doc = execute_on_scene(data, scene, grasp, direction, gripper=gripper)
     if json_out:
         print_json(doc)
         return
@@ -66,16 +83,16 @@ def declutter(
     method: DeclutterMethod = typer.Option(
         DeclutterMethod.gradient, "--method", help="gradient, random, cem, or oracle (centre of a top face)."
     ),
-    views: int = typer.Option(3, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i)."),
+    views: int | None = typer.Option(None, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i) (default)."),
     max_failures: int = typer.Option(2, "--max-failures", help="End an episode after this many failures in a row."),
     image_size: str = typer.Option("128x160", "--image-size", help="Simulator image size HxW (the model's)."),
-    preset: PresetChoice = typer.Option(
-        PresetChoice.cpu, "--preset", help="Optimiser preset: smoke 256 candidates; cpu 2048; paper 8192."
-    ),
+    preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help="Optimiser preset: " + OPT_PRESET_HELP),  # type: ignore[valid-type]
+    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
+    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
     candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
     steps: int | None = typer.Option(None, "--steps", help="Optimisation steps (paper: 16)."),
     halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
-    precision: PrecisionChoice = typer.Option(PrecisionChoice.auto, "--precision", help=PRECISION_HELP),
+    precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP + " Default: auto."),
     out: Path | None = typer.Option(
         None, "--out", help="Run folder. Default: runs/declutter/<model>--<set>--<method>-<views>v."
     ),
@@ -91,13 +108,13 @@ def declutter(
         raise UsageError(f"--method {method.value} needs --model", hint="pass a grasp model run, or --method oracle")
     opt = "gradient" if method is DeclutterMethod.oracle else method.value
     cfg = _config(
-        preset.value, views=_views(views), method=opt, candidates=candidates, steps=steps, record=None, lr=None,
-        decay=None, seed=None, halving=halving, precision=precision.value,
+        preset.value, config, override, views=_views(views), method=opt, candidates=candidates, steps=steps,
+        halving=halving, precision=precision.value if precision else None,
     )  # fmt: skip
     log = (lambda msg: None) if json_out else (lambda msg: err_console.print(msg, highlight=False))
     manifest, status = run_declutter(
         model, object_set.value, episodes, method.value, cfg, seed=seed, max_failures=max_failures,
-        image_size=parse_image_size(image_size), out=out, preset=preset.value, force=force, device=device, log=log,
+        image_size=parse_image_size(image_size), out=out, preset=_base_preset(preset.value), force=force, device=device, log=log,
     )  # fmt: skip
     if json_out:
         print_json({"status": "skipped" if status == "skip" else "done", **manifest.model_dump(mode="json")})

@@ -2,20 +2,16 @@
 
 from __future__ import annotations
 
-from enum import Enum
 from pathlib import Path
 
 import typer
 
 from ..common.cli_support import err_console, handle_errors, print_json
 from ..common.errors import UsageError
-from .choices import PRECISION_HELP, PrecisionChoice
+from .choices import PRECISION_HELP, PrecisionChoice, config_options, preset_choice, preset_help
 
-
-class PresetChoice(str, Enum):
-    smoke = "smoke"
-    cpu = "cpu"
-    paper = "paper"
+PresetChoice = preset_choice("transfer")
+CONFIG_OPTION, OVERRIDE_OPTION = config_options()
 
 
 def _backbone_path(text: str) -> Path | None:
@@ -38,18 +34,16 @@ def transfer(
         help="Training dataset REF (name, name@vK or folder); repeatable: the scenes of all are concatenated "
         "(same image size and workspace).",
     ),
-    preset: PresetChoice = typer.Option(
-        PresetChoice.cpu, "--preset", help="smoke (seconds), cpu (default), paper (250 epochs)."
-    ),
+    preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=preset_help("transfer")),  # type: ignore[valid-type]
+    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
+    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
     out: Path | None = typer.Option(
         None, "--out", help="Run folder. Default: runs/grasp/<data>[+<data>...]--<backbone>--<preset>."
     ),
     val_data: str | None = typer.Option(
         None, "--val-data", help="Held-out dataset REF; default: hold out the last episodes of --data."
     ),
-    set_: list[str] = typer.Option(
-        [], "--set", help="Override a config field, key=value (e.g. epochs=5, head.width=128)."
-    ),
+    set_: list[str] = typer.Option([], "--set", help="Deprecated: --override (the same KEY=VALUE)."),
     vit_weights: Path | None = typer.Option(
         None, "--vit-weights", help="ViT initial weights (.safetensors/.pth); --backbone none only."
     ),
@@ -60,10 +54,14 @@ def transfer(
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
 ) -> None:
     """Train the grasp-success head Ψ on a frozen VisionNeRF (or, with --backbone none, Ω, Φ, Ψ jointly)."""
+    from ..common.overrides import deprecated_set
+    from ..presets import build_config
     from ..training.transfer import TransferRequest, run_transfer
-    from ..training.transfer_config import resolve_transfer_config
 
-    cfg = resolve_transfer_config(preset.value, [*set_, *([f"precision={precision.value}"] if precision else [])])
+    items = [*deprecated_set(set_, lambda m: err_console.print(m, highlight=False)), *override]
+    cfg = build_config(
+        "transfer", preset.value, config_file=config, overrides=items, precision=precision.value if precision else None
+    )
     req = TransferRequest(
         data=data[0] if len(data) == 1 else list(data),
         backbone=_backbone_path(backbone),

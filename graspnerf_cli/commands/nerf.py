@@ -8,13 +8,10 @@ from pathlib import Path
 import typer
 
 from ..common.cli_support import err_console, handle_errors, print_json
-from .choices import PRECISION_HELP, PrecisionChoice
+from .choices import PRECISION_HELP, PrecisionChoice, config_options, preset_choice, preset_help
 
-
-class PresetChoice(str, Enum):
-    smoke = "smoke"
-    cpu = "cpu"
-    paper = "paper"
+PresetChoice = preset_choice("pretrain")
+CONFIG_OPTION, OVERRIDE_OPTION = config_options()
 
 
 class DeviceChoice(str, Enum):
@@ -34,8 +31,9 @@ def pretrain(
     val_data: list[str] = typer.Option(
         [], "--val-data", help="Held-out dataset REF (repeatable). Default: hold out the last episodes of --data."
     ),
-    preset: PresetChoice = typer.Option(PresetChoice.cpu, "--preset", help="smoke (seconds), cpu (default), paper."),
-    config: Path | None = typer.Option(None, "--config", help="JSON file of PretrainConfig fields over the preset."),
+    preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=preset_help("pretrain")),  # type: ignore[valid-type]
+    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
+    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
     out: Path | None = typer.Option(None, "--out", help="Run folder. Default: runs/nerf/<datasets>--<preset>."),
     resume: bool = typer.Option(False, "--resume", help="Continue from the run's last checkpoint."),
     force: bool = typer.Option(False, "--force", help="Redo the run even if an identical one exists."),
@@ -61,11 +59,11 @@ def pretrain(
     """Train the VisionNeRF (Ω encoder + Φ MLP) for novel-view synthesis on the three cameras.
 
     An identical finished run (same inputs, config and code version) is reused; --force redoes it."""
-    from ..training.presets import resolve_config
+    from ..presets import build_config
     from ..training.pretrain import PretrainRequest
     from ..training.pretrain import pretrain as run_pretrain
 
-    overrides = {
+    flags = {
         "steps": steps,
         "rays_per_step": rays,
         "lr_omega": lr_omega,
@@ -75,7 +73,7 @@ def pretrain(
         "seed": seed,
         "depth_weight": depth_weight,
     }
-    cfg = resolve_config(preset.value, config, overrides)
+    cfg = build_config("pretrain", preset.value, config_file=config, overrides=override, **flags)
     req = PretrainRequest(
         data=list(data),
         config=cfg,

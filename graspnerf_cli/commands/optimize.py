@@ -9,7 +9,7 @@ import typer
 
 from ..common.cli_support import console, err_console, handle_errors, print_json
 from ..common.errors import UsageError
-from .choices import PRECISION_HELP, PrecisionChoice
+from .choices import PRECISION_HELP, PrecisionChoice, config_options, preset_choice
 
 
 class MethodChoice(str, Enum):
@@ -18,14 +18,12 @@ class MethodChoice(str, Enum):
     cem = "cem"
 
 
-class PresetChoice(str, Enum):
-    smoke = "smoke"
-    cpu = "cpu"
-    paper = "paper"
+PresetChoice = preset_choice("optimize")
+CONFIG_OPTION, OVERRIDE_OPTION = config_options()
 
 
-def _views(views: int) -> int:
-    if views not in (1, 3):
+def _views(views: int | None) -> int | None:
+    if views is not None and views not in (1, 3):
         raise UsageError(f"--views {views} is not 1 or 3", hint="1: Θ(g, o_1); 3: Σ_i Θ(g, o_i)")
     return views
 
@@ -41,25 +39,25 @@ def _scenes(text: str | None) -> list[int] | None:
         ) from exc
 
 
+OPT_PRESET_HELP = "smoke: 256 candidates; cpu: 2048, halving 2,4,6,8; paper: 8192; quick: the quickstart's (cpu, 4096)."
 HALVING_HELP = (
     "Successive halving: after each listed step drop the lower-scoring half, e.g. 2,4,6,8; 'off' = none "
     "(cpu preset: 2,4,6,8 for gradient ascent)."
 )
 
 
-def _config(preset: str, **kw):
-    from ..grasping.config import make_config, parse_steps, preset_values
+def _config(preset: str, config: Path | None, override: list[str], **flags):
+    """The OptimizeConfig of ``--preset`` (any optimize preset of the registry) < --config < --override < flags."""
+    from ..presets import build_config
 
-    record = kw.pop("record")
-    halving = kw.pop("halving", None)
-    preset_kw = preset_values(preset, kw.get("method") or "gradient", kw.get("steps"))
-    values = {**preset_kw, **{k: v for k, v in kw.items() if v is not None}}
-    if record is not None:
-        values["record"] = parse_steps(record)
-    if halving is not None:
-        off = halving.strip().lower() in ("off", "none", "")
-        values["halving"] = () if off else parse_steps(halving, "--halving", "2,4,6,8")
-    return make_config(**values)
+    return build_config("optimize", preset, config_file=config, overrides=override, **flags)
+
+
+def _base_preset(preset: str) -> str:
+    """The base preset a registry preset starts from: what evaluate and declutter record."""
+    from ..presets import get_preset
+
+    return get_preset("optimize", preset).base
 
 
 def _log(quiet: bool):
@@ -74,8 +72,8 @@ def optimize(
     observation: list[Path] = typer.Option(
         [], "--observation", help="Image files (PNG/JPG) plus one camera file (.json/.npz with K, extrinsics)."
     ),
-    views: int = typer.Option(3, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i)."),
-    method: MethodChoice = typer.Option(MethodChoice.gradient, "--method", help="gradient, random or cem."),
+    views: int | None = typer.Option(None, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i) (default)."),
+    method: MethodChoice | None = typer.Option(None, "--method", help="gradient (default), random or cem."),
     candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
     steps: int | None = typer.Option(None, "--steps", help="Optimisation steps (paper: 16)."),
     record: str | None = typer.Option(None, "--record", help="Steps after which the top five are kept (8,12,16)."),
@@ -84,10 +82,10 @@ def optimize(
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates."),
     halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
     nms_mm: float | None = typer.Option(None, "--nms-mm", help="Top five at least this many mm apart (0: paper)."),
-    precision: PrecisionChoice = typer.Option(PrecisionChoice.auto, "--precision", help=PRECISION_HELP),
-    preset: PresetChoice = typer.Option(
-        PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu: 2048, halving 2,4,6,8; paper: 8192."
-    ),
+    precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP + " Default: auto."),
+    preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=OPT_PRESET_HELP),  # type: ignore[valid-type]
+    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
+    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
     out: Path | None = typer.Option(None, "--out", help="Write the grasps: FILE.json, or FILE.h5 for many scenes."),
     force: bool = typer.Option(False, "--force", help="Redo even if --out holds this exact result."),
     device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
@@ -97,8 +95,9 @@ def optimize(
     from ..grasping.grasps import optimize_grasps
 
     cfg = _config(
-        preset.value, views=_views(views), method=method.value, candidates=candidates, steps=steps,
-        record=record, lr=lr, decay=decay, seed=seed, halving=halving, nms_mm=nms_mm, precision=precision.value,
+        preset.value, config, override, views=_views(views), method=method.value if method else None,
+        candidates=candidates, steps=steps, record=record, lr=lr, decay=decay, seed=seed, halving=halving,
+        nms_mm=nms_mm, precision=precision.value if precision else None,
     )  # fmt: skip
     output, status = optimize_grasps(
         model, cfg, data_ref=data, scenes=_scenes(scenes), observation=observation or None, out=out,
@@ -123,9 +122,9 @@ def optimize(
 def evaluate(
     model: Path = typer.Option(..., "--model", help="Grasp model run folder (from `graspnerf transfer`)."),
     data: str = typer.Option(..., "--data", help="Labelled test dataset REF (with ground-truth top faces)."),
-    views: int = typer.Option(3, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i)."),
-    method: MethodChoice = typer.Option(
-        MethodChoice.gradient, "--method", help="gradient (paper), random (best initial candidate), cem."
+    views: int | None = typer.Option(None, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i) (default)."),
+    method: MethodChoice | None = typer.Option(
+        None, "--method", help="gradient (paper, default), random (best initial candidate), cem."
     ),
     scenes: str | None = typer.Option(None, "--scenes", help="Scene indices, e.g. 0,3,5 (default: all)."),
     candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
@@ -136,10 +135,10 @@ def evaluate(
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates (scene i: seed + i)."),
     halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
     nms_mm: float | None = typer.Option(None, "--nms-mm", help="Top five at least this many mm apart (0: paper)."),
-    precision: PrecisionChoice = typer.Option(PrecisionChoice.auto, "--precision", help=PRECISION_HELP),
-    preset: PresetChoice = typer.Option(
-        PresetChoice.cpu, "--preset", help="smoke: 256 candidates; cpu: 2048, halving 2,4,6,8; paper: 8192."
-    ),
+    precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP + " Default: auto."),
+    preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=OPT_PRESET_HELP),  # type: ignore[valid-type]
+    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
+    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
     out: Path | None = typer.Option(
         None, "--out", help="Eval run folder. Default: runs/eval/<model>--<data>--<method>-<views>v."
     ),
@@ -158,11 +157,12 @@ def evaluate(
     from ..grasping.evaluate import summary_lines
 
     cfg = _config(
-        preset.value, views=_views(views), method=method.value, candidates=candidates, steps=steps,
-        record=record, lr=lr, decay=decay, seed=seed, halving=halving, nms_mm=nms_mm, precision=precision.value,
+        preset.value, config, override, views=_views(views), method=method.value if method else None,
+        candidates=candidates, steps=steps, record=record, lr=lr, decay=decay, seed=seed, halving=halving,
+        nms_mm=nms_mm, precision=precision.value if precision else None,
     )  # fmt: skip
     manifest, status, run_dir = run_evaluate(
-        model, data, out, cfg, preset=preset.value, scenes=_scenes(scenes), force=force, device=device,
+        model, data, out, cfg, preset=_base_preset(preset.value), scenes=_scenes(scenes), force=force, device=device,
         log=_log(json_out), progress=not json_out,
     )  # fmt: skip
     if os.environ.get("RANK", "0") != "0":

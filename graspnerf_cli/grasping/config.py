@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from pathlib import Path
+from typing import Any, Literal
 
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ..common.errors import UsageError
+from ..common.overrides import apply_overrides, config_keys, merge, read_config_file
 
 Method = Literal["gradient", "random", "cem"]
 
@@ -139,3 +141,43 @@ def parse_steps(text: str, flag: str = "--record", example: str = "8,12,16") -> 
         return tuple(int(s) for s in text.split(",") if s.strip())
     except ValueError as exc:
         raise UsageError(f"invalid {flag} {text!r}: expected comma-separated steps, e.g. {example}") from exc
+
+
+def resolve_optimize_config(
+    preset: str,
+    *,
+    config_file: Path | None = None,
+    overrides: list[str] | None = None,
+    base: dict[str, Any] | None = None,
+    record: str | None = None,
+    halving: str | None = None,
+    **flags: Any,
+) -> OptimizeConfig:
+    """preset < ``base`` (a derived preset's values) < --config file < --override items < flags.
+
+    ``flags`` are OptimizeConfig fields from the command's own options (None: not given); ``record``
+    and ``halving`` are their comma-separated texts. The preset's halving is gradient ascent's, and a
+    run of fewer steps keeps only the halving steps before its last (`preset_values`), whichever layer
+    sets the method and the steps.
+    """
+    if preset not in PRESETS:
+        raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
+    extra: dict[str, Any] = dict(base or {})
+    if config_file is not None:
+        extra = merge(extra, read_config_file(config_file, "optimize"))
+    apply_overrides(extra, overrides, "top_k=10")
+    unknown = [k for k in extra if k not in OptimizeConfig.model_fields]
+    if unknown:
+        raise UsageError(
+            f"unknown optimize config key '{unknown[0]}'", hint=f"valid keys: {', '.join(config_keys(OptimizeConfig))}"
+        )
+    given = {k: v for k, v in flags.items() if v is not None}
+    method = given.get("method", extra.get("method", "gradient"))
+    steps = given.get("steps", extra.get("steps"))
+    values = {**preset_values(preset, str(method), steps), **extra, **given}
+    if record is not None:
+        values["record"] = parse_steps(record)
+    if halving is not None:
+        off = halving.strip().lower() in ("off", "none", "")
+        values["halving"] = () if off else parse_steps(halving, "--halving", "2,4,6,8")
+    return make_config(**values)

@@ -1,15 +1,14 @@
-"""PretrainConfig and its presets (smoke | cpu | paper); any field can be overridden by a JSON file or flags."""
+"""PretrainConfig and its presets (smoke | cpu | paper); any field can be overridden by --config, --override or flags."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Literal
 
-import pydantic
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..common.errors import UsageError
+from ..common.overrides import resolve_config as resolve_stage_config
 from ..model.config import ModelConfig, RenderConfig
 
 PresetName = Literal["smoke", "cpu", "paper"]
@@ -132,44 +131,27 @@ _PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in over.items():
-        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
-    return out
-
-
 def resolve_config(
-    preset: str = "cpu", config_file: Path | None = None, overrides: dict[str, Any] | None = None
+    preset: str = "cpu",
+    config_file: Path | None = None,
+    overrides: dict[str, Any] | None = None,
+    *,
+    items: list[str] | None = None,
+    base: dict[str, Any] | None = None,
 ) -> PretrainConfig:
-    """preset < --config JSON file < flags. Nested keys in flags use dots: {"model.mlp_width": 512}."""
+    """preset < ``base`` (a derived preset's values) < --config file < --override ``items`` < flags
+    (``overrides``: field -> value, dotted keys for groups: {"model.mlp_width": 512}; None = not given)."""
     if preset not in _PRESETS:
         raise UsageError(f"unknown preset {preset!r}", hint=f"use one of {', '.join(_PRESETS)}")
-    data = _merge(_PRESETS[preset], {"preset": preset})
-    if config_file is not None:
-        try:
-            file_data = json.loads(Path(config_file).read_text(encoding="utf-8"))
-        except FileNotFoundError as exc:
-            raise UsageError(f"--config {config_file} does not exist") from exc
-        except json.JSONDecodeError as exc:
-            raise UsageError(f"--config {config_file} is not valid JSON: {exc.msg} at line {exc.lineno}") from exc
-        if not isinstance(file_data, dict):
-            raise UsageError(f"--config {config_file} must hold a JSON object of PretrainConfig fields")
-        data = _merge(data, file_data)
-    for key, value in (overrides or {}).items():
-        if value is None:
-            continue
-        *parents, leaf = key.split(".")
-        node = data
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    try:
-        return PretrainConfig.model_validate(data)
-    except pydantic.ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"]) or "(root)"
-        raise UsageError(f"pretrain config field '{where}': {first['msg']}", hint="fix the flag or --config") from exc
+    return resolve_stage_config(
+        PretrainConfig,
+        [_PRESETS[preset], {"preset": preset}, base or {}],
+        config_file=config_file,
+        overrides=items,
+        flags=overrides,
+        what="pretrain",
+        example="steps=100",
+    )
 
 
 resolve_pretrain_config = resolve_config  # the name the transfer stage imports

@@ -7,14 +7,13 @@ with ``--set key=value``; the resolved config is stored in the run's manifest.
 
 from __future__ import annotations
 
-import json
+from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-from pydantic import ValidationError as PydanticValidationError
 
 from ..common.errors import UsageError
-from ..common.overrides import apply_overrides
+from ..common.overrides import resolve_config
 from ..model.grasp_head import GraspHeadConfig
 
 PresetName = Literal["smoke", "cpu", "paper"]
@@ -98,15 +97,22 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def resolve_transfer_config(preset: str = "cpu", overrides: list[str] | None = None) -> TransferConfig:
-    """The preset's config with ``key=value`` overrides (dotted keys reach into ``head``)."""
+def resolve_transfer_config(
+    preset: str = "cpu",
+    overrides: list[str] | None = None,
+    *,
+    config_file: Path | None = None,
+    base: dict[str, Any] | None = None,
+) -> TransferConfig:
+    """The preset's config < ``base`` (a derived preset's values) < ``config_file`` < ``key=value``
+    overrides (dotted keys reach into ``head``, ``joint_model``)."""
     if preset not in PRESETS:
         raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
-    data: dict[str, Any] = json.loads(json.dumps({"preset": preset, **PRESETS[preset]}))  # deep copy
-    apply_overrides(data, overrides, "epochs=10")
-    try:
-        return TransferConfig.model_validate(data)
-    except PydanticValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise UsageError(f"transfer config field '{where}': {first['msg']}", hint="fix the --set value") from exc
+    return resolve_config(
+        TransferConfig,
+        [{"preset": preset, **PRESETS[preset]}, base or {}],
+        config_file=config_file,
+        overrides=overrides,
+        what="transfer",
+        example="epochs=10",
+    )
