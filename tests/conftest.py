@@ -95,18 +95,9 @@ def smoke_backbone(tmp_path_factory: pytest.TempPathFactory, multi_dataset) -> P
 def smoke_grasp_model(tmp_path_factory: pytest.TempPathFactory, smoke_backbone: Path, single_dataset) -> Path:
     """`graspnerf transfer --preset smoke` on the single fixture with the smoke backbone frozen."""
     out = tmp_path_factory.getbasetemp() / "runs" / "grasp-smoke"
-    res = _invoke(
-        "transfer",
-        "--backbone",
-        smoke_backbone,
-        "--data",
-        single_dataset.path,
-        "--preset",
-        "smoke",
-        "--out",
-        out,
-        "--json",
-    )
+    from grasp_fixtures import smoke_transfer_args
+
+    res = _invoke(*smoke_transfer_args(smoke_backbone, single_dataset.path, out))
     assert res.exit_code == 0, res.output
     return out
 

@@ -17,3 +17,8 @@ def invoke(*args: str):
 
 def json_out(result) -> dict:
     return json.loads(result.stdout)
+
+
+def smoke_transfer_args(backbone, data, out) -> list:
+    """The `transfer` command that made ``smoke_grasp_model`` (a test re-runs it to see it skipped)."""
+    return ["transfer", "--backbone", backbone, "--data", data, "--preset", "smoke", "--out", out, "--json"]

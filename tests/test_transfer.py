@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import pytest
 import torch
-from grasp_fixtures import invoke, json_out
+from grasp_fixtures import invoke, json_out, smoke_transfer_args
 
 from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.errors import UsageError
@@ -57,18 +57,7 @@ def test_smoke_transfer_with_frozen_backbone(smoke_grasp_model, smoke_backbone, 
 
 
 def test_identical_rerun_is_skipped(smoke_grasp_model, smoke_backbone, single_dataset):
-    res = invoke(
-        "transfer",
-        "--backbone",
-        smoke_backbone,
-        "--data",
-        single_dataset.path,
-        "--preset",
-        "smoke",
-        "--out",
-        smoke_grasp_model,
-        "--json",
-    )
+    res = invoke(*smoke_transfer_args(smoke_backbone, single_dataset.path, smoke_grasp_model))
     assert res.exit_code == 0, res.output
     assert json_out(res)["status"] == "skipped"
 

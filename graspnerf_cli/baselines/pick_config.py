@@ -12,8 +12,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..common.errors import UsageError
-from ..common.overrides import resolve_config
+from ..common.overrides import resolve_preset
 
 PresetName = Literal["smoke", "cpu", "paper"]
 
@@ -58,13 +57,7 @@ def resolve_pick_config(
     base: dict[str, Any] | None = None,
 ) -> PickConfig:
     """The preset's config < ``base`` < ``config_file`` < ``key=value`` overrides."""
-    if preset not in PRESETS:
-        raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
-    return resolve_config(
-        PickConfig,
-        [{"preset": preset, **PRESETS[preset]}, base or {}],
-        config_file=config_file,
-        overrides=overrides,
-        what="pick",
-        example="steps=100",
-    )
+    return resolve_preset(
+        PickConfig, PRESETS, preset, base=base, config_file=config_file, overrides=overrides,
+        what="pick", example="steps=100",
+    )  # fmt: skip

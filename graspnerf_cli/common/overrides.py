@@ -168,6 +168,28 @@ def resolve_config(
     return validate_config(model, data, what, hint)
 
 
+def resolve_preset(
+    model: type[M],
+    presets: dict[str, dict[str, Any]],
+    preset: str,
+    *,
+    base: dict[str, Any] | None = None,
+    config_file: Path | None = None,
+    overrides: Sequence[str] | None = None,
+    flags: dict[str, Any] | None = None,
+    what: str,
+    example: str,
+) -> M:
+    """A stage's ``presets[preset]`` (recorded as the config's ``preset``) < ``base`` (a derived
+    preset's values) < ``config_file`` < ``overrides`` < ``flags``, validated as ``model``."""
+    if preset not in presets:
+        raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(presets)}")
+    layers = [{"preset": preset, **presets[preset]}, base or {}]
+    return resolve_config(
+        model, layers, config_file=config_file, overrides=overrides, flags=flags, what=what, example=example
+    )
+
+
 def deprecated_set(items: Sequence[str] | None, warn: Any) -> list[str]:
     """``--set k=v`` items of transfer/train-baseline, with one warning that names ``--override``."""
     if items:

@@ -57,15 +57,7 @@ def optimize_observation(
 
 
 def pick_observation(
-    model: PickModel,
-    rgb: np.ndarray,
-    intrinsics: np.ndarray,
-    extrinsics: np.ndarray,
-    workspace: Any,
-    cfg: OptimizeConfig,
-    *,
-    seed: int,
-    depth: np.ndarray | None,
+    model: PickModel, rgb, K, E, workspace, cfg: OptimizeConfig, *, seed: int, depth
 ) -> OptimizationResult:
     """The Transporter pick model as a method: its top five is the record at every recorded step."""
     if depth is None:
@@ -83,7 +75,7 @@ def pick_observation(
     box = Box.of(workspace)
     if not (np.allclose(box.low.numpy(), model.grid.low) and np.allclose(box.high.numpy(), model.grid.high)):
         raise UsageError("the observation's workspace differs from the one the pick model was trained on")
-    hm = model.heightmap(rgb, depth, intrinsics, extrinsics)
+    hm = model.heightmap(rgb, depth, K, E)
     pos, sc = model.predict(hm, cfg.top_k)
     top = TopK(positions=pos, scores=sc)
     return OptimizationResult(

@@ -7,8 +7,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from ..common.errors import UsageError
-from ..common.overrides import resolve_config as resolve_stage_config
+from ..common.overrides import resolve_preset
 from ..model.config import ModelConfig, RenderConfig
 
 PresetName = Literal["smoke", "cpu", "paper"]
@@ -141,17 +140,10 @@ def resolve_config(
 ) -> PretrainConfig:
     """preset < ``base`` (a derived preset's values) < --config file < --override ``items`` < flags
     (``overrides``: field -> value, dotted keys for groups: {"model.mlp_width": 512}; None = not given)."""
-    if preset not in _PRESETS:
-        raise UsageError(f"unknown preset {preset!r}", hint=f"use one of {', '.join(_PRESETS)}")
-    return resolve_stage_config(
-        PretrainConfig,
-        [_PRESETS[preset], {"preset": preset}, base or {}],
-        config_file=config_file,
-        overrides=items,
-        flags=overrides,
-        what="pretrain",
-        example="steps=100",
-    )
+    return resolve_preset(
+        PretrainConfig, _PRESETS, preset, base=base, config_file=config_file, overrides=items, flags=overrides,
+        what="pretrain", example="steps=100",
+    )  # fmt: skip
 
 
 resolve_pretrain_config = resolve_config  # the name the transfer stage imports

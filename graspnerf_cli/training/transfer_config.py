@@ -12,8 +12,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from ..common.errors import UsageError
-from ..common.overrides import resolve_config
+from ..common.overrides import resolve_preset
 from ..model.grasp_head import GraspHeadConfig
 
 PresetName = Literal["smoke", "cpu", "paper"]
@@ -106,13 +105,7 @@ def resolve_transfer_config(
 ) -> TransferConfig:
     """The preset's config < ``base`` (a derived preset's values) < ``config_file`` < ``key=value``
     overrides (dotted keys reach into ``head``, ``joint_model``)."""
-    if preset not in PRESETS:
-        raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
-    return resolve_config(
-        TransferConfig,
-        [{"preset": preset, **PRESETS[preset]}, base or {}],
-        config_file=config_file,
-        overrides=overrides,
-        what="transfer",
-        example="epochs=10",
-    )
+    return resolve_preset(
+        TransferConfig, PRESETS, preset, base=base, config_file=config_file, overrides=overrides,
+        what="transfer", example="epochs=10",
+    )  # fmt: skip
