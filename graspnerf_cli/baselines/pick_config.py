@@ -41,7 +41,7 @@ class PickConfig(BaseModel):
 
 PRESETS: dict[str, dict[str, Any]] = {
     "smoke": {"width": 8, "levels": 2, "steps": 3, "batch": 2, "checkpoint_every": 2},
-    # 1000 steps of 2 heightmaps at 128x128, 0.35-0.45 s a step on one shared core: docs/RESULTS.md.
+    # 1000 steps of 2 heightmaps at 128x128 (its wall time: docs/RESULTS.md).
     "cpu": {},
     # Ravens trains its attention stream (ResNet43-8s: down to 1/8, 64..512 channels) with Adam 1e-4.
     # Here: 1/8 resolution, 64..512 channels, 2 blocks per level, 15 M parameters.

@@ -86,7 +86,7 @@ _PRESETS: dict[str, dict[str, Any]] = {
         checkpoint_every=2,
         log_every=1,
     ),
-    # 2-core CPU: 19 min on 500 scenes, idle machine (docs/MODEL.md). The paper's 10 000-step warm-up is
+    # A 2-core CPU (its wall time: docs/MODEL.md). The paper's 10 000-step warm-up is
     # longer than the whole CPU run, so it is scaled down, and Φ gets a NeRF-typical 5e-4 (1e-5 barely moves Φ in 2500 steps).
     # A short run ends on a cosine decay: at a constant rate the held-out PSNR swung by 1.5 dB between evaluations.
     "cpu": dict(

@@ -74,8 +74,8 @@ class TransferConfig(BaseModel):
 
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # Ψ's width is not given by the paper; None = Φ's width. On a CPU a narrower Ψ makes the frozen
-    # step (Φ forward + Ψ forward/backward) about twice as cheap; measured in docs/GRASP_HEAD.md.
+    # Ψ's width is not given by the paper; None = Φ's width. A narrower Ψ makes the frozen step
+    # (Φ forward + Ψ forward/backward) cheaper on a CPU. Timings: docs/RESULTS.md, not here.
     "smoke": {
         "epochs": 2,
         "obs_per_step": 3,
@@ -84,7 +84,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "head": {"width": 16},
     },
     "cpu": {
-        # 12 epochs of 100 scenes: 1200 frozen steps, about 14 min on one core of this 2-core machine.
+        # 12 epochs of 100 scenes: 1200 frozen steps.
         "epochs": 12,
         "obs_per_step": 3,
         "eval_every_epochs": 4,
