@@ -204,9 +204,9 @@ def test_cpu_preset_halves_gradient_ascent_only_and_fits_short_runs() -> None:
     from graspnerf_cli.commands.optimize import _config
 
     kw = dict(views=3, candidates=None, record=None, lr=None, decay=None, seed=None)
-    assert _config("cpu", method="gradient", steps=None, **kw).halving == (2, 4, 6, 8)
-    assert _config("cpu", method="random", steps=None, **kw).halving == ()
-    assert _config("cpu", method="cem", steps=None, **kw).halving == ()
-    assert _config("cpu", method="gradient", steps=5, **{**kw, "record": "5"}).halving == (2, 4)
-    assert _config("cpu", method="gradient", steps=None, halving="off", **kw).halving == ()
-    assert _config("paper", method="gradient", steps=None, **kw).halving == ()
+    assert _config("cpu", None, [], method="gradient", steps=None, **kw).halving == (2, 4, 6, 8)
+    assert _config("cpu", None, [], method="random", steps=None, **kw).halving == ()
+    assert _config("cpu", None, [], method="cem", steps=None, **kw).halving == ()
+    assert _config("cpu", None, [], method="gradient", steps=5, **{**kw, "record": "5"}).halving == (2, 4)
+    assert _config("cpu", None, [], method="gradient", steps=None, halving="off", **kw).halving == ()
+    assert _config("paper", None, [], method="gradient", steps=None, **kw).halving == ()

@@ -86,7 +86,7 @@ def test_frozen_backbone_unchanged_and_encoder_runs_once_per_observation(smoke_b
     head_before = {k: v.clone() for k, v in tr.model.head.state_dict().items()}
     seen = _count_encoder_calls(tr.model)
     result = execute(tr)
-    assert result["status"] == "trained" and result["steps"] == 2 * tr.steps_per_epoch
+    assert result.status == "trained" and result.manifest.steps == 2 * tr.steps_per_epoch
     # Ω ran exactly once per observation (train + held-out), not once per step
     assert sum(seen) == tr.train.observations + tr.held.observations
     assert tr.total_steps * cfg.obs_per_step > sum(seen) - tr.held.observations  # it would have been more

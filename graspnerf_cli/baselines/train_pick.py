@@ -25,7 +25,8 @@ from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.progress import TrainingProgress
 from ..common.run_manifest import DatasetLink
-from ..common.runs import RunDir, resume_checkpoint, runs_root
+from ..common.runs import RunDir, runs_root
+from ..common.stage import SKIPPED, StageResult, StageRun, run_stage
 from ..common.torch_utils import pick_device, seed_everything
 from ..model.load import load_state
 from .heightmap import check_has_depth, scene_heightmap
@@ -71,8 +72,8 @@ def check_not_other_kind(run: RunDir) -> None:
             )
 
 
-def train_pick(req: PickRequest, log=print) -> dict[str, Any]:
-    """Train (or skip, or resume) a pick-model run; returns a JSON-able summary."""
+def train_pick(req: PickRequest, log=print) -> StageResult:
+    """Train (or skip, or resume) a pick-model run (common/stage.py)."""
     from ..data import open_dataset
 
     cfg = req.config
@@ -82,46 +83,68 @@ def train_pick(req: PickRequest, log=print) -> dict[str, Any]:
         n = len(ds) if req.demos is None else req.demos
         if not 1 <= n <= len(ds):
             raise UsageError(f"--demos {req.demos} is outside 1..{len(ds)} (the scenes of {ds.ref})")
-        model = PickModel(cfg, ds.workspace)  # a too-coarse heightmap fails here
+        grid_check = PickModel(cfg, ds.workspace)  # a too-coarse heightmap fails here
         fp = json_fingerprint(
             {"kind": PICK_KIND, "config": cfg.model_dump(mode="json"), "data": ds.fingerprint, "demos": n}
         )
         out = Path(req.out) if req.out is not None else default_out(ds.ref, cfg, req.demos)
-        run = RunDir(out)
-        check_not_other_kind(run)
-        action = run.prepare(fp, kind=PICK_KIND, force=req.force, resume=req.resume)
-        if action == "skip":
-            m = run.load_manifest(PickModelManifest)
-            run.release()
-            return {"status": "skipped", "run": str(run.path), "fingerprint": fp, "final_loss": m.final_loss}
-        t0 = time.perf_counter()
-        colors, heights, labels = [], [], []
-        for i in range(n):
-            scene = ds[i]
-            if scene.grasp_object < 0:
-                raise ValidationError(
-                    f"dataset {ds.ref}: scene {i} has no demonstrated grasp",
-                    hint="train-baseline needs scenes with demonstrated grasps (gen-scenes writes them)",
-                )
-            hm = scene_heightmap(scene, model.grid, cfg.views)
-            colors.append(hm.color)
-            heights.append(hm.height)
-            labels.append(label_cell(model.grid, scene.grasp_x))
-        link = DatasetLink.of(ds)
-        ws = ds.workspace
+        check_not_other_kind(RunDir(out))
+        return run_stage(
+            out,
+            fp,
+            kind=PICK_KIND,
+            manifest=PickModelManifest,
+            done="trained",
+            body=lambda sr: _train(sr, ds, grid_check, n, cfg, dev, req),
+            describe=summary,
+            force=req.force,
+            resume=req.resume,
+        )
+
+
+def summary(status: str, run: Path, m: PickModelManifest) -> dict[str, Any]:
+    """What `train-baseline --json` prints."""
+    doc: dict[str, Any] = {"status": status, "run": str(run), "fingerprint": m.fingerprint}
+    if status != SKIPPED:
+        doc["steps"] = m.steps
+    doc["final_loss"] = m.final_loss
+    if status != SKIPPED:
+        doc.update(train_top1_mm=m.train_top1_mm, wall_time_s=m.wall_time_s)
+    return doc
+
+
+def _train(
+    sr: StageRun, ds: Any, model: PickModel, n: int, cfg: PickConfig, dev, req: PickRequest
+) -> PickModelManifest:
+    """The pick model's heightmaps, loop, weights and manifest (a fresh or resumed run)."""
+    run, fp = sr.run, sr.fingerprint
+    t0 = time.perf_counter()
+    colors, heights, labels = [], [], []
+    for i in range(n):
+        scene = ds[i]
+        if scene.grasp_object < 0:
+            raise ValidationError(
+                f"dataset {ds.ref}: scene {i} has no demonstrated grasp",
+                hint="train-baseline needs scenes with demonstrated grasps (gen-scenes writes them)",
+            )
+        hm = scene_heightmap(scene, model.grid, cfg.views)
+        colors.append(hm.color)
+        heights.append(hm.height)
+        labels.append(label_cell(model.grid, scene.grasp_x))
+    link = DatasetLink.of(ds)
+    ws = ds.workspace
     fuse_s = time.perf_counter() - t0
     seed_everything(cfg.seed)
     model = PickModel(cfg, ws).to(dev)  # re-seeded: the initial weights depend on the seed only
     optim = torch.optim.Adam(model.net.parameters(), lr=cfg.lr)
-    step = 0
-    if action == "resume":
 
-        def restore(ckpt: dict[str, Any]) -> int:
-            model.net.load_state_dict(ckpt["net"])
-            optim.load_state_dict(ckpt["optim"])
-            return int(ckpt["step"])
+    def restore(ckpt: dict[str, Any]) -> int:
+        model.net.load_state_dict(ckpt["net"])
+        optim.load_state_dict(ckpt["optim"])
+        return int(ckpt["step"])
 
-        step, ckpt = resume_checkpoint(run, fp, restore, cfg.steps, kind=PICK_KIND)
+    step, ckpt = sr.resume_from(restore, cfg.steps, kind=PICK_KIND)
+    if ckpt is not None:
         t0 -= float(ckpt.get("wall_time_s", 0.0))
     rows, cols = model.grid.shape
     loss = float("nan")
@@ -129,7 +152,7 @@ def train_pick(req: PickRequest, log=print) -> dict[str, Any]:
         bar.log(
             f"fused {n} heightmaps of {rows}x{cols} cells ({fuse_s:.1f} s); {count_parameters(model.net)} parameters"
         )
-        if action == "resume":
+        if sr.resume:
             bar.log(f"resuming from step {step}")
         model.train()
         while step < cfg.steps:
@@ -176,7 +199,6 @@ def train_pick(req: PickRequest, log=print) -> dict[str, Any]:
             errs.append(float(cells_to_mm(model.grid, np.array(best), np.array(labels[i][0] * cols + labels[i][1]))))
     if not math.isfinite(loss):
         loss = next((float(r["loss"]) for r in reversed(run.read_metrics()) if "loss" in r), float("nan"))
-    run.write_weights(model.net.state_dict(), metadata={"kind": PICK_KIND, "fingerprint": fp})
     manifest = PickModelManifest(
         graspnerf_version=__version__,
         fingerprint=fp,
@@ -193,17 +215,7 @@ def train_pick(req: PickRequest, log=print) -> dict[str, Any]:
         train_top1_mm=float(np.mean(errs)),
         device=str(dev),
     )
-    run.write_manifest(manifest)
-    run.release()  # the folder lock (a crash releases it with the process)
-    return {
-        "status": "trained",
-        "run": str(run.path),
-        "fingerprint": fp,
-        "steps": step,
-        "final_loss": loss,
-        "train_top1_mm": manifest.train_top1_mm,
-        "wall_time_s": manifest.wall_time_s,
-    }
+    return sr.finish(manifest, model.net.state_dict(), metadata={"kind": PICK_KIND, "fingerprint": fp})  # type: ignore[return-value]
 
 
 def load_pick_model(run_dir: Path, device: torch.device | str = "cpu") -> tuple[PickModel, PickModelManifest]:

@@ -49,17 +49,18 @@ def train_baseline(
     )  # fmt: skip
     result = train_pick(req, log=lambda s: err_console.print(s, highlight=False))
     if json_out:
-        print_json(result)
+        print_json(result.doc)
         return
-    if result["status"] == "skipped":
-        err_console.print(f"[yellow]skipped[/]: {result['run']} already holds this run (pass --force to redo it)")
+    if result.skipped:
+        err_console.print(f"[yellow]skipped[/]: {result.run} already holds this run (pass --force to redo it)")
     else:
+        m = result.manifest
         err_console.print(
-            f"[green]trained[/] {result['run']} ({result['steps']} steps, loss {result['final_loss']:.3f}, "
-            f"training-set argmax error {result['train_top1_mm']:.1f} mm, {result['wall_time_s']:.0f} s)",
+            f"[green]{result.status}[/] {result.run} ({m.steps} steps, loss {m.final_loss:.3f}, "
+            f"training-set argmax error {m.train_top1_mm:.1f} mm, {m.wall_time_s:.0f} s)",
             highlight=False,
         )
-    typer.echo(str(result["run"]))  # the last line on stdout is the run folder
+    typer.echo(str(result.run))  # the last line on stdout is the run folder
 
 
 def register(app: typer.Typer) -> None:

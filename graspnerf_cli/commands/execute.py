@@ -112,16 +112,16 @@ def declutter(
         halving=halving, precision=precision.value if precision else None,
     )  # fmt: skip
     log = (lambda msg: None) if json_out else (lambda msg: err_console.print(msg, highlight=False))
-    manifest, status = run_declutter(
+    result = run_declutter(
         model, object_set.value, episodes, method.value, cfg, seed=seed, max_failures=max_failures,
         image_size=parse_image_size(image_size), out=out, preset=_base_preset(preset.value), force=force, device=device, log=log,
     )  # fmt: skip
     if json_out:
-        print_json({"status": "skipped" if status == "skip" else "done", **manifest.model_dump(mode="json")})
+        print_json(result.doc)
         return
-    if status == "skip":
+    if result.skipped:
         console.print("[yellow]skipped[/]: identical declutter run exists (pass --force to redo it)")
-    for line in summary_lines(manifest):
+    for line in summary_lines(result.manifest):
         console.print(line, highlight=False, soft_wrap=True)
 
 

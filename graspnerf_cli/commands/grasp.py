@@ -76,20 +76,21 @@ def transfer(
     )
     result = run_transfer(req)
     if json_out:
-        print_json(result)
+        print_json(result.doc)
         return
-    if result["status"] == "skipped":
-        err_console.print(f"[yellow]skipped[/]: {result['run']} already holds this run (pass --force to redo it)")
-        typer.echo(str(result["run"]))  # the last line on stdout is the run folder
+    doc = result.doc
+    if result.skipped:
+        err_console.print(f"[yellow]skipped[/]: {result.run} already holds this run (pass --force to redo it)")
+        typer.echo(str(result.run))  # the last line on stdout is the run folder
         return
-    held = result.get("heldout")
-    line = f"[green]trained[/] {result['run']} ({result['backbone_mode']}, {result['steps']} steps, loss {result['final_loss']:.3f})"
+    held = doc.get("heldout")
+    line = f"[green]{result.status}[/] {result.run} ({doc['backbone_mode']}, {doc['steps']} steps, loss {doc['final_loss']:.3f})"
     if held:
         line += (
             f"; held-out top-1 {held['top1']:.1%} (random {held['random_top1']:.2%}), mean rank {held['mean_rank']:.1f}"
         )
     err_console.print(line, highlight=False)
-    typer.echo(str(result["run"]))  # the last line on stdout is the run folder
+    typer.echo(str(result.run))  # the last line on stdout is the run folder
 
 
 @handle_errors

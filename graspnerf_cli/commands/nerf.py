@@ -89,11 +89,11 @@ def pretrain(
     result = run_pretrain(req)
     if not result.main_process:
         return
-    if result.status == "skipped":
+    if result.skipped:
         err_console.print(f"{result.run} already holds an identical finished run; skipping (pass --force to redo it)")
     m = result.manifest.metrics
     if as_json:
-        print_json(result.summary())
+        print_json(result.doc)
     else:
         held = f"{m.heldout_psnr:.2f} dB" if m.heldout_psnr is not None else "n/a"
         base = f"{m.baseline_psnr:.2f} dB" if m.baseline_psnr is not None else "n/a"

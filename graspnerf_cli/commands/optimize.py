@@ -151,8 +151,6 @@ def evaluate(
     Under `torchrun --nproc-per-node N -m graspnerf_cli evaluate ...` the scenes are split over the N
     processes and rank 0 writes the one eval run. The last line on stdout is the run folder.
     """
-    import os
-
     from ..grasping.evaluate import evaluate as run_evaluate
     from ..grasping.evaluate import summary_lines
 
@@ -161,20 +159,20 @@ def evaluate(
         candidates=candidates, steps=steps, record=record, lr=lr, decay=decay, seed=seed, halving=halving,
         nms_mm=nms_mm, precision=precision.value if precision else None,
     )  # fmt: skip
-    manifest, status, run_dir = run_evaluate(
+    result = run_evaluate(
         model, data, out, cfg, preset=_base_preset(preset.value), scenes=_scenes(scenes), force=force, device=device,
         log=_log(json_out), progress=not json_out,
     )  # fmt: skip
-    if os.environ.get("RANK", "0") != "0":
+    if not result.main_process:
         return  # under torchrun only rank 0 reports
     if json_out:
-        print_json({"status": "skipped" if status == "skip" else "evaluated", **manifest.model_dump(mode="json")})
+        print_json(result.doc)
         return
-    if status == "skip":
+    if result.skipped:
         console.print("[yellow]skipped[/]: identical eval run exists (pass --force to redo it)")
-    for line in summary_lines(manifest):
+    for line in summary_lines(result.manifest):
         console.print(line, highlight=False)
-    typer.echo(str(run_dir))  # the last line on stdout is the eval run folder
+    typer.echo(str(result.run))  # the last line on stdout is the eval run folder
 
 
 def register(app: typer.Typer) -> None:

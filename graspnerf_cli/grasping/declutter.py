@@ -22,7 +22,7 @@ import numpy as np
 from .. import __version__
 from ..common.atomic import fingerprint, write_text_atomic
 from ..common.errors import UsageError
-from ..common.runs import RunDir
+from ..common.stage import StageResult, StageRun, manifest_doc, run_stage
 from ..sim.config import SimConfig
 from ..sim.execute import GripperConfig, execute_grasp
 from ..sim.physics import PhysicsScene
@@ -74,8 +74,8 @@ def declutter(
     force: bool = False,
     device: str = "auto",
     log: Callable[[str], None] = print,
-) -> tuple[DeclutterManifest, str]:
-    """Run ``episodes`` clutter-removal episodes; returns (manifest, 'skip' | 'fresh')."""
+) -> StageResult:
+    """Run ``episodes`` clutter-removal episodes; returns a `StageResult` ("done" or "skipped"; common/stage.py)."""
     import pydantic
 
     from ..data.manifest import MAX_EPISODES
@@ -123,15 +123,10 @@ def declutter(
             "gripper": gripper.model_dump(mode="json"),
         }
     )
-    run = RunDir(out)
-    try:
-        with Simulator(sim_cfg) as sim:
-            choose, dev = _chooser(model_dir, cfg, sim, device)  # a model that does not fit fails here
-            if run.prepare(fp, kind="declutter", force=force, resume=False) == "skip":
-                log(
-                    f"declutter: {out} is up to date (same model, method, config and seeds); skipped (--force redoes it)"
-                )
-                return run.load_manifest(DeclutterManifest), "skip"  # type: ignore[return-value]
+    with Simulator(sim_cfg) as sim:
+        choose, dev = _chooser(model_dir, cfg, sim, device)  # a model that does not fit fails here
+
+        def work(sr: StageRun) -> DeclutterManifest:
             d = np.asarray((0.0, 0.0, -1.0) if cfg is None else cfg.direction, dtype=np.float64)
             d = d / np.linalg.norm(d)
             t_run = time.perf_counter()
@@ -144,32 +139,43 @@ def declutter(
                 )
                 records.extend(ep_records)
                 per_episode.append(ep_summary)
-        write_text_atomic(out / ATTEMPTS_FILE, "".join(r.model_dump_json() + "\n" for r in records))
-        manifest = DeclutterManifest(
-            graspnerf_version=__version__,
-            fingerprint=fp,
-            created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            model=lineage,
-            method=method,
-            views=views,
-            preset=preset,
-            task_label=TASK_LABELS[object_set],
-            object_set=object_set,
-            seed=seed,
-            episodes=episodes,
-            episode_seeds=seeds,
-            max_failures=max_failures,
-            config=cfg,
-            sim=sim_cfg,
-            gripper=gripper,
-            summary=summarise(records, per_episode),
-            device=dev,
-            wall_time_s=time.perf_counter() - t_run,
+            write_text_atomic(sr.run.path / ATTEMPTS_FILE, "".join(r.model_dump_json() + "\n" for r in records))
+            manifest = DeclutterManifest(
+                graspnerf_version=__version__,
+                fingerprint=fp,
+                created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                model=lineage,
+                method=method,
+                views=views,
+                preset=preset,
+                task_label=TASK_LABELS[object_set],
+                object_set=object_set,
+                seed=seed,
+                episodes=episodes,
+                episode_seeds=seeds,
+                max_failures=max_failures,
+                config=cfg,
+                sim=sim_cfg,
+                gripper=gripper,
+                summary=summarise(records, per_episode),
+                device=dev,
+                wall_time_s=time.perf_counter() - t_run,
+            )
+            return sr.finish(manifest)  # type: ignore[return-value]
+
+        return run_stage(
+            out,
+            fp,
+            kind="declutter",
+            manifest=DeclutterManifest,
+            done="done",
+            body=work,
+            describe=manifest_doc,
+            force=force,
+            on_skip=lambda run: log(
+                f"declutter: {run} is up to date (same model, method, config and seeds); skipped (--force redoes it)"
+            ),
         )
-        run.write_manifest(manifest)
-        return manifest, "fresh"
-    finally:
-        run.release()  # the folder lock: a later run in this process may take it again
 
 
 def _chooser(model_dir, cfg, sim, device: str):

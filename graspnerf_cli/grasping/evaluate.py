@@ -7,13 +7,13 @@ run folder holds manifest.json (EvalManifest, written last) and results.jsonl (S
 
 from __future__ import annotations
 
-import contextlib
 import json
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +22,8 @@ from ..common.atomic import fingerprint, write_text_atomic
 from ..common.errors import UsageError, ValidationError
 from ..common.precision import resolve_precision
 from ..common.progress import TrainingProgress
-from ..common.runs import RunDir, run_path, runs_root
+from ..common.runs import run_path, runs_root
+from ..common.stage import StageResult, StageRun, manifest_doc, run_stage
 from ..data.store import check_name
 from .config import OptimizeConfig
 from .eval_manifest import (
@@ -40,12 +41,6 @@ from .lineage import DatasetInfo, read_lineage
 from .metrics import MM, best_and_lowest, scene_quads, signed_height, translation_error
 from .predict import check_views, optimize_observation
 from .result import OptimizationResult
-
-
-class EvalOutcome(NamedTuple):
-    manifest: EvalManifest
-    status: str  # 'skip' | 'fresh'
-    path: Path
 
 
 def error_stats(errors_mm: Sequence[float]) -> ErrorStats:
@@ -149,10 +144,10 @@ def evaluate(
     store: Path | None = None,
     log: Callable[[str], None] = print,
     progress: bool = False,
-) -> EvalOutcome:
+) -> StageResult:
     """Evaluate ``cfg.method`` with grasp model ``model_dir`` on dataset ``data_ref``.
 
-    Returns (manifest, 'skip' | 'fresh', run folder). An eval run with the same fingerprint is reused. Under
+    Returns a `StageResult` ("evaluated" or "skipped"; common/stage.py). An eval run with the same fingerprint is reused. Under
     torchrun the scenes are split over the ranks (rank r takes every world-size-th scene from the
     r-th) and rank 0 writes the one run; its results.jsonl is the single-process one, byte for byte
     (at equal threads per process). ``progress`` draws a bar on stderr when it is a terminal.
@@ -163,20 +158,16 @@ def evaluate(
     dev = pick_device(device)
     info = ddp.init_distributed(dev)
     try:
-        with contextlib.ExitStack() as stack:
-            return _evaluate(
-                stack, model_dir, data_ref, out, cfg, ddp.local_device(dev, info), info,
-                preset=preset, scenes=scenes, force=force, store=store, log=log, progress=progress,
-            )  # fmt: skip
+        return _evaluate(
+            model_dir, data_ref, out, cfg, ddp.local_device(dev, info), info,
+            preset=preset, scenes=scenes, force=force, store=store, log=log, progress=progress,
+        )  # fmt: skip
     finally:
         ddp.shutdown(info)
 
 
-def _evaluate(stack, model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force, store, log, progress):
-    import torch
-
+def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force, store, log, progress) -> StageResult:
     from ..data import open_dataset
-    from ..inference.load import load_grasp_model
     from ..training import ddp
 
     lineage = read_lineage(model_dir)  # broken lineage fails here, before any work
@@ -204,13 +195,51 @@ def _evaluate(stack, model_dir, data_ref, out, cfg, dev, info, *, preset, scenes
                 "config": cfg.model_dump(mode="json"),
             }
         )
-        run = RunDir(out)
-        stack.callback(run.release)
-        status = run.prepare(fp, kind="eval", force=force, resume=False) if info.is_main else None
-        status = ddp.broadcast_object(status, info)  # every rank follows rank 0's decision (and its lock)
-        if status == "skip":
-            log(f"evaluate: {out} is up to date (same model, dataset and config); skipped (--force redoes it)")
-            return EvalOutcome(run.load_manifest(EvalManifest), "skip", out)  # type: ignore[arg-type]
+        job = _EvalJob(ds, info_ds, chosen, model_dir, lineage, cfg, precision, dev, info, preset, log, progress)
+        return run_stage(
+            out,
+            fp,
+            kind="eval",
+            manifest=EvalManifest,
+            done="evaluated",
+            body=job.run,
+            describe=manifest_doc,
+            force=force,
+            main=info.is_main,
+            share=lambda action: ddp.broadcast_object(action, info),  # every rank follows rank 0's decision
+            on_skip=lambda run: log(
+                f"evaluate: {run} is up to date (same model, dataset and config); skipped (--force redoes it)"
+            ),
+        )
+
+
+@dataclass
+class _EvalJob:
+    """The evaluate stage's work on a fresh run: every chosen scene (this rank's share), then rank 0's outputs."""
+
+    ds: Any
+    info_ds: DatasetInfo
+    chosen: list[int]
+    model_dir: Path
+    lineage: Any
+    cfg: OptimizeConfig
+    precision: Any
+    dev: Any
+    info: Any
+    preset: str
+    log: Callable[[str], None]
+    progress: bool
+
+    def run(self, sr: StageRun) -> EvalManifest:
+        import torch
+
+        from ..inference.load import load_grasp_model
+        from ..training import ddp
+
+        ds, info_ds, chosen, cfg, dev, info, log = (
+            self.ds, self.info_ds, self.chosen, self.cfg, self.dev, self.info, self.log
+        )  # fmt: skip
+        out = sr.run.path
         # Ground truth first: a dataset without top faces fails before any optimisation.
         quads = {}
         for i in chosen:
@@ -223,11 +252,11 @@ def _evaluate(stack, model_dir, data_ref, out, cfg, dev, info, *, preset, scenes
             quads[i] = q
         if info_ds.split != "test" and info.is_main:
             log(f"evaluate: note: {info_ds.ref} is a '{info_ds.split}' split; the paper evaluates on test splits")
-        model, _ = load_grasp_model(Path(model_dir), dev)
+        model, _ = load_grasp_model(Path(self.model_dir), dev)
         check_views(cfg, ds[chosen[0]].rgb.shape[0], f"dataset {info_ds.ref}")
         mine = chosen[info.rank :: info.world_size]
         if info.is_main:
-            log(precision.log_line("evaluate"))
+            log(self.precision.log_line("evaluate"))
         if info.enabled:
             log(f"evaluate: rank {info.rank}/{info.world_size}: {len(mine)} of {len(chosen)} scenes")
             if not mine:
@@ -235,7 +264,7 @@ def _evaluate(stack, model_dir, data_ref, out, cfg, dev, info, *, preset, scenes
         t0 = time.perf_counter()
         results: list[tuple[SceneResult, float]] = []
         last = cfg.record[-1]
-        with TrainingProgress(len(mine), "evaluate", plain=not progress or None) as bar:
+        with TrainingProgress(len(mine), "evaluate", plain=not self.progress or None) as bar:
             say = log if bar.plain else bar.log
             for n, i in enumerate(mine, 1):
                 scene = ds[i]
@@ -262,39 +291,39 @@ def _evaluate(stack, model_dir, data_ref, out, cfg, dev, info, *, preset, scenes
                 )
                 if not bar.plain:
                     bar.update(n, best_mm=round(rec.best_success_mm, 2))
-    gathered = ddp.gather_objects(results, info)
-    if not info.is_main:
+        gathered = ddp.gather_objects(results, info)
+        if not info.is_main:
+            ddp.barrier(info)
+            return sr.run.load_manifest(EvalManifest)  # type: ignore[return-value]
+        order = {s: k for k, s in enumerate(chosen)}
+        merged = sorted((item for part in gathered for item in part), key=lambda item: order[item[0].scene])
+        scene_results = [r for r, _ in merged]
+        seconds = [sec for _, sec in merged]
+        write_text_atomic(
+            out / TIMINGS_FILE, "".join(json.dumps({"scene": r.scene, "seconds": sec}) + "\n" for r, sec in merged)
+        )
+        write_text_atomic(out / RESULTS_FILE, "".join(r.model_dump_json() + "\n" for r in scene_results))
+        manifest = EvalManifest(
+            graspnerf_version=__version__,
+            fingerprint=sr.fingerprint,
+            created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            model=self.lineage,
+            dataset=info_ds,
+            task_label=info_ds.label,
+            method=cfg.method,
+            views=cfg.views,
+            preset=self.preset,
+            config=cfg,
+            scenes=chosen,
+            summary=summarise(scene_results, cfg, seconds),
+            device=str(dev),
+            precision_reason=self.precision.reason,
+            world_size=info.world_size,
+            wall_time_s=time.perf_counter() - t0,
+        )
+        sr.finish(manifest)
         ddp.barrier(info)
-        return EvalOutcome(run.load_manifest(EvalManifest), "fresh", out)  # type: ignore[arg-type]
-    order = {s: k for k, s in enumerate(chosen)}
-    merged = sorted((item for part in gathered for item in part), key=lambda item: order[item[0].scene])
-    scene_results = [r for r, _ in merged]
-    seconds = [sec for _, sec in merged]
-    write_text_atomic(
-        out / TIMINGS_FILE, "".join(json.dumps({"scene": r.scene, "seconds": sec}) + "\n" for r, sec in merged)
-    )
-    write_text_atomic(out / RESULTS_FILE, "".join(r.model_dump_json() + "\n" for r in scene_results))
-    manifest = EvalManifest(
-        graspnerf_version=__version__,
-        fingerprint=fp,
-        created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        model=lineage,
-        dataset=info_ds,
-        task_label=info_ds.label,
-        method=cfg.method,
-        views=cfg.views,
-        preset=preset,
-        config=cfg,
-        scenes=chosen,
-        summary=summarise(scene_results, cfg, seconds),
-        device=str(dev),
-        precision_reason=precision.reason,
-        world_size=info.world_size,
-        wall_time_s=time.perf_counter() - t0,
-    )
-    run.write_manifest(manifest)
-    ddp.barrier(info)
-    return EvalOutcome(manifest, "fresh", out)
+        return manifest
 
 
 def default_eval_dir(model_dir: Path, info: DatasetInfo, cfg: OptimizeConfig) -> Path:

@@ -27,7 +27,8 @@ from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.precision import Precision, resolve_precision
 from ..common.progress import TrainingProgress
 from ..common.run_manifest import DatasetLink
-from ..common.runs import RunDir, resume_checkpoint, run_path, runs_root
+from ..common.runs import run_path, runs_root
+from ..common.stage import StageResult, StageRun, run_stage
 from ..common.torch_utils import pick_device, seed_everything
 from ..data.store import check_name
 from ..model.config import RenderConfig
@@ -68,15 +69,9 @@ class PretrainRequest:
     plain: bool | None = None  # progress as plain lines (None: when stderr is not a terminal)
 
 
-@dataclass
-class PretrainResult:
-    status: str  # "trained", "resumed" or "skipped"
-    run: Path
-    manifest: BackboneManifest
-    main_process: bool = True  # False on DDP ranks > 0: they print nothing
-
-    def summary(self) -> dict[str, Any]:
-        return {"status": self.status, "run": str(self.run), **self.manifest.metrics.model_dump()}
+def summary(status: str, run: Path, manifest: BackboneManifest) -> dict[str, Any]:
+    """What `pretrain --json` prints."""
+    return {"status": status, "run": str(run), **manifest.metrics.model_dump()}
 
 
 def default_out(refs: list[str], preset: str) -> Path:
@@ -297,8 +292,8 @@ def run_fingerprint(inputs, val_inputs, cfg: PretrainConfig, vit: VitInit) -> st
     )
 
 
-def pretrain(req: PretrainRequest) -> PretrainResult:
-    """Train (or skip, or resume) a VisionNeRF run; returns its manifest. Library entry of the CLI."""
+def pretrain(req: PretrainRequest) -> StageResult:
+    """Train (or skip, or resume) a VisionNeRF run (common/stage.py). Library entry of the CLI."""
     device = pick_device(req.device)
     info = ddp.init_distributed(device)
     device = ddp.local_device(device, info)
@@ -308,7 +303,7 @@ def pretrain(req: PretrainRequest) -> PretrainResult:
         ddp.shutdown(info)
 
 
-def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) -> PretrainResult:
+def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) -> StageResult:
     datasets = _open(req.data, "--data")
     val_datasets = _open(req.val_data, "--val-data")
     cfg, low, high = _check_compatible(datasets + val_datasets, req.config)
@@ -317,26 +312,15 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
     box_low = low - cfg.render.box_margin
     box_high = high + cfg.render.box_margin
     inputs, val_inputs = [DatasetLink.of(d) for d in datasets], [DatasetLink.of(d) for d in val_datasets]
-    run = RunDir(req.out or default_out([d.ref for d in datasets], cfg.preset))
-
     seed_everything(cfg.seed)
     model = VisionNeRF(cfg.model)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         vit = init_vit(model.encoder, cfg.model, file=req.vit_weights, pretrained=req.vit_pretrained)
     fp = run_fingerprint(inputs, val_inputs, cfg, vit)
-    try:
-        status = run.prepare(fp, kind="backbone", force=req.force, resume=req.resume) if info.is_main else ""
-        ddp.barrier(info)  # the other processes follow the main one's decision, read from the folder
-        if not info.is_main:
-            if run.is_complete() and run.read_manifest_json().get("fingerprint") == fp:
-                status = "skip"
-            else:
-                status = "resume" if req.resume and run.latest_checkpoint_path() is not None else "fresh"
-        if status == "skip":
-            manifest = run.load_manifest(BackboneManifest)
-            return PretrainResult("skipped", run.path, manifest, info.is_main)  # type: ignore[arg-type]
 
+    def train(sr: StageRun) -> BackboneManifest:
+        run, status = sr.run, sr.action
         views = load_views(datasets)
         if val_datasets:
             train_idx = np.arange(len(views))
@@ -353,15 +337,13 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
         trained = ddp.wrap(step_module, info, device)
         enc_params = [p for p in model.encoder.parameters() if p.requires_grad]
         opt = torch.optim.Adam([{"params": enc_params, "lr": 0.0}, {"params": list(model.mlp.parameters()), "lr": 0.0}])
-        start = 0
-        if status == "resume":
 
-            def restore(ckpt: dict[str, Any]) -> int:
-                model.load_state_dict(ckpt["model"])
-                opt.load_state_dict(ckpt["optimizer"])
-                return int(ckpt["step"])
+        def restore(ckpt: dict[str, Any]) -> int:
+            model.load_state_dict(ckpt["model"])
+            opt.load_state_dict(ckpt["optimizer"])
+            return int(ckpt["step"])
 
-            start, _ = resume_checkpoint(run, fp, restore, cfg.steps, truncate_metrics=info.is_main)
+        start, _ = sr.resume_from(restore, cfg.steps)
 
         window: list[tuple[float, float]] = []
         depth_window: list[float] = []
@@ -475,10 +457,20 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
             device=str(device),
             metrics=metrics,
         )
-        if info.is_main:
-            run.write_weights(model.state_dict(), metadata={"fingerprint": fp, "kind": "backbone"})
-            run.write_manifest(manifest)
+        sr.finish(manifest, model.state_dict(), metadata={"fingerprint": fp, "kind": "backbone"})
         ddp.barrier(info)
-        return PretrainResult("resumed" if status == "resume" else "trained", run.path, manifest, info.is_main)
-    finally:
-        run.release()
+        return manifest
+
+    return run_stage(
+        req.out or default_out([d.ref for d in datasets], cfg.preset),
+        fp,
+        kind="backbone",
+        manifest=BackboneManifest,
+        done="trained",
+        body=train,
+        describe=summary,
+        force=req.force,
+        resume=req.resume,
+        main=info.is_main,
+        share=lambda action: ddp.broadcast_object(action, info),  # every process follows the main one's decision
+    )

@@ -30,7 +30,8 @@ from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.precision import resolve_precision
 from ..common.progress import TrainingProgress
 from ..common.run_manifest import DatasetLink
-from ..common.runs import RunDir, resume_checkpoint, run_path, runs_root
+from ..common.runs import RunDir, run_path, runs_root
+from ..common.stage import SKIPPED, StageResult, StageRun, run_stage
 from ..common.torch_utils import pick_device, seed_everything
 from ..data.store import check_name
 from ..model.config import ModelConfig
@@ -388,114 +389,115 @@ class TransferTrainer:
         (self.model.head if self.frozen else self.model).load_state_dict(state)
 
 
-def run_transfer(req: TransferRequest) -> dict[str, Any]:
-    """Train (or skip, or resume) a grasp-model run; returns a JSON-able summary."""
+def run_transfer(req: TransferRequest) -> StageResult:
+    """Train (or skip, or resume) a grasp-model run (common/stage.py)."""
     return execute(TransferTrainer(req))
 
 
-def execute(tr: TransferTrainer) -> dict[str, Any]:
-    """Run a prepared trainer: skip-if-identical, resume, train, write weights and manifest."""
+def execute(tr: TransferTrainer) -> StageResult:
+    """Run a prepared trainer through the stage skeleton: skip-if-identical, resume, train, weights, manifest."""
     req = tr.req
-    fp = tr.fingerprint()
-    out = Path(req.out) if req.out is not None else default_out(req, tr.ds.ref)
-    run = RunDir(out)
-    try:
-        action = run.prepare(fp, kind="grasp_model", force=req.force, resume=req.resume)
-        if action == "skip":
-            manifest = run.load_manifest(GraspModelManifest)
-            return {"status": "skipped", "reason": "identical run exists", "run": str(run.path), **_summary(manifest)}
+    return run_stage(
+        Path(req.out) if req.out is not None else default_out(req, tr.ds.ref),
+        tr.fingerprint(),
+        kind="grasp_model",
+        manifest=GraspModelManifest,
+        done="trained",
+        body=lambda sr: _train(tr, sr),
+        describe=summary,
+        force=req.force,
+        resume=req.resume,
+    )
 
-        step = 0
-        if action == "resume":
 
-            def restore(ckpt: dict[str, Any]) -> int:
-                tr.load_trainable_state(ckpt["trainable"])
-                tr.optim.load_state_dict(ckpt["optim"])
-                return int(ckpt["step"])
+def _train(tr: TransferTrainer, sr: StageRun) -> GraspModelManifest:
+    """The transfer stage's loop, weights and manifest (a fresh or resumed run)."""
+    req, run, fp = tr.req, sr.run, sr.fingerprint
 
-            step, _ = resume_checkpoint(run, fp, restore, tr.total_steps)
+    def restore(ckpt: dict[str, Any]) -> int:
+        tr.load_trainable_state(ckpt["trainable"])
+        tr.optim.load_state_dict(ckpt["optim"])
+        return int(ckpt["step"])
 
-        t0 = time.perf_counter()
-        tr.build_caches()
-        held: HeldoutMetrics | None = None
-        loss = float("nan")
-        desc = "transfer" if tr.frozen else "transfer (joint, no-NeRF)"
-        with TrainingProgress(tr.total_steps, desc, plain=req.plain) as progress:
-            if tr.cache is not None:
-                progress.log(
-                    f"cached Ω features of {tr.train.observations} training observations "
-                    f"({tr.cache.nbytes / 2**20:.0f} MiB, {tr.encoder_seconds:.1f} s)"
-                )
-            progress.log(tr.precision.log_line("transfer"))
-            if action == "resume":
-                progress.log(f"resuming from step {step}")
-            while step < tr.total_steps:
-                epoch, b = divmod(step, tr.steps_per_epoch)
-                perm = np.random.default_rng([tr.cfg.seed, epoch]).permutation(tr.units)
-                loss = tr.train_step(epoch, b, perm)
-                step += 1
-                record: dict[str, Any] = {"step": step, "epoch": epoch + 1, "loss": loss}
-                epoch_done = step % tr.steps_per_epoch == 0
-                if epoch_done and ((epoch + 1) % tr.cfg.eval_every_epochs == 0 or step == tr.total_steps):
-                    held = tr.heldout()
-                    if held is not None:
-                        record.update(heldout_top1=held.top1, heldout_mean_rank=held.mean_rank)
-                run.log_metrics(record)
-                progress.update(step, epoch=epoch + 1, loss=loss, **({"top1": held.top1} if held else {}))
-                if step % tr.cfg.checkpoint_every_steps == 0 or step == tr.total_steps:
-                    state = {
-                        "step": step,
-                        "trainable": tr.trainable_state(),
-                        "optim": tr.optim.state_dict(),
-                        "fingerprint": fp,
-                    }
-                    run.save_checkpoint(step, state)
-        if held is None:
-            held = tr.heldout()
-        if not math.isfinite(loss):
-            loss = _last_loss(run)
+    step, _ = sr.resume_from(restore, tr.total_steps)
 
-        weights = (
-            tr.model.state_dict() if not tr.frozen else {f"head.{k}": v for k, v in tr.model.head.state_dict().items()}
-        )
-        contents = "head" if tr.frozen else "full"
-        meta = {"contents": contents, "fingerprint": fp}
-        if tr.backbone_manifest is not None:
-            meta["backbone_fingerprint"] = tr.backbone_manifest.fingerprint
-        run.write_weights(weights, metadata=meta)
-        bm = tr.backbone_manifest
-        manifest = GraspModelManifest(
-            graspnerf_version=__version__,
-            fingerprint=fp,
-            created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            backbone_mode="frozen" if tr.frozen else "joint",
-            backbone=BackboneLink(
-                path=str(Path(req.backbone).resolve()),
-                fingerprint=bm.fingerprint,
-                datasets=_backbone_datasets(bm),
+    t0 = time.perf_counter()
+    tr.build_caches()
+    held: HeldoutMetrics | None = None
+    loss = float("nan")
+    desc = "transfer" if tr.frozen else "transfer (joint, no-NeRF)"
+    with TrainingProgress(tr.total_steps, desc, plain=req.plain) as progress:
+        if tr.cache is not None:
+            progress.log(
+                f"cached Ω features of {tr.train.observations} training observations "
+                f"({tr.cache.nbytes / 2**20:.0f} MiB, {tr.encoder_seconds:.1f} s)"
             )
-            if bm is not None
-            else None,
-            vit_init=tr.vit_init,
-            model=tr.model.nerf.cfg,
-            dataset=DatasetLink.of(tr.datasets[0]),
-            datasets=[DatasetLink.of(d) for d in tr.datasets] if len(tr.datasets) > 1 else None,
-            val_dataset=DatasetLink.of(tr.val_ds) if tr.val_ds is not None else None,
-            heldout_scenes=tr.heldout_scenes,
-            config=tr.cfg,
-            weights_contents=contents,
-            steps=step,
-            epochs=tr.cfg.epochs,
-            train_observations=tr.train.observations,
-            wall_time_s=time.perf_counter() - t0,
-            final_loss=loss,
-            heldout=held,
-            extra={"encoder_cache_seconds": tr.encoder_seconds, "device": str(tr.device)},
+        progress.log(tr.precision.log_line("transfer"))
+        if sr.resume:
+            progress.log(f"resuming from step {step}")
+        while step < tr.total_steps:
+            epoch, b = divmod(step, tr.steps_per_epoch)
+            perm = np.random.default_rng([tr.cfg.seed, epoch]).permutation(tr.units)
+            loss = tr.train_step(epoch, b, perm)
+            step += 1
+            record: dict[str, Any] = {"step": step, "epoch": epoch + 1, "loss": loss}
+            epoch_done = step % tr.steps_per_epoch == 0
+            if epoch_done and ((epoch + 1) % tr.cfg.eval_every_epochs == 0 or step == tr.total_steps):
+                held = tr.heldout()
+                if held is not None:
+                    record.update(heldout_top1=held.top1, heldout_mean_rank=held.mean_rank)
+            run.log_metrics(record)
+            progress.update(step, epoch=epoch + 1, loss=loss, **({"top1": held.top1} if held else {}))
+            if step % tr.cfg.checkpoint_every_steps == 0 or step == tr.total_steps:
+                state = {
+                    "step": step,
+                    "trainable": tr.trainable_state(),
+                    "optim": tr.optim.state_dict(),
+                    "fingerprint": fp,
+                }
+                run.save_checkpoint(step, state)
+    if held is None:
+        held = tr.heldout()
+    if not math.isfinite(loss):
+        loss = _last_loss(run)
+
+    weights = (
+        tr.model.state_dict() if not tr.frozen else {f"head.{k}": v for k, v in tr.model.head.state_dict().items()}
+    )
+    contents = "head" if tr.frozen else "full"
+    meta = {"contents": contents, "fingerprint": fp}
+    if tr.backbone_manifest is not None:
+        meta["backbone_fingerprint"] = tr.backbone_manifest.fingerprint
+    bm = tr.backbone_manifest
+    manifest = GraspModelManifest(
+        graspnerf_version=__version__,
+        fingerprint=fp,
+        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        backbone_mode="frozen" if tr.frozen else "joint",
+        backbone=BackboneLink(
+            path=str(Path(req.backbone).resolve()),
+            fingerprint=bm.fingerprint,
+            datasets=_backbone_datasets(bm),
         )
-        run.write_manifest(manifest)
-        return {"status": "trained", "run": str(run.path), **_summary(manifest)}
-    finally:
-        run.release()
+        if bm is not None
+        else None,
+        vit_init=tr.vit_init,
+        model=tr.model.nerf.cfg,
+        dataset=DatasetLink.of(tr.datasets[0]),
+        datasets=[DatasetLink.of(d) for d in tr.datasets] if len(tr.datasets) > 1 else None,
+        val_dataset=DatasetLink.of(tr.val_ds) if tr.val_ds is not None else None,
+        heldout_scenes=tr.heldout_scenes,
+        config=tr.cfg,
+        weights_contents=contents,
+        steps=step,
+        epochs=tr.cfg.epochs,
+        train_observations=tr.train.observations,
+        wall_time_s=time.perf_counter() - t0,
+        final_loss=loss,
+        heldout=held,
+        extra={"encoder_cache_seconds": tr.encoder_seconds, "device": str(tr.device)},
+    )
+    return sr.finish(manifest, weights, metadata=meta)  # type: ignore[return-value]
 
 
 def _backbone_datasets(bm: Any) -> list[str]:
@@ -514,8 +516,12 @@ def _last_loss(run: RunDir) -> float:
     return float("nan")
 
 
-def _summary(m: GraspModelManifest) -> dict[str, Any]:
+def summary(status: str, run: Path, m: GraspModelManifest) -> dict[str, Any]:
+    """What `transfer --json` prints."""
     return {
+        "status": status,
+        **({"reason": "identical run exists"} if status == SKIPPED else {}),
+        "run": str(run),
         "fingerprint": m.fingerprint,
         "backbone_mode": m.backbone_mode,
         "steps": m.steps,
