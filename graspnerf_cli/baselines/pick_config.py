@@ -2,7 +2,7 @@
 
 Presets: ``smoke`` proves the wiring in seconds; ``cpu`` (default) trains on a 2-core CPU in minutes;
 ``paper`` is Ravens-sized (a deeper, wider hourglass, 20 000 steps), meant for a GPU. Every field can be
-overridden with ``--set key=value``; the resolved config is stored in the run's manifest.
+overridden with ``--override key=value``; the resolved config is stored in the run's manifest.
 """
 
 from __future__ import annotations

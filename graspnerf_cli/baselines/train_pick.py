@@ -169,7 +169,7 @@ def _train(
             lo = F.cross_entropy(logits, y)
             if not torch.isfinite(lo):
                 raise TrainingDivergedError(
-                    f"pick loss became {lo.item()} at step {step}", hint="lower --set lr=... and --resume"
+                    f"pick loss became {lo.item()} at step {step}", hint="lower --override lr=... and --resume"
                 )
             optim.zero_grad(set_to_none=True)
             lo.backward()

@@ -99,7 +99,7 @@ def _check_compatible(datasets, cfg: PretrainConfig) -> tuple[PretrainConfig, np
         raise UsageError(
             "model.conditioning 'fused' cannot be pretrained in this version: the renderer conditions on one "
             "source view",
-            hint="train a fused Θ jointly: graspnerf transfer --backbone none --set joint_model.conditioning=fused",
+            hint="train a fused Θ jointly: graspnerf transfer --backbone none --override joint_model.conditioning=fused",
         )
     sizes = {tuple(d.image_size) for d in datasets}
     spaces = {(tuple(d.workspace.low), tuple(d.workspace.high)) for d in datasets}

@@ -348,7 +348,7 @@ class TransferTrainer:
         if not torch.isfinite(loss):
             raise TrainingDivergedError(
                 f"transfer loss became {loss.item()} at epoch {epoch} batch {b}",
-                hint="lower --set lr=... and run again (--resume continues from the last checkpoint, if one was written)",
+                hint="lower --override lr=... and run again (--resume continues from the last checkpoint, if one was written)",
             )
         self.optim.zero_grad(set_to_none=True)
         loss.backward()

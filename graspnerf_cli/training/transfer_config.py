@@ -2,7 +2,7 @@
 
 Presets: ``smoke`` proves the wiring in seconds; ``cpu`` (default) trains on a 2-core CPU in
 minutes to an hour; ``paper`` is the paper's schedule (250 epochs). Every field can be overridden
-with ``--set key=value``; the resolved config is stored in the run's manifest.
+with ``--override key=value``; the resolved config is stored in the run's manifest.
 """
 
 from __future__ import annotations
