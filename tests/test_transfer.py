@@ -173,6 +173,7 @@ def test_resume_continues_to_the_same_weights(smoke_backbone, single_dataset, sm
     assert res.exit_code == 2 and "unfinished run" in res.stderr and "--resume" in res.stderr
     res = invoke(*args, "--resume", "--json")
     assert res.exit_code == 0, res.output
+    assert json_out(res)["status"] == "resumed"  # as pretrain and train-baseline say (common/stage.py)
     assert f"resuming from step {resumed_from}" in res.stderr
     done = RunDir(run)
     steps = [r["step"] for r in done.read_metrics()]
