@@ -1,5 +1,4 @@
 """`graspnerf transfer`: frozen backbone, features once, lineage, resume, the no-NeRF baseline, bad input."""
-# ruff: noqa: F811  (pytest fixtures imported from grasp_fixtures are arguments by design)
 
 from __future__ import annotations
 
@@ -11,12 +10,12 @@ import h5py
 import numpy as np
 import pytest
 import torch
-from grasp_fixtures import invoke, json_out, smoke_backbone, smoke_grasp_model  # noqa: F401 (fixtures)
+from grasp_fixtures import invoke, json_out, smoke_transfer_args
 
 from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.common.runs import RunDir
-from graspnerf_cli.training.load import load_backbone, load_grasp_model
+from graspnerf_cli.inference.load import load_backbone, load_grasp_model
 from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer, execute
 from graspnerf_cli.training.transfer_config import resolve_transfer_config
 
@@ -58,18 +57,7 @@ def test_smoke_transfer_with_frozen_backbone(smoke_grasp_model, smoke_backbone, 
 
 
 def test_identical_rerun_is_skipped(smoke_grasp_model, smoke_backbone, single_dataset):
-    res = invoke(
-        "transfer",
-        "--backbone",
-        smoke_backbone,
-        "--data",
-        single_dataset.path,
-        "--preset",
-        "smoke",
-        "--out",
-        smoke_grasp_model,
-        "--json",
-    )
+    res = invoke(*smoke_transfer_args(smoke_backbone, single_dataset.path, smoke_grasp_model))
     assert res.exit_code == 0, res.output
     assert json_out(res)["status"] == "skipped"
 
@@ -98,7 +86,7 @@ def test_frozen_backbone_unchanged_and_encoder_runs_once_per_observation(smoke_b
     head_before = {k: v.clone() for k, v in tr.model.head.state_dict().items()}
     seen = _count_encoder_calls(tr.model)
     result = execute(tr)
-    assert result["status"] == "trained" and result["steps"] == 2 * tr.steps_per_epoch
+    assert result.status == "trained" and result.manifest.steps == 2 * tr.steps_per_epoch
     # Ω ran exactly once per observation (train + held-out), not once per step
     assert sum(seen) == tr.train.observations + tr.held.observations
     assert tr.total_steps * cfg.obs_per_step > sum(seen) - tr.held.observations  # it would have been more
@@ -185,6 +173,7 @@ def test_resume_continues_to_the_same_weights(smoke_backbone, single_dataset, sm
     assert res.exit_code == 2 and "unfinished run" in res.stderr and "--resume" in res.stderr
     res = invoke(*args, "--resume", "--json")
     assert res.exit_code == 0, res.output
+    assert json_out(res)["status"] == "resumed"  # as pretrain and train-baseline say (common/stage.py)
     assert f"resuming from step {resumed_from}" in res.stderr
     done = RunDir(run)
     steps = [r["step"] for r in done.read_metrics()]

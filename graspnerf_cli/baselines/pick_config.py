@@ -2,18 +2,17 @@
 
 Presets: ``smoke`` proves the wiring in seconds; ``cpu`` (default) trains on a 2-core CPU in minutes;
 ``paper`` is Ravens-sized (a deeper, wider hourglass, 20 000 steps), meant for a GPU. Every field can be
-overridden with ``--set key=value``; the resolved config is stored in the run's manifest.
+overridden with ``--override key=value``; the resolved config is stored in the run's manifest.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
-from pydantic import ValidationError as PydanticValidationError
 
-from ..common.errors import UsageError
-from ..common.overrides import apply_overrides
+from ..common.overrides import resolve_preset
 
 PresetName = Literal["smoke", "cpu", "paper"]
 
@@ -42,7 +41,7 @@ class PickConfig(BaseModel):
 
 PRESETS: dict[str, dict[str, Any]] = {
     "smoke": {"width": 8, "levels": 2, "steps": 3, "batch": 2, "checkpoint_every": 2},
-    # 1000 steps of 2 heightmaps at 128x128, 0.35-0.45 s a step on one shared core: docs/RESULTS.md.
+    # 1000 steps of 2 heightmaps at 128x128 (its wall time: docs/RESULTS.md).
     "cpu": {},
     # Ravens trains its attention stream (ResNet43-8s: down to 1/8, 64..512 channels) with Adam 1e-4.
     # Here: 1/8 resolution, 64..512 channels, 2 blocks per level, 15 M parameters.
@@ -50,15 +49,15 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def resolve_pick_config(preset: str = "cpu", overrides: list[str] | None = None) -> PickConfig:
-    """The preset's config with ``key=value`` overrides."""
-    if preset not in PRESETS:
-        raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
-    data: dict[str, Any] = {"preset": preset, **PRESETS[preset]}
-    apply_overrides(data, overrides, "steps=100")
-    try:
-        return PickConfig.model_validate(data)
-    except PydanticValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise UsageError(f"pick config field '{where}': {first['msg']}", hint="fix the --set value") from exc
+def resolve_pick_config(
+    preset: str = "cpu",
+    overrides: list[str] | None = None,
+    *,
+    config_file: Path | None = None,
+    base: dict[str, Any] | None = None,
+) -> PickConfig:
+    """The preset's config < ``base`` < ``config_file`` < ``key=value`` overrides."""
+    return resolve_preset(
+        PickConfig, PRESETS, preset, base=base, config_file=config_file, overrides=overrides,
+        what="pick", example="steps=100",
+    )  # fmt: skip

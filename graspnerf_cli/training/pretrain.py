@@ -23,19 +23,22 @@ from torch import nn
 
 from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
-from ..common.errors import TrainingDivergedError, UsageError, ValidationError, one_line
+from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.precision import Precision, resolve_precision
 from ..common.progress import TrainingProgress
-from ..common.runs import RunDir, run_path, runs_root
+from ..common.run_manifest import DatasetLink
+from ..common.runs import run_path, runs_root
+from ..common.stage import StageResult, StageRun, run_stage
 from ..common.torch_utils import pick_device, seed_everything
 from ..data.store import check_name
 from ..model.config import RenderConfig
+from ..model.grasp_head import images_to_tensor
 from ..model.render import RenderOutput, render_rays, terminated_depth
 from ..model.visionnerf import VisionNeRF
 from ..model.vit_weights import VitInit, init_vit
 from . import ddp
-from .backbone_manifest import BackboneManifest, BackboneMetrics, DatasetInput
-from .nerf_data import Views, box_rays, depth_cosines, heldout_split, image_tensor, load_views, psnr
+from .backbone_manifest import BackboneManifest, BackboneMetrics
+from .nerf_data import Views, box_rays, depth_cosines, heldout_split, load_views, psnr
 from .presets import PretrainConfig
 
 
@@ -66,15 +69,9 @@ class PretrainRequest:
     plain: bool | None = None  # progress as plain lines (None: when stderr is not a terminal)
 
 
-@dataclass
-class PretrainResult:
-    status: str  # "trained", "resumed" or "skipped"
-    run: Path
-    manifest: BackboneManifest
-    main_process: bool = True  # False on DDP ranks > 0: they print nothing
-
-    def summary(self) -> dict[str, Any]:
-        return {"status": self.status, "run": str(self.run), **self.manifest.metrics.model_dump()}
+def summary(status: str, run: Path, manifest: BackboneManifest) -> dict[str, Any]:
+    """What `pretrain --json` prints."""
+    return {"status": status, "run": str(run), **manifest.metrics.model_dump()}
 
 
 def default_out(refs: list[str], preset: str) -> Path:
@@ -96,17 +93,13 @@ def _open(refs: list[str], flag: str):
     return out
 
 
-def _inputs(datasets) -> list[DatasetInput]:
-    return [DatasetInput(ref=d.ref, path=str(d.path), fingerprint=d.fingerprint, scenes=len(d)) for d in datasets]
-
-
 def _check_compatible(datasets, cfg: PretrainConfig) -> tuple[PretrainConfig, np.ndarray, np.ndarray]:
     """One image size and one workspace for all inputs; the model takes the data's image size."""
     if cfg.model.fused:
         raise UsageError(
             "model.conditioning 'fused' cannot be pretrained in this version: the renderer conditions on one "
             "source view",
-            hint="train a fused Θ jointly: graspnerf transfer --backbone none --set joint_model.conditioning=fused",
+            hint="train a fused Θ jointly: graspnerf transfer --backbone none --override joint_model.conditioning=fused",
         )
     sizes = {tuple(d.image_size) for d in datasets}
     spaces = {(tuple(d.workspace.low), tuple(d.workspace.high)) for d in datasets}
@@ -180,7 +173,7 @@ class _EvalSet:
         err_all, err_obj = [], []
         for it in self.items:
             for s in range(views.rgb.shape[1]):
-                img = image_tensor(views.rgb[it.scene, s], device)
+                img = images_to_tensor(views.rgb[it.scene, s][None], device)
                 K = torch.from_numpy(views.K[it.scene, s]).float()[None].to(device)
                 E = torch.from_numpy(views.E[it.scene, s]).float()[None].to(device)
                 o, d, near, far = (r[None].to(device) for r in it.rays)
@@ -246,7 +239,7 @@ def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, r
     gt = torch.from_numpy(views.rgb[i, t].reshape(-1, 3)[pix].astype(np.float32) / 255.0)[None].to(device)
     gen = torch.Generator(device=device).manual_seed(int(rng.integers(1 << 62)))
     batch = dict(
-        image=image_tensor(views.rgb[i, s], device),
+        image=images_to_tensor(views.rgb[i, s][None], device),
         K=torch.from_numpy(views.K[i, s]).float()[None].to(device),
         E=torch.from_numpy(views.E[i, s]).float()[None].to(device),
         origins=o[pix].float()[None].to(device),
@@ -299,8 +292,8 @@ def run_fingerprint(inputs, val_inputs, cfg: PretrainConfig, vit: VitInit) -> st
     )
 
 
-def pretrain(req: PretrainRequest) -> PretrainResult:
-    """Train (or skip, or resume) a VisionNeRF run; returns its manifest. Library entry of the CLI."""
+def pretrain(req: PretrainRequest) -> StageResult:
+    """Train (or skip, or resume) a VisionNeRF run (common/stage.py). Library entry of the CLI."""
     device = pick_device(req.device)
     info = ddp.init_distributed(device)
     device = ddp.local_device(device, info)
@@ -310,7 +303,7 @@ def pretrain(req: PretrainRequest) -> PretrainResult:
         ddp.shutdown(info)
 
 
-def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) -> PretrainResult:
+def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) -> StageResult:
     datasets = _open(req.data, "--data")
     val_datasets = _open(req.val_data, "--val-data")
     cfg, low, high = _check_compatible(datasets + val_datasets, req.config)
@@ -318,27 +311,16 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
     cfg = cfg.model_copy(update={"precision": precision.name})  # the fingerprint and manifest say what ran
     box_low = low - cfg.render.box_margin
     box_high = high + cfg.render.box_margin
-    inputs, val_inputs = _inputs(datasets), _inputs(val_datasets)
-    run = RunDir(req.out or default_out([d.ref for d in datasets], cfg.preset))
-
+    inputs, val_inputs = [DatasetLink.of(d) for d in datasets], [DatasetLink.of(d) for d in val_datasets]
     seed_everything(cfg.seed)
     model = VisionNeRF(cfg.model)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         vit = init_vit(model.encoder, cfg.model, file=req.vit_weights, pretrained=req.vit_pretrained)
     fp = run_fingerprint(inputs, val_inputs, cfg, vit)
-    try:
-        status = run.prepare(fp, kind="backbone", force=req.force, resume=req.resume) if info.is_main else ""
-        ddp.barrier(info)  # the other processes follow the main one's decision, read from the folder
-        if not info.is_main:
-            if run.is_complete() and run.read_manifest_json().get("fingerprint") == fp:
-                status = "skip"
-            else:
-                status = "resume" if req.resume and run.latest_checkpoint_path() is not None else "fresh"
-        if status == "skip":
-            manifest = run.load_manifest(BackboneManifest)
-            return PretrainResult("skipped", run.path, manifest, info.is_main)  # type: ignore[arg-type]
 
+    def train(sr: StageRun) -> BackboneManifest:
+        run, status = sr.run, sr.action
         views = load_views(datasets)
         if val_datasets:
             train_idx = np.arange(len(views))
@@ -355,28 +337,13 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
         trained = ddp.wrap(step_module, info, device)
         enc_params = [p for p in model.encoder.parameters() if p.requires_grad]
         opt = torch.optim.Adam([{"params": enc_params, "lr": 0.0}, {"params": list(model.mlp.parameters()), "lr": 0.0}])
-        start = 0
-        if status == "resume":
-            ckpt = run.load_checkpoint()
-            if ckpt.get("fingerprint") != fp:
-                raise ValidationError(
-                    f"checkpoint {run.latest_checkpoint_path()} belongs to another config or inputs",
-                    hint="resume with the same options, or pass --force to start over",
-                )
-            try:
-                model.load_state_dict(ckpt["model"])
-                opt.load_state_dict(ckpt["optimizer"])
-                start = int(ckpt["step"])
-                if not 0 <= start <= cfg.steps:
-                    raise ValueError(f"step {start} is outside 0..{cfg.steps}")
-            except (KeyError, RuntimeError, ValueError, TypeError) as exc:
-                what = f"field {exc} is missing" if isinstance(exc, KeyError) else one_line(exc)
-                raise ValidationError(
-                    f"checkpoint {run.latest_checkpoint_path()} does not fit the model: {what}",
-                    hint="delete it to fall back to the previous one, or start over with --force",
-                ) from exc
-            if info.is_main:
-                run.truncate_metrics(start)
+
+        def restore(ckpt: dict[str, Any]) -> int:
+            model.load_state_dict(ckpt["model"])
+            opt.load_state_dict(ckpt["optimizer"])
+            return int(ckpt["step"])
+
+        start, _ = sr.resume_from(restore, cfg.steps)
 
         window: list[tuple[float, float]] = []
         depth_window: list[float] = []
@@ -490,10 +457,20 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
             device=str(device),
             metrics=metrics,
         )
-        if info.is_main:
-            run.write_weights(model.state_dict(), metadata={"fingerprint": fp, "kind": "backbone"})
-            run.write_manifest(manifest)
+        sr.finish(manifest, model.state_dict(), metadata={"fingerprint": fp, "kind": "backbone"})
         ddp.barrier(info)
-        return PretrainResult("resumed" if status == "resume" else "trained", run.path, manifest, info.is_main)
-    finally:
-        run.release()
+        return manifest
+
+    return run_stage(
+        req.out or default_out([d.ref for d in datasets], cfg.preset),
+        fp,
+        kind="backbone",
+        manifest=BackboneManifest,
+        done="trained",
+        body=train,
+        describe=summary,
+        force=req.force,
+        resume=req.resume,
+        main=info.is_main,
+        share=lambda action: ddp.broadcast_object(action, info),  # every process follows the main one's decision
+    )

@@ -2,19 +2,17 @@
 
 Presets: ``smoke`` proves the wiring in seconds; ``cpu`` (default) trains on a 2-core CPU in
 minutes to an hour; ``paper`` is the paper's schedule (250 epochs). Every field can be overridden
-with ``--set key=value``; the resolved config is stored in the run's manifest.
+with ``--override key=value``; the resolved config is stored in the run's manifest.
 """
 
 from __future__ import annotations
 
-import json
+from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-from pydantic import ValidationError as PydanticValidationError
 
-from ..common.errors import UsageError
-from ..common.overrides import apply_overrides
+from ..common.overrides import resolve_preset
 from ..model.grasp_head import GraspHeadConfig
 
 PresetName = Literal["smoke", "cpu", "paper"]
@@ -76,8 +74,8 @@ class TransferConfig(BaseModel):
 
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # Ψ's width is not given by the paper; None = Φ's width. On a CPU a narrower Ψ makes the frozen
-    # step (Φ forward + Ψ forward/backward) about twice as cheap; measured in docs/GRASP_HEAD.md.
+    # Ψ's width is not given by the paper; None = Φ's width. A narrower Ψ makes the frozen step
+    # (Φ forward + Ψ forward/backward) cheaper on a CPU. Timings: docs/RESULTS.md, not here.
     "smoke": {
         "epochs": 2,
         "obs_per_step": 3,
@@ -86,7 +84,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "head": {"width": 16},
     },
     "cpu": {
-        # 12 epochs of 100 scenes: 1200 frozen steps, about 14 min on one core of this 2-core machine.
+        # 12 epochs of 100 scenes: 1200 frozen steps.
         "epochs": 12,
         "obs_per_step": 3,
         "eval_every_epochs": 4,
@@ -98,15 +96,16 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-def resolve_transfer_config(preset: str = "cpu", overrides: list[str] | None = None) -> TransferConfig:
-    """The preset's config with ``key=value`` overrides (dotted keys reach into ``head``)."""
-    if preset not in PRESETS:
-        raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
-    data: dict[str, Any] = json.loads(json.dumps({"preset": preset, **PRESETS[preset]}))  # deep copy
-    apply_overrides(data, overrides, "epochs=10")
-    try:
-        return TransferConfig.model_validate(data)
-    except PydanticValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise UsageError(f"transfer config field '{where}': {first['msg']}", hint="fix the --set value") from exc
+def resolve_transfer_config(
+    preset: str = "cpu",
+    overrides: list[str] | None = None,
+    *,
+    config_file: Path | None = None,
+    base: dict[str, Any] | None = None,
+) -> TransferConfig:
+    """The preset's config < ``base`` (a derived preset's values) < ``config_file`` < ``key=value``
+    overrides (dotted keys reach into ``head``, ``joint_model``)."""
+    return resolve_preset(
+        TransferConfig, PRESETS, preset, base=base, config_file=config_file, overrides=overrides,
+        what="transfer", example="epochs=10",
+    )  # fmt: skip
