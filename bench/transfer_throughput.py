@@ -1,8 +1,11 @@
 """Transfer-training throughput: frozen backbone (only Ψ trains, cached Ω features) vs the joint no-NeRF
 step (Ω, Φ, Ψ train; Ω runs every step), at one preset, in one process.
 
-Frozen and joint steps are timed in turn (medians), so that both see the same machine load.\nPrints one JSON document: candidates scored per second in frozen training, its achieved GFLOP/s
-as a fraction of the fp32 matmul peak measured here, the two step times and their ratio.
+Frozen and joint steps, each in fp32 and under bf16 autocast, are timed in turn (medians), so that
+all four see the same machine load. Prints one JSON document: candidates scored per second in frozen
+training, its achieved GFLOP/s as a fraction of the fp32 matmul peak measured here, the step times,
+the joint/frozen ratio, and bf16's speed-up of each step (with both matmul peaks, and whether this
+CPU runs bf16 natively: without AMX/AVX512-BF16 it is emulated and slower).
 
     python bench/transfer_throughput.py [--preset cpu] [--steps 5] [--image-size 128x160]
 """
@@ -12,11 +15,13 @@ from __future__ import annotations
 import argparse
 import json
 import time
+import warnings
 
 import torch
 import torch.nn.functional as F
 from peak import matmul_peak  # bench/ is on sys.path when a script here runs
 
+from graspnerf_cli.common.precision import native_bf16
 from graspnerf_cli.model import ModelConfig, VisionNeRF
 from graspnerf_cli.model.encoding import encoded_dim
 from graspnerf_cli.model.grasp_head import GraspSuccessModel, images_to_tensor
@@ -57,7 +62,12 @@ def setup(preset: str, image_size: tuple[int, int], frozen: bool, seed: int = 0)
     return cfg, tcfg, model, opt, rgb, K, E, B, N
 
 
-def step_fn(model, opt, rgb, K, E, B, N, feats_cache):
+def step_fn(model, opt, rgb, K, E, B, N, feats_cache, bf16: bool = False):
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+        _step(model, opt, rgb, K, E, B, N, feats_cache)
+
+
+def _step(model, opt, rgb, K, E, B, N, feats_cache):
     x = torch.rand(B, N, 3) * torch.tensor([0.4, 0.4, 0.12]) + torch.tensor([0.3, -0.2, 0.0])
     d = torch.tensor([0.0, 0.0, -1.0]).expand_as(x)
     feats = feats_cache if feats_cache is not None else model.encode(images_to_tensor(rgb, "cpu"))
@@ -91,8 +101,10 @@ def main() -> None:
     ap.add_argument("--image-size", default="128x160")
     args = ap.parse_args()
     image_size = tuple(int(v) for v in args.image_size.lower().split("x"))
+    warnings.simplefilter("ignore", RuntimeWarning)  # bf16 without native support: measured anyway
 
     peak = matmul_peak()
+    peak16 = matmul_peak(torch.bfloat16)
     cfg, tcfg, model, opt, rgb, K, E, B, N = setup(args.preset, image_size, frozen=True)
     with torch.no_grad():
         t = time.perf_counter()
@@ -100,10 +112,12 @@ def main() -> None:
         encode_s = time.perf_counter() - t
     flops = mlp_flops_per_step(cfg, model, B * N * tcfg.head.points)
     _, _, jmodel, jopt, *_ = setup(args.preset, image_size, frozen=False)
-    frozen_s, joint_s = interleaved_medians(
+    frozen_s, joint_s, frozen16_s, joint16_s = interleaved_medians(
         [
             lambda: step_fn(model, opt, rgb, K, E, B, N, feats),
             lambda: step_fn(jmodel, jopt, rgb, K, E, B, N, None),
+            lambda: step_fn(model, opt, rgb, K, E, B, N, feats, bf16=True),
+            lambda: step_fn(jmodel, jopt, rgb, K, E, B, N, None, bf16=True),
         ],
         args.steps,
     )
@@ -124,6 +138,13 @@ def main() -> None:
                 "joint_step_s": round(joint_s, 4),
                 "joint_over_frozen": round(joint_s / frozen_s, 2),
                 "target_joint_over_frozen": 3.0,
+                "matmul_peak_gflops_bf16": round(peak16, 1),
+                "native_bf16": " ".join(map(str, native_bf16("cpu"))),
+                "frozen_step_bf16_s": round(frozen16_s, 4),
+                "joint_step_bf16_s": round(joint16_s, 4),
+                "bf16_speedup_frozen": round(frozen_s / frozen16_s, 2),
+                "bf16_speedup_joint": round(joint_s / joint16_s, 2),
+                "target_bf16_speedup": 2.0,
             },
             indent=2,
         )

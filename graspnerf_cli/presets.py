@@ -116,6 +116,28 @@ PRESETS: dict[str, dict[str, Preset]] = {
             "smoke",
             {"epochs": 40, "eval_every_epochs": 40},
         ),
+        "cpu-fused": Preset(
+            "transfer",
+            "cpu-fused",
+            "the best Θ measured on a 2-core CPU (--backbone none): ViT-free CNN Ω, Φ conditioned on all "
+            "views at once (mean and variance over views), near-surface negatives, 3000 steps",
+            "cpu",
+            {
+                "epochs": 30,
+                "eval_every_epochs": 30,
+                "joint_model": {
+                    "vit_name": "none",
+                    "local_layers": 4,
+                    "mlp_width": 64,
+                    "mlp_blocks": 2,
+                    "conditioning": "fused",
+                },
+                "head": {"width": 64},
+                "candidates": 1024,
+                "near_negatives": 256,
+                "lr": 1e-3,
+            },
+        ),
         "quick-nonerf": Preset(
             "transfer",
             "quick-nonerf",
