@@ -88,3 +88,20 @@ def test_mismatched_or_repeated_datasets_exit_2(
     res = _transfer(smoke_backbone, tmp_path / "y", multi_dataset.path, multi_dataset.path)
     assert res.exit_code == 2 and "twice" in res.output
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_the_cpu_fused_preset_on_a_nerf_backbone_exits_2_naming_backbone_none(smoke_backbone, multi_dataset, tmp_path):
+    res = invoke(
+        "transfer",
+        "--backbone",
+        smoke_backbone,
+        "--data",
+        multi_dataset.path,
+        "--preset",
+        "cpu-fused",
+        "--out",
+        tmp_path / "x",
+    )
+    assert res.exit_code == 2, res.output
+    assert "joint_model only applies to --backbone none" in res.output and "cpu-fused" in res.output
+    assert not (tmp_path / "x").exists()

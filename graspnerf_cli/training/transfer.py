@@ -199,7 +199,11 @@ class TransferTrainer:
             if req.vit_weights is not None:
                 raise UsageError("--vit-weights only applies to --backbone none", hint="Ω comes from the backbone run")
             if self.cfg.joint_model:
-                raise UsageError("joint_model only applies to --backbone none", hint="Ω, Φ come from the backbone run")
+                raise UsageError(
+                    "joint_model only applies to --backbone none",
+                    hint="Ω, Φ come from the backbone run; the presets that set joint_model "
+                    "(cpu-fused, quick-nonerf) train Θ jointly: use them with --backbone none",
+                )
             nerf, self.backbone_manifest = load_backbone(req.backbone, "cpu")
             if nerf.cfg.fused:
                 raise ValidationError(
