@@ -57,17 +57,9 @@ class ThetaObjective:
         self.K = torch.as_tensor(np.asarray(intrinsics)[idx], dtype=dtype, device=device)
         self.E = torch.as_tensor(np.asarray(extrinsics)[idx], dtype=dtype, device=device)
         self.d = torch.tensor(direction, dtype=dtype, device=device)
-        self.views = len(idx)
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        n = x.shape[0]
-        if getattr(self.model, "fused", False):  # Θ(g, {o_i}): one score over the views
-            xf = x.to(device=self.feats.device, dtype=self.feats.dtype)
-            with self.precision.autocast(self.feats.device):
-                theta = self.model.objective(self.feats, self.K, self.E, xf, self.d.view(1, 3).expand(n, 3))
-            return theta.to(device=x.device, dtype=x.dtype)
-        xb = x.to(device=self.feats.device, dtype=self.feats.dtype).unsqueeze(0).expand(self.views, n, 3)
-        db = self.d.view(1, 1, 3).expand(self.views, n, 3)
+        xf = x.to(device=self.feats.device, dtype=self.feats.dtype)
         with self.precision.autocast(self.feats.device):
-            theta = self.model.theta(self.feats, self.K, self.E, xb, db)
-        return theta.sum(dim=0).to(device=x.device, dtype=x.dtype)
+            theta = self.model.objective(self.feats, self.K, self.E, xf, self.d.view(1, 3).expand(x.shape[0], 3))
+        return theta.to(device=x.device, dtype=x.dtype)

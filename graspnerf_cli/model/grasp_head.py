@@ -101,7 +101,7 @@ class GraspSuccessModel(nn.Module):
     @property
     def fused(self) -> bool:
         """Whether Θ conditions on all views at once (ModelConfig.conditioning == 'fused')."""
-        return bool(getattr(self.nerf.cfg, "fused", False))
+        return self.nerf.cfg.fused
 
     def freeze_backbone(self) -> GraspSuccessModel:
         self.backbone_frozen = True
