@@ -310,14 +310,14 @@ class TransferTrainer:
             ]
         )
         dev, dt = self.device, self.dtype
+        xt = torch.as_tensor(x, device=dev, dtype=dt)
+        d = torch.as_tensor(DOWN, device=dev, dtype=dt).expand_as(xt)
         if self.fused:  # observations are scenes: every view, or the subset ``views``
             sel = np.asarray(views if views is not None else range(self.views))
             rgb = obs_set.rgb[scene][:, sel]
             K = torch.as_tensor(obs_set.K[scene][:, sel], device=dev, dtype=dt)
             E = torch.as_tensor(obs_set.E[scene][:, sel], device=dev, dtype=dt)
             feats = self.model.encode(images_to_tensor(rgb.reshape(-1, *rgb.shape[2:]), dev, dt))
-            xt = torch.as_tensor(x, device=dev, dtype=dt)
-            d = torch.as_tensor(DOWN, device=dev, dtype=dt).expand_as(xt)
             return feats.view(len(scene), len(sel), *feats.shape[1:]), K, E, xt, d
         K = torch.as_tensor(obs_set.K[scene, cam], device=dev, dtype=dt)
         E = torch.as_tensor(obs_set.E[scene, cam], device=dev, dtype=dt)
@@ -325,8 +325,6 @@ class TransferTrainer:
             feats = cache.get(scene, cam, dt)
         else:
             feats = self.model.encode(images_to_tensor(obs_set.rgb[scene, cam], dev, dt))
-        xt = torch.as_tensor(x, device=dev, dtype=dt)
-        d = torch.as_tensor(DOWN, device=dev, dtype=dt).expand_as(xt)
         return feats, K, E, xt, d
 
     # -- steps ---------------------------------------------------------------------------------
