@@ -147,8 +147,8 @@ def test_two_gen_scenes_at_once_give_one_version_and_no_traceback(tmp_path):
     assert codes in ([0, 0], [0, 2]), results
     for rc, _, err in results:
         assert "Traceback" not in err
-        if rc == 2:
-            assert "locked by pid" in err
+        if rc == 2:  # the loser names the holder's pid, or says "another process" if it never saw one
+            assert "is locked by" in err and "another graspnerf command is writing it" in err
     names = sorted(p.name for p in (tmp_path / "multi-B-train").iterdir())
     assert names == [".lock", "v1"]  # no stray .v1.partial, no v2
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import time
 from pathlib import Path
 
 from .errors import UsageError
@@ -38,7 +39,7 @@ class FolderLock:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            holder = _read_pid(fd)
+            holder = _wait_for_pid(fd)
             os.close(fd)
             who = f"pid {holder}" if holder else "another process"
             raise UsageError(
@@ -63,6 +64,16 @@ class FolderLock:
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+def _wait_for_pid(fd: int, tries: int = 20, pause_s: float = 0.01) -> int | None:
+    # The holder writes its pid just after taking the flock; a racing second process may look in between.
+    for _ in range(tries):
+        holder = _read_pid(fd)
+        if holder:
+            return holder
+        time.sleep(pause_s)
+    return None
 
 
 def _read_pid(fd: int) -> int | None:
