@@ -14,7 +14,7 @@
 # 4 test tasks (so: 50 single episodes; mo-A/B/C: 10 episodes = 50 scenes each) x 2 objectives
 # (1-view, 3-views), recording steps 8, 12, 16; plus the random and CEM baselines for the
 # multi-NeRF/multi-grasp model. Every stage skips identical finished work, so the script resumes
-# where it stopped; FORCE=1 redoes training and evaluation. ONLY="multi-multi" restricts the models.
+# where it stopped (an interrupted training from its last checkpoint); FORCE=1 redoes training and evaluation. ONLY="multi-multi" restricts the models.
 set -euo pipefail
 # On a shared CPU, OpenMP threads that spin while waiting make torch up to 10x slower whenever
 # another process is busy (measured in docs/EVALUATION.md); passive waiting costs nothing when idle.
@@ -27,6 +27,9 @@ export GRASPNERF_DATASETS="$HOME_DIR/datasets"
 RUNS="$HOME_DIR/runs"
 FORCE_FLAG=()
 [[ "${FORCE:-0}" == "1" ]] && FORCE_FLAG=(--force)
+# Trainings continue from their last checkpoint when the script was stopped mid-stage.
+TRAIN_FLAG=(--resume)
+[[ "${FORCE:-0}" == "1" ]] && TRAIN_FLAG=(--force)
 # A subset of every test set's scenes (comma list of indices), for a matrix that must fit in hours on a CPU.
 SCENES_FLAG=()
 [[ -n "${EVAL_SCENES:-}" ]] && SCENES_FLAG=(--scenes "$EVAL_SCENES")
@@ -54,8 +57,8 @@ gen --set single --episodes 50 --split test --name single-test
 for s in A B C; do gen --set "$s" --episodes 10 --split test --name "multi-$s-test"; done
 
 stage "pretrain single-NeRF and multi-NeRF ($PRESET)"
-"${PRETRAIN_CMD[@]}" --data nerf-single-train --preset "$PRESET" --out "$RUNS/nerf/single" "${FORCE_FLAG[@]}"
-"${PRETRAIN_CMD[@]}" --data nerf-multi-A-train --preset "$PRESET" --out "$RUNS/nerf/multi" "${FORCE_FLAG[@]}"
+"${PRETRAIN_CMD[@]}" --data nerf-single-train --preset "$PRESET" --out "$RUNS/nerf/single" "${TRAIN_FLAG[@]}"
+"${PRETRAIN_CMD[@]}" --data nerf-multi-A-train --preset "$PRESET" --out "$RUNS/nerf/multi" "${TRAIN_FLAG[@]}"
 
 declare -A HEAD_DATA=([single]=grasp-single-train [multi]=grasp-multi-B-train)
 MODELS=()
@@ -67,7 +70,7 @@ for head in single multi; do
     backbone="none"; [[ "$bb" != none ]] && backbone="$RUNS/nerf/$bb"
     stage "transfer $head-grasp on $bb backbone"
     "$G" transfer --backbone "$backbone" --data "${HEAD_DATA[$head]}" --preset "$PRESET" \
-      --out "$RUNS/grasp/$name" "${FORCE_FLAG[@]}"
+      --out "$RUNS/grasp/$name" "${TRAIN_FLAG[@]}"
   done
 done
 

@@ -49,6 +49,16 @@ def test_full_matrix_at_the_cpu_preset(tmp_path: Path) -> None:
     assert all(c[c.index("--preset") + 1] == "cpu" for c in transfers + evals)
     assert not any("--scenes" in c for c in evals)
     assert _of(calls, "report")
+    # an interrupted training continues from its checkpoint; evaluations skip finished runs themselves
+    assert all("--resume" in c and "--force" not in c for c in _of(calls, "pretrain") + transfers)
+    assert not any("--resume" in c or "--force" in c for c in evals)
+
+
+def test_force_redoes_every_stage_instead_of_resuming(tmp_path: Path) -> None:
+    rc, calls = _run(tmp_path, PRESET="cpu", FORCE="1")
+    assert rc == 0
+    runs = _of(calls, "pretrain") + _of(calls, "transfer") + _of(calls, "evaluate")
+    assert runs and all("--force" in c and "--resume" not in c for c in runs)
 
 
 def test_only_and_eval_scenes_narrow_the_matrix(tmp_path: Path) -> None:
