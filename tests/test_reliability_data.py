@@ -215,3 +215,15 @@ def test_default_run_folder_names_are_one_plain_component(name):
     with pytest.raises(UsageError):
         run_path(Path("runs") / "grasp", name)
     assert run_path(Path("runs"), "multi-B-train-v1--bb--smoke") == Path("runs") / "multi-B-train-v1--bb--smoke"
+
+
+def test_default_declutter_folder_follows_graspnerf_runs(monkeypatch, tmp_path):
+    from graspnerf_cli.grasping.declutter import default_declutter_dir
+
+    monkeypatch.setenv("GRASPNERF_RUNS", str(tmp_path / "elsewhere"))
+    got = default_declutter_dir(tmp_path / "grasp" / "multi-multi", "B", "gradient", 3)
+    assert got == tmp_path / "elsewhere" / "declutter" / "multi-multi--B--gradient-3v"
+    monkeypatch.delenv("GRASPNERF_RUNS")
+    assert (
+        default_declutter_dir(None, "single", "oracle", 1) == Path("runs") / "declutter" / "oracle--single--oracle-1v"
+    )

@@ -72,7 +72,7 @@ def check_not_other_kind(run: RunDir) -> None:
             )
 
 
-def train_pick(req: PickRequest, log=print) -> StageResult:
+def train_pick(req: PickRequest) -> StageResult:
     """Train (or skip, or resume) a pick-model run (common/stage.py)."""
     from ..data import open_dataset
 

@@ -47,7 +47,7 @@ def train_baseline(
         data=data, config=cfg, out=out, demos=demos, resume=resume, force=force, device=device,
         plain=True if json_out else None,
     )  # fmt: skip
-    result = train_pick(req, log=lambda s: err_console.print(s, highlight=False))
+    result = train_pick(req)
     if json_out:
         print_json(result.doc)
         return

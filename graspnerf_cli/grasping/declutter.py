@@ -22,6 +22,7 @@ import numpy as np
 from .. import __version__
 from ..common.atomic import fingerprint, write_text_atomic
 from ..common.errors import UsageError
+from ..common.runs import run_path, runs_root
 from ..common.stage import StageResult, StageRun, manifest_doc, run_stage
 from ..sim.config import SimConfig
 from ..sim.execute import GripperConfig, execute_grasp
@@ -54,8 +55,9 @@ def oracle_grasp(scene: PhysicsScene) -> np.ndarray:
 
 
 def default_declutter_dir(model_dir: Path | None, object_set: str, method: str, views: int) -> Path:
+    """$GRASPNERF_RUNS (default runs)/declutter/<model folder or oracle>--<set>--<method>-<views>v."""
     name = "oracle" if model_dir is None else Path(model_dir).resolve().name
-    return Path("runs") / "declutter" / f"{name}--{object_set}--{method}-{views}v"
+    return run_path(runs_root() / "declutter", f"{name}--{object_set}--{method}-{views}v")
 
 
 def declutter(
