@@ -7,8 +7,9 @@
 #
 # Every stage skips work whose output already exists with identical inputs and config (and says so),
 # so a second run takes seconds. FORCE=1 redoes the training and evaluation stages.
-# Columns filled: single-grasp x {no-NeRF, single-NeRF}; rows: so (and mo-A at PRESET=quick); plus the
-# random baseline (best initial candidate by Θ).
+# Columns filled: single-grasp x {no-NeRF, single-NeRF}, and multi-grasp x no-NeRF with the best Θ
+# measured on a CPU (`cpu-fused`: all three views fused, trained on 20 episodes of set B); rows: so (and
+# mo-A at PRESET=quick); plus the random baseline (best initial candidate by Θ).
 set -euo pipefail
 # On a shared CPU, OpenMP threads that spin while waiting make torch up to 10x slower whenever
 # another process is busy (measured in docs/EVALUATION.md); passive waiting costs nothing when idle.
@@ -24,18 +25,21 @@ FORCE_FLAG=()
 
 case "$PRESET" in
   smoke) # wiring only: tiny data, a few steps
-    TRAIN_EP=4; TEST_SO=2; TASKS=(single-test)
+    TRAIN_EP=4; TRAIN_B=1; TEST_SO=2; TASKS=(single-test)
     PRETRAIN=(--preset smoke); TRANSFER=(--preset smoke --override epochs=1); TRANSFER_FROZEN=("${TRANSFER[@]}")
+    TRANSFER_FUSED=(--preset cpu-fused --override epochs=1 --override eval_every_epochs=1)
     EVAL=(--preset smoke --candidates 256) ;;
   quick) # real numbers in minutes on a CPU: the smoke-sized network, trained for longer
-    TRAIN_EP=20; TEST_SO=6; TASKS=(single-test multi-A-test)
+    TRAIN_EP=20; TRAIN_B=20; TEST_SO=6; TASKS=(single-test multi-A-test)
     # The `quick` presets are in graspnerf_cli/presets.py (`graspnerf pretrain --help` lists them):
     # pretrain 1500 steps with held-out PSNR only at the end; the frozen head 40 epochs; no-NeRF is the
     # ViT-free CNN Θ with near-surface negatives (`quick-nonerf`, the better of the two measured at
-    # this scale: docs/RESULTS.md, session 3); evaluation: the cpu preset with 4096 candidates.
+    # this scale: docs/RESULTS.md, session 3); the multi-grasp model is `cpu-fused` as it is (3000
+    # steps at most; 2700 on these 90 training scenes); evaluation: the cpu preset with 4096 candidates.
     PRETRAIN=(--preset quick)
     TRANSFER_FROZEN=(--preset quick)
     TRANSFER=(--preset quick-nonerf)
+    TRANSFER_FUSED=(--preset cpu-fused)
     EVAL=(--preset quick) ;;
   *) echo "unknown PRESET=$PRESET (use quick or smoke)" >&2; exit 2 ;;
 esac
@@ -45,6 +49,7 @@ stage() { echo; echo "== $*"; }
 
 stage "datasets"
 "$G" gen-scenes --set single --episodes "$TRAIN_EP" --split train "${GEN[@]}"
+"$G" gen-scenes --set B --episodes "$TRAIN_B" --split train "${GEN[@]}"
 "$G" gen-scenes --set single --episodes "$TEST_SO" --split test "${GEN[@]}"
 if [[ " ${TASKS[*]} " == *" multi-A-test "* ]]; then
   "$G" gen-scenes --set A --episodes 1 --split test "${GEN[@]}"
@@ -58,14 +63,17 @@ stage "transfer single-grasp on single-NeRF and on no-NeRF"
   "${TRANSFER_FROZEN[@]}" "${FORCE_FLAG[@]}"
 "$G" transfer --backbone none --data single-train --out "$RUNS/grasp/single-none" "${TRANSFER[@]}" "${FORCE_FLAG[@]}"
 
+stage "transfer multi-grasp on no-NeRF: the fused Θ (cpu-fused) on set B"
+"$G" transfer --backbone none --data multi-B-train --out "$RUNS/grasp/multi-none" "${TRANSFER_FUSED[@]}" "${FORCE_FLAG[@]}"
+
 for task in "${TASKS[@]}"; do
-  for model in single-single single-none; do
+  for model in single-single single-none multi-none; do
     stage "evaluate $model on $task (3-views)"
     "$G" evaluate --model "$RUNS/grasp/$model" --data "$task" --views 3 \
       --out "$RUNS/eval/$model--$task--gradient-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
   done
 done
-for model in single-single single-none; do
+for model in single-single single-none multi-none; do
   stage "baseline: best random candidate by Θ, $model on single-test (3-views)"
   "$G" evaluate --model "$RUNS/grasp/$model" --data single-test --views 3 --method random \
     --out "$RUNS/eval/$model--single-test--random-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"

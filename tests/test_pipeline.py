@@ -33,8 +33,9 @@ def test_quickstart_smoke_then_rerun_skips(tmp_path: Path) -> None:
     so = [line for line in report.splitlines() if line.startswith("| so |")]
     assert len(so) == 4  # gradient and random tables x two blocks
     cells = [c.strip().strip("*") for c in so[0].strip("|").split("|")]
-    assert len(cells) == 8 and float(cells[1]) > 0 and float(cells[2]) > 0  # no-NeRF and single-NeRF filled
-    assert cells[3:7] == ["", "", "", ""]  # the columns it does not train are blank
+    # single-grasp no-NeRF and single-NeRF, and the fused multi-grasp no-NeRF model, are filled
+    assert len(cells) == 8 and all(float(cells[k]) > 0 for k in (1, 2, 4))
+    assert [cells[k] for k in (3, 5, 6)] == ["", "", ""]  # the columns it does not train are blank
     assert any(p.name.startswith("trajectories-") for p in (tmp_path / "figures").iterdir())
 
     rerun = _stages(_run(tmp_path))

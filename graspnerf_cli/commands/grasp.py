@@ -1,4 +1,4 @@
-"""`graspnerf transfer` and `graspnerf heatmap`: options -> graspnerf_cli.training.{transfer,heatmap}."""
+"""`graspnerf transfer`, `graspnerf ensemble` and `graspnerf heatmap`: options -> graspnerf_cli.training.{transfer,ensemble,heatmap}."""
 
 from __future__ import annotations
 
@@ -128,6 +128,40 @@ def heatmap(
     typer.echo(summary["png"])  # the last line on stdout is the file written
 
 
+@handle_errors
+def ensemble(
+    model: list[Path] = typer.Option(
+        ...,
+        "--model",
+        metavar="RUN",
+        help="A `graspnerf transfer` run; repeat it (at least 2): the ensemble's members, in order.",
+    ),
+    out: Path | None = typer.Option(None, "--out", help="Run folder. Default: runs/grasp/ensemble--<runs>."),
+    force: bool = typer.Option(False, "--force", help="Rewrite the run even if an identical one exists."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+) -> None:
+    """Make one grasp model of several transfer runs: Θ is the mean of theirs (e.g. one preset, other seeds).
+
+    Nothing is trained or copied: the run names its members by path and fingerprint.
+
+    Every later stage (optimize, evaluate, declutter, heatmap) takes it as --model.
+
+    [bold]Example[/]: graspnerf ensemble --model runs/fused-seed0 --model runs/fused-seed1 --out runs/fused-x2
+    """
+    from ..training.ensemble import make_ensemble
+
+    result = make_ensemble(list(model), out, force=force)
+    if json_out:
+        print_json(result.doc)
+        return
+    if result.skipped:
+        err_console.print(f"[yellow]skipped[/]: {result.run} already holds this ensemble (pass --force to redo it)")
+    else:
+        err_console.print(f"[green]made[/] {result.run}: the mean Θ of {len(model)} grasp models", highlight=False)
+    typer.echo(str(result.run))  # the last line on stdout is the run folder
+
+
 def register(app: typer.Typer) -> None:
     app.command("transfer")(transfer)
+    app.command("ensemble")(ensemble)
     app.command("heatmap")(heatmap)

@@ -39,6 +39,9 @@ def manifest_models() -> dict[str, type[BaseModel]]:
     from ..baselines.pick_manifest import PickModelManifest
 
     models["pick_model_manifest"] = PickModelManifest
+    from ..training.ensemble import EnsembleManifest
+
+    models["ensemble_manifest"] = EnsembleManifest
     return models
 
 

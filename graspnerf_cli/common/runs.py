@@ -43,6 +43,7 @@ CHECKPOINTS = "checkpoints"
 _STAGE = {
     "backbone": "pretrain",
     "grasp_model": "transfer",
+    "grasp_ensemble": "ensemble",
     "eval": "evaluate",
     "declutter": "declutter",
     "pick_model": "train-baseline",

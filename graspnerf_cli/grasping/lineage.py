@@ -60,6 +60,9 @@ class ModelLineage(BaseModel):
         default_factory=list, description="every dataset the head was transferred on, in --data order"
     )
     grasp_sets: str = Field("", description="their object sets joined by '+', e.g. 'B' or 'B+R' (a report label)")
+    members: list[str] | None = Field(
+        None, description="an ensemble's grasp-model runs (`graspnerf ensemble`); the labels above are theirs"
+    )
 
 
 def dataset_info(
@@ -151,6 +154,8 @@ def read_lineage(run_dir: Path) -> ModelLineage:
             f"grasp model run {run.path} does not exist", hint="pass a folder written by `graspnerf transfer`"
         )
     kind = run.read_manifest_json().get("kind")
+    if kind == "grasp_ensemble":
+        return _ensemble_lineage(run)
     if kind == "pick_model":
         return _pick_lineage(run, run.load_manifest(PickModelManifest))  # type: ignore[arg-type]
     if kind != "grasp_model":
@@ -189,6 +194,16 @@ def read_lineage(run_dir: Path) -> ModelLineage:
         backbone_datasets=bds,
         **grasp,
     )
+
+
+def _ensemble_lineage(run: RunDir) -> ModelLineage:
+    """An ensemble is labelled as its members (one backbone and head, checked when it was made)."""
+    from ..training.ensemble import read_ensemble
+
+    manifest, paths = read_ensemble(run.path)
+    first = read_lineage(paths[0])
+    return first.model_copy(update={"path": str(run.path), "fingerprint": manifest.fingerprint,
+                                    "members": [str(p) for p in paths]})  # fmt: skip
 
 
 PICK_HEAD = "Transporter (RGB-D)"

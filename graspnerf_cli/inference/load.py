@@ -5,7 +5,7 @@ feats = encode_observations(model, scene.rgb, scene.intrinsics, scene.extrinsics
 score = model.objective(feats, K, E, x (P, 3), d (P, 3))                           # many times
 
 A grasp-model run is one of the kinds in `GRASP_MODEL_LOADERS`: ``grasp_model`` (`graspnerf
-transfer`) or ``pick_model`` (`graspnerf train-baseline transporter`, which optimize/evaluate drive
+transfer`), ``grasp_ensemble`` (`graspnerf ensemble`: the mean Θ of several transfer runs) or ``pick_model`` (`graspnerf train-baseline transporter`, which optimize/evaluate drive
 through the same `grasping.predict.optimize_observation`).
 """
 
@@ -22,10 +22,12 @@ from ..common.errors import UsageError
 from ..common.runs import RunDir
 from ..model.load import encode_observations, load_state
 from ..training.backbone_manifest import load_backbone
+from ..training.ensemble import load_ensemble_run
 from ..training.grasp_manifest import load_transfer_run
 
 GRASP_MODEL_LOADERS: dict[str, Callable[[Path, Any], tuple[Any, Any]]] = {
     "grasp_model": load_transfer_run,
+    "grasp_ensemble": load_ensemble_run,
     "pick_model": load_pick_model,
 }
 """Run kind -> loader(run_dir, device) -> (model in eval mode, its manifest)."""
