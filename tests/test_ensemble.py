@@ -129,3 +129,13 @@ def test_members_of_other_feature_sizes_cannot_be_averaged():
     ens = GraspEnsemble([Fake((64, 80), (32, 40)), Fake((64, 80), (16, 20))])
     with pytest.raises(ValidationError, match="feature maps of different sizes"):
         ens.encode(torch.zeros(3, 3, 64, 80))
+
+
+def test_heatmap_draws_an_ensemble(smoke_grasp_model, seed1_model, single_dataset, tmp_path):
+    ens = tmp_path / "x2"
+    assert invoke("ensemble", "--model", smoke_grasp_model, "--model", seed1_model, "--out", ens).exit_code == 0
+    png = tmp_path / "heat.png"
+    res = invoke("heatmap", "--model", ens, "--data", single_dataset.path, "--scene", "0", "--png", png,
+                 "--resolution", "8", "--z-levels", "2", "--json")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert png.stat().st_size > 0 and json_out(res)["png"] == str(png)

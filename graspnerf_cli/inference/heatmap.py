@@ -17,6 +17,7 @@ import torch
 
 from ..common.atomic import atomic_path
 from ..common.errors import UsageError
+from ..model.ensemble import GraspEnsemble
 from ..model.grasp_head import GraspSuccessModel
 from ..sim.cameras import project_points
 from ..training.candidates import DOWN, point_in_quads
@@ -218,7 +219,7 @@ def render_heatmap(
 
     dev = pick_device(device)
     model, manifest = load_grasp_model(Path(model_run), dev)
-    if not isinstance(model, GraspSuccessModel):
+    if not isinstance(model, GraspSuccessModel | GraspEnsemble):
         raise UsageError(
             f"{model_run} is a Transporter pick model: heatmap draws Θ of a NeRF grasp model",
             hint="pass a `graspnerf transfer` run",
@@ -239,10 +240,13 @@ def render_heatmap(
     faces = [np.asarray(f, dtype=np.float64) for f in sc.top_face_polygons()]
     grasp = np.asarray(sc.grasp_x, dtype=np.float64) if int(sc.grasp_object) >= 0 else None
     out = Path(png) if png is not None else Path(f"heatmap-{ref.replace('@', '-')}-scene{scene_index}.png")
-    backbone = manifest.backbone.path if manifest.backbone else "none"
+    if isinstance(model, GraspEnsemble):
+        backbone = f"the mean Θ of {len(model.members)} models"
+    else:
+        backbone = Path(manifest.backbone.path).name if manifest.backbone else "none"
     title = (
         f"{ref} scene {scene_index}: Σ over {views} view(s) of Θ(g, o_i), d = (0, 0, -1); "
-        f"model {Path(model_run).name} (backbone: {Path(backbone).name})"
+        f"model {Path(model_run).name} (backbone: {backbone})"
     )
     draw_figure(out, result, sc.rgb[0], sc.intrinsics[0], sc.extrinsics[0], faces, grasp, title)
     return {"png": str(out), "scene": scene_index, "data": ref, **heatmap_summary(result, faces)}
