@@ -270,3 +270,57 @@ def test_near_negatives_config_is_validated():
         resolve_transfer_config("cpu", ["near_negatives=2048"])
     with pytest.raises(UsageError, match="near_distance"):
         resolve_transfer_config("cpu", ["near_distance=[0.02, 0.01]"])
+
+
+def _u_faces(z: float = 0.06) -> np.ndarray:
+    """A U seen from above: two arms and a base, its notch 2 cm wide between the arms."""
+
+    def quad(x0, x1, y0, y1):
+        return [[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]]
+
+    return np.array([quad(0.44, 0.50, 0.05, 0.07), quad(0.44, 0.50, 0.09, 0.11), quad(0.48, 0.50, 0.07, 0.09)])
+
+
+def test_beside_negatives_lie_beside_the_faces_below_them_and_outside_every_face():
+    from graspnerf_cli.training.candidates import beside_faces, point_in_quads
+
+    low, high = np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12])
+    u = _u_faces()
+    other = np.array([[[0.55, -0.10, 0.03], [0.60, -0.10, 0.03], [0.60, -0.05, 0.03], [0.55, -0.05, 0.03]]])
+    base = sample_candidates(u[:1], low, high, 512, np.random.default_rng(7), near_negatives=100,
+                             other_faces=np.concatenate([u[1:], other]), near_other=0.5)  # fmt: skip
+    beside = sample_candidates(u[:1], low, high, 512, np.random.default_rng(7), near_negatives=100,
+                               other_faces=np.concatenate([u[1:], other]), near_other=0.5,
+                               beside_negatives=200, beside_distance=(0.003, 0.03))  # fmt: skip
+    # the positive, the uniform part before them and the near negatives are the same draws
+    np.testing.assert_array_equal(base[:-300], beside[:-300])
+    np.testing.assert_array_equal(base[-100:], beside[-100:])
+    pts = beside[-300:-100]
+    every = np.concatenate([u, other])
+    inside = point_in_quads(pts, every, check_height=False)
+    assert inside.mean() < 0.05  # outside every face seen from above (a few stay: inside an object)
+    assert (pts[:, 2] >= low[2]).all() and (pts[:, 2] <= 0.06 + 1e-12).all()  # at most the face height
+    # each is within the distance of some face (these quads are axis-aligned boxes seen from above)
+    centres = every.mean(1)[:, :2]
+    half = (every.max(1) - every.min(1))[:, :2] / 2
+    gap = np.linalg.norm(np.maximum(np.abs(pts[:, None, :2] - centres[None]) - half[None], 0), axis=-1).min(-1)
+    assert (gap <= 0.03 + 1e-9).all() and (gap[~inside] >= 0.003 - 1e-9).mean() > 0.5
+    notch = (pts[:, 0] > 0.44) & (pts[:, 0] < 0.48) & (pts[:, 1] > 0.07) & (pts[:, 1] < 0.09)
+    assert notch.any()  # some land inside the U's notch, where Θ's maximum fell in session 6
+    again = beside_faces(every, 50, (0.003, 0.03), low, high, np.random.default_rng(1))
+    np.testing.assert_array_equal(again, beside_faces(every, 50, (0.003, 0.03), low, high, np.random.default_rng(1)))
+
+
+def test_beside_negatives_are_validated_and_left_out_of_the_fingerprint_at_zero():
+    from graspnerf_cli.common.errors import UsageError
+    from graspnerf_cli.training.transfer_config import resolve_transfer_config
+
+    cfg = resolve_transfer_config("cpu", [])
+    assert "beside_negatives" not in cfg.fingerprint_dump() and "beside_distance" not in cfg.fingerprint_dump()
+    on = resolve_transfer_config("cpu", ["beside_negatives=128"])
+    assert on.fingerprint_dump()["beside_negatives"] == 128
+    assert {k: v for k, v in on.fingerprint_dump().items() if k != "beside_negatives"} == cfg.fingerprint_dump()
+    with pytest.raises(UsageError, match="beside_negatives"):
+        resolve_transfer_config("cpu", ["near_negatives=1000", "beside_negatives=1048"])
+    with pytest.raises(UsageError, match="beside_distance"):
+        resolve_transfer_config("cpu", ["beside_distance=[0.03, 0.01]"])

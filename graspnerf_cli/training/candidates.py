@@ -95,6 +95,8 @@ def sample_candidates(
     direction: np.ndarray = DOWN,
     other_faces: np.ndarray | None = None,
     near_other: float = 0.0,
+    beside_negatives: int = 0,
+    beside_distance: tuple[float, float] = (0.003, 0.03),
 ) -> np.ndarray:
     """(n_candidates, 3): index 0 one positive on ``faces`` (F, 4, 3), then negatives in the box.
 
@@ -104,7 +106,13 @@ def sample_candidates(
     them around random points of ``other_faces`` (the other objects' top faces, (G, 4, 3)), the rest
     on the positive's own approach line. The draws for the uniform part come first, so
     ``near_negatives=0`` gives the same candidates as the paper's sampler, and ``near_other=0`` the
-    same as before other faces were used."""
+    same as before other faces were used.
+
+    ``beside_negatives`` more of them (the ones before the near ones) lie beside a top face: a point
+    of an edge of any face in the scene moved ``beside_distance`` metres outwards, at a random height
+    between the workspace floor and the face (a U's notch, the side of a block, the floor next to
+    it), where uniform negatives almost never land and where Θ's maximum otherwise ends below a face. Their draws come after all others, so
+    ``beside_negatives=0`` changes nothing."""
     pos = sample_on_faces(faces, 1, rng)
     neg = sample_uniform_box(low, high, n_candidates - 1, rng)
     if near_negatives > 0:
@@ -122,7 +130,57 @@ def sample_candidates(
             side = np.where(rng.random(k_other) < 0.5, -1.0, 1.0)
             unit = np.asarray(direction, dtype=np.float64) / np.linalg.norm(direction)
             neg[n_candidates - 1 - k_other :] = np.clip(anchors + (side * dist)[:, None] * unit, low, high)
+    if beside_negatives > 0:
+        near = min(near_negatives, n_candidates - 1)
+        kb = min(beside_negatives, n_candidates - 1 - near)
+        every = faces if other_faces is None or len(other_faces) == 0 else np.concatenate([faces, other_faces])
+        end = n_candidates - 1 - near
+        neg[end - kb : end] = beside_faces(every, kb, beside_distance, low, high, rng)
     return np.concatenate([pos, neg], axis=0)
+
+
+def beside_faces(
+    faces: np.ndarray,
+    n: int,
+    distance: tuple[float, float],
+    low: np.ndarray,
+    high: np.ndarray,
+    rng: np.random.Generator,
+    tries: int = 8,
+) -> np.ndarray:
+    """n points (n, 3) beside the convex quads ``faces`` (F, 4, 3): a random point of a random edge
+    moved U[distance] outwards, at a random height between the floor and the face.
+
+    A point that lands on another quad seen from above (the next quad of the same cross or U, a
+    neighbour) is redrawn up to ``tries`` times; one still inside is below that face, that is inside
+    an object, and stays (a negative as well)."""
+    faces = np.asarray(faces, dtype=np.float64)
+    low = np.asarray(low, dtype=np.float64)
+    high = np.asarray(high, dtype=np.float64)
+    out = np.empty((n, 3))
+    todo = np.arange(n)
+    for _ in range(tries):
+        m = len(todo)
+        quad = faces[rng.integers(0, len(faces), size=m)]
+        edge = rng.integers(0, 4, size=m)
+        a = quad[np.arange(m), edge]
+        b = quad[np.arange(m), (edge + 1) % 4]
+        t = rng.random(m)[:, None]
+        on_edge = a + t * (b - a)
+        tangent = (b - a)[:, :2]
+        normal = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        centre = quad.mean(axis=1)[:, :2]
+        flip = np.sum((on_edge[:, :2] - centre) * normal, axis=1) < 0  # either winding: point away from the centre
+        normal[flip] *= -1.0
+        pts = on_edge.copy()
+        pts[:, :2] += rng.uniform(distance[0], distance[1], size=m)[:, None] * normal
+        pts[:, 2] = low[2] + rng.random(m) * np.maximum(on_edge[:, 2] - low[2], 0.0)
+        out[todo] = np.clip(pts, low, high)
+        todo = todo[point_in_quads(out[todo], faces, check_height=False)]
+        if len(todo) == 0:
+            break
+    return out
 
 
 def other_top_faces(top_faces: np.ndarray, top_face_count: np.ndarray, obj_count: int, grasp_object: int) -> np.ndarray:

@@ -260,7 +260,7 @@ class TransferTrainer:
         return json_fingerprint(
             {
                 "kind": "grasp_model",
-                "config": self.cfg.model_dump(mode="json"),
+                "config": self.cfg.fingerprint_dump(),
                 "backbone": self.backbone_manifest.fingerprint if self.backbone_manifest else None,
                 "vit_init": self.vit_init.model_dump(mode="json") if self.vit_init else None,
                 "model": self.model.nerf.cfg.model_dump(mode="json"),
@@ -288,6 +288,7 @@ class TransferTrainer:
         rng_of,
         near: int = 0,
         views: np.ndarray | None = None,
+        beside: int = 0,
     ) -> tuple:
         """feats (B, C, h, w), K (B, 3, 3), E (B, 4, 4), x (B, N, 3), d (B, N, 3) for observations obs.
 
@@ -305,6 +306,8 @@ class TransferTrainer:
                     near_distance=self.cfg.near_distance,
                     other_faces=obs_set.others[s],
                     near_other=self.cfg.near_other,
+                    beside_negatives=beside,
+                    beside_distance=self.cfg.beside_distance,
                 )
                 for k, s in enumerate(scene)
             ]
@@ -342,7 +345,13 @@ class TransferTrainer:
             views = np.sort(vr.choice(self.views, size=int(vr.integers(1, self.views + 1)), replace=False))
         with self.precision.autocast(self.device):
             feats, K, E, x, d = self.batch(
-                self.train, self.cache, obs, rng_of, near=self.cfg.near_negatives, views=views
+                self.train,
+                self.cache,
+                obs,
+                rng_of,
+                near=self.cfg.near_negatives,
+                views=views,
+                beside=self.cfg.beside_negatives,
             )
             logits = self.model.theta(feats, K, E, x, d)  # (B, N)
         target = torch.zeros(len(obs), dtype=torch.long, device=self.device)

@@ -18,6 +18,11 @@ from ..model.grasp_head import GraspHeadConfig
 PresetName = Literal["smoke", "cpu", "paper"]
 
 
+# Fields added after runs were made with the config: omitted from a run's fingerprint while they hold
+# these values (which reproduce the runs made before them), so those runs are still found identical.
+FINGERPRINT_NEUTRAL = {"beside_negatives": 0, "beside_distance": (0.003, 0.03)}
+
+
 class TransferConfig(BaseModel):
     """Everything that decides a transfer run's result (it is part of the run's fingerprint)."""
 
@@ -49,6 +54,15 @@ class TransferConfig(BaseModel):
     near_other: float = Field(
         0.5, ge=0, le=1, description="share of the near negatives placed around the other objects' top faces"
     )
+    beside_negatives: int = Field(
+        0,
+        ge=0,
+        description="training negatives beside top faces: sideways of a face, below its height, outside every "
+        "face seen from above (a U's notch, a block's side); 0: none",
+    )
+    beside_distance: tuple[float, float] = Field(
+        (0.003, 0.03), description="metres sideways from a face point, [min, max], of the beside negatives"
+    )
     joint_model: dict[str, Any] = Field(
         default_factory=dict,
         description="--backbone none only: ModelConfig fields over the pretrain preset's (e.g. vit_name: none)",
@@ -70,7 +84,22 @@ class TransferConfig(BaseModel):
             raise ValueError("near_distance must be [min, max] in metres with 0 < min <= max <= 1")
         if self.near_negatives >= self.candidates:
             raise ValueError("near_negatives must be fewer than candidates (one candidate is the positive)")
+        if self.near_negatives + self.beside_negatives >= self.candidates:
+            raise ValueError(
+                "near_negatives + beside_negatives must be fewer than candidates (one candidate is the positive)"
+            )
+        lo, hi = self.beside_distance
+        if not 0 < lo <= hi <= 1.0:
+            raise ValueError("beside_distance must be [min, max] in metres with 0 < min <= max <= 1")
         return self
+
+    def fingerprint_dump(self) -> dict[str, Any]:
+        """The config as a run's fingerprint sees it: `FINGERPRINT_NEUTRAL` fields at their values left out."""
+        doc = self.model_dump(mode="json")
+        for key, neutral in FINGERPRINT_NEUTRAL.items():
+            if getattr(self, key) == neutral:
+                doc.pop(key)
+        return doc
 
 
 PRESETS: dict[str, dict[str, Any]] = {
