@@ -324,3 +324,25 @@ def test_beside_negatives_are_validated_and_left_out_of_the_fingerprint_at_zero(
         resolve_transfer_config("cpu", ["near_negatives=1000", "beside_negatives=1048"])
     with pytest.raises(UsageError, match="beside_distance"):
         resolve_transfer_config("cpu", ["beside_distance=[0.03, 0.01]"])
+
+
+def test_cosine_lr_schedule_falls_from_lr_to_zero_and_is_left_out_of_the_fingerprint_when_constant(
+    multi_dataset, tmp_path
+):
+    from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer
+    from graspnerf_cli.training.transfer_config import resolve_transfer_config
+
+    assert "lr_schedule" not in resolve_transfer_config("smoke", []).fingerprint_dump()
+    cfg = resolve_transfer_config("smoke", ["epochs=1", "lr_schedule=cosine", "lr=0.002"])
+    assert cfg.fingerprint_dump()["lr_schedule"] == "cosine"
+    tr = TransferTrainer(
+        TransferRequest(data=str(multi_dataset.path), backbone=None, config=cfg, out=tmp_path / "c", plain=True)
+    )
+    n = tr.total_steps
+    import math
+
+    assert tr.lr_at(0) == pytest.approx(0.002) and tr.lr_at(n) == pytest.approx(0.0, abs=1e-12)
+    assert all(tr.lr_at(k) == pytest.approx(0.001 * (1 + math.cos(math.pi * k / n))) for k in range(n + 1))
+    assert all(tr.lr_at(k + 1) <= tr.lr_at(k) for k in range(n))
+    tr.train_step(0, 0, np.arange(tr.units))
+    assert tr.optim.param_groups[0]["lr"] == pytest.approx(tr.lr_at(0))

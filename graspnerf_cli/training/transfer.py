@@ -331,6 +331,12 @@ class TransferTrainer:
         return feats, K, E, xt, d
 
     # -- steps ---------------------------------------------------------------------------------
+    def lr_at(self, step: int) -> float:
+        """The learning rate of 0-based ``step`` (a function of the step alone, so a resumed run matches)."""
+        if self.cfg.lr_schedule == "cosine":
+            return self.cfg.lr * 0.5 * (1.0 + math.cos(math.pi * step / max(self.total_steps, 1)))
+        return self.cfg.lr
+
     def train_step(self, epoch: int, b: int, perm: np.ndarray) -> float:
         B = self.batch_units
         obs = perm[b * B : (b + 1) * B]
@@ -363,6 +369,9 @@ class TransferTrainer:
             )
         self.optim.zero_grad(set_to_none=True)
         loss.backward()
+        if self.cfg.lr_schedule != "constant":
+            for group in self.optim.param_groups:
+                group["lr"] = self.lr_at(epoch * self.steps_per_epoch + b)
         self.optim.step()
         return float(loss.item())
 

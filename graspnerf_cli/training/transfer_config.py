@@ -20,7 +20,7 @@ PresetName = Literal["smoke", "cpu", "paper"]
 
 # Fields added after runs were made with the config: omitted from a run's fingerprint while they hold
 # these values (which reproduce the runs made before them), so those runs are still found identical.
-FINGERPRINT_NEUTRAL = {"beside_negatives": 0, "beside_distance": (0.003, 0.03)}
+FINGERPRINT_NEUTRAL = {"beside_negatives": 0, "beside_distance": (0.003, 0.03), "lr_schedule": "constant"}
 
 
 class TransferConfig(BaseModel):
@@ -31,6 +31,9 @@ class TransferConfig(BaseModel):
     preset: PresetName = "cpu"
     candidates: int = Field(2048, ge=2, le=1 << 20, description="candidates per observation: 1 positive + negatives")
     lr: float = Field(1e-4, gt=0, description="Adam learning rate (Ψ; and Ω, Φ with --backbone none)")
+    lr_schedule: Literal["constant", "cosine"] = Field(
+        "constant", description="constant: lr throughout (the paper); cosine: lr * (1 + cos(pi * step / steps)) / 2"
+    )
     epochs: int = Field(40, ge=1, le=1_000_000, description="passes over all training observations (3 per scene)")
     obs_per_step: int = Field(3, ge=1, le=1 << 16, description="observations per optimiser step (the batch)")
     head: GraspHeadConfig = Field(default_factory=GraspHeadConfig)
