@@ -71,6 +71,7 @@ EXAMPLES = {
     "pretrain": "graspnerf pretrain --data multi-A-train --preset cpu   # prints the run folder",
     "render": "graspnerf render --model runs/nerf/multi-A-train--cpu --data multi-A-test --scene 0 --png fig2.png",
     "transfer": "graspnerf transfer --backbone runs/nerf/multi-A-train--cpu --data multi-B-train --preset cpu",
+    "ensemble": "graspnerf ensemble --model runs/fused-s0 --model runs/fused-s1 --out runs/fused-x2",
     "train-baseline": "graspnerf train-baseline transporter --data multi-B-train --preset cpu   # prints the run folder",
     "heatmap": "graspnerf heatmap --model runs/grasp/M --data multi-B-test --scene 0 --png fig3.png",
     "optimize": "graspnerf optimize --model runs/grasp/M --observation front.png left.png right.png cameras.json",

@@ -1,4 +1,5 @@
-"""`graspnerf transfer`, `graspnerf ensemble` and `graspnerf heatmap`: options -> graspnerf_cli.training.{transfer,ensemble,heatmap}."""
+"""`graspnerf transfer`, `graspnerf ensemble` and `graspnerf heatmap`: options -> graspnerf_cli.training.transfer,
+grasping.ensemble, inference.heatmap."""
 
 from __future__ import annotations
 
@@ -145,10 +146,8 @@ def ensemble(
     Nothing is trained or copied: the run names its members by path and fingerprint.
 
     Every later stage (optimize, evaluate, declutter, heatmap) takes it as --model.
-
-    [bold]Example[/]: graspnerf ensemble --model runs/fused-seed0 --model runs/fused-seed1 --out runs/fused-x2
     """
-    from ..training.ensemble import make_ensemble
+    from ..grasping.ensemble import make_ensemble
 
     result = make_ensemble(list(model), out, force=force)
     if json_out:

@@ -1,0 +1,69 @@
+"""`graspnerf ensemble`: write an ensemble run (training/ensemble.py) of transfer runs that fit together."""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from .. import __version__
+from ..common.atomic import fingerprint
+from ..common.errors import UsageError
+from ..common.runs import RunDir, run_path, runs_root
+from ..common.stage import StageResult, StageRun, run_stage
+from ..training.ensemble import ENSEMBLE_KIND, EnsembleManifest, MemberLink
+from .lineage import read_lineage
+
+
+def make_ensemble(models: list[Path], out: Path | None, *, force: bool = False) -> StageResult:
+    """Write (or reuse) an ensemble run of the transfer runs ``models`` after checking they fit together."""
+    if len(models) < 2:
+        raise UsageError(f"an ensemble needs at least 2 --model runs, got {len(models)}", hint="repeat --model")
+    paths = [Path(m).absolute() for m in models]
+    if len(set(map(str, paths))) != len(paths):
+        raise UsageError("the same --model run is given twice", hint="ensemble different runs (e.g. other seeds)")
+    links, labels, sizes = [], set(), set()
+    for p in paths:
+        kind = _kind(RunDir(p), "--model")
+        if kind != "grasp_model":
+            raise UsageError(f"--model {p} is a '{kind}' run", hint="ensemble `graspnerf transfer` runs only")
+        lineage = read_lineage(p)
+        labels.add((lineage.backbone, lineage.head))
+        sizes.add(tuple(RunDir(p).read_manifest_json()["model"]["image_size"]))
+        links.append(MemberLink(path=str(p), fingerprint=lineage.fingerprint))
+    if len(labels) != 1:
+        raise UsageError(
+            f"the --model runs are of different Table 1 columns: {sorted(labels)}",
+            hint="ensemble models of one backbone and head (e.g. the same preset, other seeds)",
+        )
+    if len(sizes) != 1:
+        raise UsageError(f"the --model runs take images of different sizes: {sorted(sizes)}")
+    fp = fingerprint({"kind": ENSEMBLE_KIND, "members": [m.fingerprint for m in links]})
+    if out is None:
+        out = run_path(runs_root() / "grasp", "ensemble--" + "+".join(p.name for p in paths)[:200])
+
+    def body(sr: StageRun) -> EnsembleManifest:
+        manifest = EnsembleManifest(
+            graspnerf_version=__version__,
+            fingerprint=fp,
+            created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            members=links,
+        )
+        return sr.finish(manifest)  # type: ignore[return-value]
+
+    return run_stage(
+        out, fp, kind=ENSEMBLE_KIND, manifest=EnsembleManifest, done="made", body=body, describe=summary,
+        force=force,
+    )  # fmt: skip
+
+
+def summary(status: str, run: Path, m: EnsembleManifest) -> dict[str, Any]:
+    return {"status": status, "run": str(run), "fingerprint": m.fingerprint, "members": [x.path for x in m.members]}
+
+
+def _kind(run: RunDir, flag: str) -> str | None:
+    if not run.path.is_dir():
+        raise UsageError(f"{flag} {run.path} does not exist", hint="pass a folder written by `graspnerf transfer`")
+    if not run.is_complete():
+        run.check_kind("grasp_model", flag)  # raises with the reason: unfinished, not JSON, another kind
+    return run.read_manifest_json().get("kind")
