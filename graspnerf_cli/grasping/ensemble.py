@@ -24,12 +24,14 @@ def make_ensemble(models: list[Path], out: Path | None, *, force: bool = False) 
         raise UsageError("the same --model run is given twice", hint="ensemble different runs (e.g. other seeds)")
     links, labels, sizes = [], set(), set()
     for p in paths:
-        kind = _kind(RunDir(p), "--model")
-        if kind != "grasp_model":
-            raise UsageError(f"--model {p} is a '{kind}' run", hint="ensemble `graspnerf transfer` runs only")
-        lineage = read_lineage(p)
+        lineage = read_lineage(p)  # a missing, unfinished or broken run fails here
+        doc = RunDir(p).read_manifest_json()
+        if doc.get("kind") != "grasp_model":
+            raise UsageError(
+                f"--model {p} is a '{doc.get('kind')}' run", hint="ensemble `graspnerf transfer` runs only"
+            )
         labels.add((lineage.backbone, lineage.head))
-        sizes.add(tuple(RunDir(p).read_manifest_json()["model"]["image_size"]))
+        sizes.add(tuple(doc["model"]["image_size"]))
         links.append(MemberLink(path=str(p), fingerprint=lineage.fingerprint))
     if len(labels) != 1:
         raise UsageError(
@@ -59,11 +61,3 @@ def make_ensemble(models: list[Path], out: Path | None, *, force: bool = False) 
 
 def summary(status: str, run: Path, m: EnsembleManifest) -> dict[str, Any]:
     return {"status": status, "run": str(run), "fingerprint": m.fingerprint, "members": [x.path for x in m.members]}
-
-
-def _kind(run: RunDir, flag: str) -> str | None:
-    if not run.path.is_dir():
-        raise UsageError(f"{flag} {run.path} does not exist", hint="pass a folder written by `graspnerf transfer`")
-    if not run.is_complete():
-        run.check_kind("grasp_model", flag)  # raises with the reason: unfinished, not JSON, another kind
-    return run.read_manifest_json().get("kind")

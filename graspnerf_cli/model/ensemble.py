@@ -40,10 +40,6 @@ class GraspEnsemble(nn.Module):
         """The first member's VisionNeRF: what callers read the image size from."""
         return self.members[0].nerf
 
-    @property
-    def fused(self) -> bool:
-        return any(m.fused for m in self.members)
-
     def encode(self, images: torch.Tensor) -> torch.Tensor:
         """images (V, 3, H, W) -> every member's Ω features, concatenated along channels."""
         feats = [m.encode(images) for m in self.members]

@@ -111,12 +111,12 @@ def sample_candidates(
     ``beside_negatives`` more of them (the ones before the near ones) lie beside a top face: a point
     of an edge of any face in the scene moved ``beside_distance`` metres outwards, at a random height
     between the workspace floor and the face (a U's notch, the side of a block, the floor next to
-    it), where uniform negatives almost never land and where Θ's maximum otherwise ends below a face. Their draws come after all others, so
-    ``beside_negatives=0`` changes nothing."""
+    it), where uniform negatives almost never land and where Θ's maximum otherwise ends below a face.
+    Their draws come after all others, so ``beside_negatives=0`` changes nothing."""
     pos = sample_on_faces(faces, 1, rng)
     neg = sample_uniform_box(low, high, n_candidates - 1, rng)
-    if near_negatives > 0:
-        k = min(near_negatives, n_candidates - 1)
+    k = min(near_negatives, n_candidates - 1)  # the near negatives: the last k
+    if k > 0:
         has_others = other_faces is not None and len(other_faces) > 0 and near_other > 0
         k_other = int(round(k * near_other)) if has_others else 0
         k_own = k - k_other
@@ -131,10 +131,9 @@ def sample_candidates(
             unit = np.asarray(direction, dtype=np.float64) / np.linalg.norm(direction)
             neg[n_candidates - 1 - k_other :] = np.clip(anchors + (side * dist)[:, None] * unit, low, high)
     if beside_negatives > 0:
-        near = min(near_negatives, n_candidates - 1)
-        kb = min(beside_negatives, n_candidates - 1 - near)
+        end = n_candidates - 1 - k
+        kb = min(beside_negatives, end)
         every = faces if other_faces is None or len(other_faces) == 0 else np.concatenate([faces, other_faces])
-        end = n_candidates - 1 - near
         neg[end - kb : end] = beside_faces(every, kb, beside_distance, low, high, rng)
     return np.concatenate([pos, neg], axis=0)
 

@@ -19,8 +19,8 @@ PresetName = Literal["smoke", "cpu", "paper"]
 
 
 # Fields added after runs were made with the config: omitted from a run's fingerprint while they hold
-# these values (which reproduce the runs made before them), so those runs are still found identical.
-FINGERPRINT_NEUTRAL = {"beside_negatives": 0, "beside_distance": (0.003, 0.03), "lr_schedule": "constant"}
+# their defaults (which reproduce the runs made before them), so those runs are still found identical.
+FINGERPRINT_NEUTRAL = ("beside_negatives", "beside_distance", "lr_schedule")
 
 
 class TransferConfig(BaseModel):
@@ -97,10 +97,10 @@ class TransferConfig(BaseModel):
         return self
 
     def fingerprint_dump(self) -> dict[str, Any]:
-        """The config as a run's fingerprint sees it: `FINGERPRINT_NEUTRAL` fields at their values left out."""
+        """The config as a run's fingerprint sees it: `FINGERPRINT_NEUTRAL` fields at their defaults left out."""
         doc = self.model_dump(mode="json")
-        for key, neutral in FINGERPRINT_NEUTRAL.items():
-            if getattr(self, key) == neutral:
+        for key in FINGERPRINT_NEUTRAL:
+            if getattr(self, key) == type(self).model_fields[key].default:
                 doc.pop(key)
         return doc
 
