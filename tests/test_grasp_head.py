@@ -346,3 +346,68 @@ def test_cosine_lr_schedule_falls_from_lr_to_zero_and_is_left_out_of_the_fingerp
     assert all(tr.lr_at(k + 1) <= tr.lr_at(k) for k in range(n))
     tr.train_step(0, 0, np.arange(tr.units))
     assert tr.optim.param_groups[0]["lr"] == pytest.approx(tr.lr_at(0))
+
+
+def test_on_top_faces_is_above_or_below_a_face_within_the_margin():
+    from graspnerf_cli.training.candidates import on_top_faces
+
+    u = _u_faces()
+    pts = np.array(
+        [
+            [0.47, 0.06, 0.06],  # on an arm
+            [0.47, 0.06, 0.0615],  # 1.5 mm above it
+            [0.47, 0.06, 0.0575],  # 2.5 mm below it
+            [0.46, 0.08, 0.03],  # in the notch, 3 cm down
+            [0.46, 0.08, 0.06],  # in the notch at the top's height: not on a face
+            [0.49, 0.08, 0.0605],  # on the base
+        ]
+    )
+    np.testing.assert_array_equal(on_top_faces(pts, u, 0.002), [True, True, False, False, False, True])
+    np.testing.assert_array_equal(on_top_faces(pts, u, 0.003), [True, True, True, False, False, True])
+    assert not on_top_faces(pts, np.zeros((0, 4, 3)), 0.002).any()
+
+
+def test_mined_negatives_climb_theta_stay_in_the_workspace_and_grasps_among_them_are_masked(multi_dataset, tmp_path):
+    from graspnerf_cli.common.errors import UsageError
+    from graspnerf_cli.training.candidates import on_top_faces
+    from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer
+    from graspnerf_cli.training.transfer_config import resolve_transfer_config
+
+    plain = resolve_transfer_config("smoke", ["epochs=1", "candidates=64"])
+    assert not {"mined_negatives", "mined_steps", "mined_lr", "mined_margin"} & set(plain.fingerprint_dump())
+    cfg = resolve_transfer_config("smoke", ["epochs=1", "candidates=64", "mined_negatives=16", "mined_steps=3"])
+    assert cfg.fingerprint_dump()["mined_negatives"] == 16
+    with pytest.raises(UsageError, match="mined_negatives"):
+        resolve_transfer_config("smoke", ["candidates=64", "near_negatives=40", "mined_negatives=24"])
+
+    def trainer(c, name):
+        req = TransferRequest(data=str(multi_dataset.path), backbone=None, config=c, out=tmp_path / name, plain=True)
+        return TransferTrainer(req)
+
+    tr = trainer(cfg, "m")
+    obs = np.arange(tr.batch_units)
+    feats, K, E, x, d = tr.batch(tr.train, None, obs, lambda k: np.random.default_rng([0, k]))
+    starts = x[:, 1:17]
+    scenes = obs if tr.fused else tr.train.split(obs)[0]
+    pts, grasp = tr.mine(feats, K, E, starts, scenes)
+    assert pts.shape == starts.shape and grasp.shape == starts.shape[:2] and grasp.dtype == torch.bool
+    low, high = (torch.as_tensor(a, dtype=pts.dtype) for a in (tr.low, tr.high))
+    assert bool(((pts >= low) & (pts <= high)).all()) and not torch.equal(pts, starts)
+    with torch.no_grad():
+        before = tr.model.theta(feats, K, E, starts, d[:, 1:17])
+        after = tr.model.theta(feats, K, E, pts, d[:, 1:17])
+    assert float(after.mean()) > float(before.mean())  # Θ's ascent, with Adam's steps
+    for k, s in enumerate(scenes):
+        faces = np.concatenate([tr.train.faces[s], tr.train.others[s]])
+        expect = on_top_faces(pts[k].double().numpy(), faces, cfg.mined_margin)
+        np.testing.assert_array_equal(grasp[k].numpy(), expect)
+    # the same step twice from the same weights: the same loss; no mining: the paper's loss path
+    loss = [trainer(cfg, f"r{i}").train_step(0, 0, np.arange(tr.units)) for i in range(2)]
+    assert loss[0] == loss[1] and np.isfinite(loss[0])
+    assert trainer(plain, "p").train_step(0, 0, np.arange(tr.units)) != loss[0]
+    # every mined point a grasp: all masked, and the loss is exactly the loss without mining
+    masked = trainer(cfg, "all")
+    masked.mine = lambda f, K, E, s, sc: (s.detach(), torch.ones(s.shape[:2], dtype=torch.bool))
+    assert masked.train_step(0, 0, np.arange(tr.units)) == pytest.approx(
+        trainer(plain, "p2").train_step(0, 0, np.arange(tr.units)), rel=1e-6
+    )

@@ -212,3 +212,15 @@ def point_in_quads(points: np.ndarray, quads: np.ndarray, tol: float = 1e-6, che
             inside &= np.abs(pts[:, 2] - quad[:, 2].mean()) <= max(tol, 1e-5)
         inside_any |= inside
     return inside_any
+
+
+def on_top_faces(points: np.ndarray, quads: np.ndarray, margin: float) -> np.ndarray:
+    """Whether each of points (N, 3) is a grasp on one of the quads (F, 4, 3): above or below it seen
+    from above, and within ``margin`` metres of its height -> (N,) bool."""
+    pts = np.asarray(points, dtype=np.float64)
+    hit = np.zeros(len(pts), dtype=bool)
+    for quad in np.asarray(quads, dtype=np.float64):
+        level = np.abs(pts[:, 2] - quad[:, 2].mean()) <= margin
+        if level.any():
+            hit |= level & point_in_quads(pts, quad[None], check_height=False)
+    return hit

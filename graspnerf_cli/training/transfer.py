@@ -39,7 +39,7 @@ from ..model.grasp_head import GraspSuccessModel, images_to_tensor
 from ..model.load import encode_observations
 from ..model.visionnerf import VisionNeRF
 from .backbone_manifest import load_backbone
-from .candidates import DOWN, demonstrated_faces, other_top_faces, sample_candidates
+from .candidates import DOWN, demonstrated_faces, on_top_faces, other_top_faces, sample_candidates
 from .grasp_manifest import BackboneLink, GraspModelManifest, HeldoutMetrics
 from .multi_data import open_training_data
 from .transfer_config import TransferConfig
@@ -359,9 +359,19 @@ class TransferTrainer:
                 views=views,
                 beside=self.cfg.beside_negatives,
             )
-            logits = self.model.theta(feats, K, E, x, d)  # (B, N)
+            mined = None
+            if self.cfg.mined_negatives > 0:
+                scenes = obs if self.fused else self.train.split(obs)[0]
+                xm, mined = self.mine(feats, K, E, x[:, 1 : 1 + self.cfg.mined_negatives], scenes)
+                x = torch.cat([x, xm], dim=1)
+                d = torch.as_tensor(DOWN, device=x.device, dtype=x.dtype).expand_as(x)
+            logits = self.model.theta(feats, K, E, x, d).float()  # (B, N [+ mined])
+        if mined is not None:  # a mined point that ended on a top face is a grasp, not a negative
+            logits = torch.cat(
+                [logits[:, : -mined.shape[1]], logits[:, -mined.shape[1] :].masked_fill(mined, -torch.inf)], 1
+            )
         target = torch.zeros(len(obs), dtype=torch.long, device=self.device)
-        loss = F.cross_entropy(logits.float(), target)
+        loss = F.cross_entropy(logits, target)
         if not torch.isfinite(loss):
             raise TrainingDivergedError(
                 f"transfer loss became {loss.item()} at epoch {epoch} batch {b}",
@@ -374,6 +384,42 @@ class TransferTrainer:
                 group["lr"] = self.lr_at(epoch * self.steps_per_epoch + b)
         self.optim.step()
         return float(loss.item())
+
+    def mine(
+        self, feats: torch.Tensor, K: torch.Tensor, E: torch.Tensor, starts: torch.Tensor, scenes: np.ndarray
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Negatives where the current Θ has its maxima: ``starts`` (B, M, 3) climb Θ for ``mined_steps``
+        steps of `optimize`'s Adam (step ``mined_lr``, times 0.8 per step, clamped to the workspace), with
+        the features and weights held fixed. -> (the points (B, M, 3), (B, M) True where a point ended on
+        a top face of its scene, within ``mined_margin`` of its height: a grasp, not a negative).
+
+        Uniform and near negatives teach Θ where grasps are not, but only where they land; gradient
+        ascent at test time goes wherever Θ's maxima are (a U's notch, free air between objects)."""
+        low = torch.as_tensor(self.low, device=starts.device, dtype=starts.dtype)
+        high = torch.as_tensor(self.high, device=starts.device, dtype=starts.dtype)
+        f = feats.detach()
+        x = starts.detach().clone().requires_grad_(True)
+        d = torch.as_tensor(DOWN, device=x.device, dtype=x.dtype).expand_as(x)
+        lr = self.cfg.mined_lr
+        opt = torch.optim.Adam([x], lr=lr)
+        for _ in range(self.cfg.mined_steps):
+            with torch.enable_grad():
+                (g,) = torch.autograd.grad(self.model.theta(f, K, E, x, d).sum(), x)
+            x.grad = -g
+            opt.step()
+            lr *= 0.8
+            opt.param_groups[0]["lr"] = lr
+            with torch.no_grad():
+                x.clamp_(min=low, max=high)
+        pts = x.detach()
+        arr = pts.double().cpu().numpy()
+        grasp = np.stack(
+            [
+                on_top_faces(arr[k], np.concatenate([self.train.faces[s], self.train.others[s]]), self.cfg.mined_margin)
+                for k, s in enumerate(scenes)
+            ]
+        )
+        return pts, torch.as_tensor(grasp, device=pts.device)
 
     @torch.no_grad()
     def heldout(self) -> HeldoutMetrics | None:

@@ -20,7 +20,15 @@ PresetName = Literal["smoke", "cpu", "paper"]
 
 # Fields added after runs were made with the config: omitted from a run's fingerprint while they hold
 # their defaults (which reproduce the runs made before them), so those runs are still found identical.
-FINGERPRINT_NEUTRAL = ("beside_negatives", "beside_distance", "lr_schedule")
+FINGERPRINT_NEUTRAL = (
+    "beside_negatives",
+    "beside_distance",
+    "lr_schedule",
+    "mined_negatives",
+    "mined_steps",
+    "mined_lr",
+    "mined_margin",
+)
 
 
 class TransferConfig(BaseModel):
@@ -66,6 +74,23 @@ class TransferConfig(BaseModel):
     beside_distance: tuple[float, float] = Field(
         (0.003, 0.03), description="metres sideways from a face point, [min, max], of the beside negatives"
     )
+    mined_negatives: int = Field(
+        0,
+        ge=0,
+        description="training negatives found by gradient ascent on the current Θ: this many of the uniform "
+        "negatives climb mined_steps steps of `optimize`'s Adam and are added as negatives, except those that "
+        "end on a top face (within mined_margin of its height); 0: none",
+    )
+    mined_steps: int = Field(4, ge=1, le=64, description="Adam steps the mined negatives climb")
+    mined_lr: float = Field(
+        0.05, gt=0, le=1, description="the mined negatives' first Adam step size (metres), times 0.8 per step"
+    )
+    mined_margin: float = Field(
+        0.002,
+        ge=0,
+        le=0.05,
+        description="metres: a mined point this close to a top face's height (above it) is a grasp",
+    )
     joint_model: dict[str, Any] = Field(
         default_factory=dict,
         description="--backbone none only: ModelConfig fields over the pretrain preset's (e.g. vit_name: none)",
@@ -90,6 +115,11 @@ class TransferConfig(BaseModel):
         if self.near_negatives + self.beside_negatives >= self.candidates:
             raise ValueError(
                 "near_negatives + beside_negatives must be fewer than candidates (one candidate is the positive)"
+            )
+        if self.mined_negatives > self.candidates - 1 - self.near_negatives - self.beside_negatives:
+            raise ValueError(
+                "mined_negatives must be at most the uniform negatives "
+                "(candidates - 1 - near_negatives - beside_negatives): they start from them"
             )
         lo, hi = self.beside_distance
         if not 0 < lo <= hi <= 1.0:
