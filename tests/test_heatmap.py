@@ -150,3 +150,19 @@ def test_heatmap_figure_has_a_legend_in_every_panel_and_names_the_unit(tmp_path,
     bars = [ax.get_ylabel() for ax in fig.axes if ax.get_label() == "<colorbar>"]
     assert len(bars) == 2 and all("logit" in b for b in bars)
     assert "logits" in fig._suptitle.get_text()
+
+
+def test_objective_label_names_how_the_views_are_combined():
+    from graspnerf_cli.inference.heatmap import objective_label
+    from graspnerf_cli.model import ModelConfig, VisionNeRF
+    from graspnerf_cli.model.ensemble import GraspEnsemble
+    from graspnerf_cli.model.grasp_head import GraspSuccessModel
+
+    def model(conditioning):
+        cfg = ModelConfig(vit_name="none", image_size=(64, 80), mlp_width=16, mlp_blocks=3, conditioning=conditioning)
+        return GraspSuccessModel(VisionNeRF(cfg))
+
+    assert objective_label(model("single"), 3) == "Σ over 3 view(s) of Θ(g, o_i)"
+    assert objective_label(model("fused"), 3) == "Θ(g, {o_1..o_3})"
+    ens = GraspEnsemble([model("fused"), model("fused")])
+    assert objective_label(ens, 1) == "mean over 2 models of Θ(g, {o_1..o_1})"

@@ -32,6 +32,7 @@ class HeatmapResult:
     best: np.ndarray  # (ny, nx) max over z
     best_z: np.ndarray  # (ny, nx) the height of that max
     views: int
+    objective: str = "Σ Θ"  # what ``values`` is, for the figure's labels (objective_label)
 
     def top_cells(self, k: int) -> np.ndarray:
         """(k, 4): x, y, z, value of the k highest cells of ``best``, highest first."""
@@ -86,7 +87,16 @@ def evaluate_grid(
     values = out.reshape(len(zs), len(ys), len(xs))
     arg = values.argmax(0)
     best = np.take_along_axis(values, arg[None], 0)[0]
-    return HeatmapResult(xs, ys, zs, values, best, zs[arg], views=int(feats.shape[0]))
+    views = int(feats.shape[0])
+    return HeatmapResult(xs, ys, zs, values, best, zs[arg], views=views, objective=objective_label(model, views))
+
+
+def objective_label(model: GraspSuccessModel | GraspEnsemble, views: int) -> str:
+    """How the objective combines the views: Σ_i Θ(g, o_i) for single-view conditioning, one
+    Θ(g, {o_1..o_V}) for a fused model, and the mean over an ensemble's members."""
+    first = model.members[0] if isinstance(model, GraspEnsemble) else model
+    label = f"Θ(g, {{o_1..o_{views}}})" if first.fused else f"Σ over {views} view(s) of Θ(g, o_i)"
+    return f"mean over {len(model.members)} models of {label}" if isinstance(model, GraspEnsemble) else label
 
 
 def max_on_object(result: HeatmapResult, faces: list[np.ndarray]) -> bool:
@@ -146,15 +156,15 @@ def draw_figure(
     dy = (result.ys[1] - result.ys[0]) if len(result.ys) > 1 else 0.01
     extent = (result.ys[0] - dy / 2, result.ys[-1] + dy / 2, result.xs[-1] + dx / 2, result.xs[0] - dx / 2)
     im = ax1.imshow(result.best.T, origin="upper", extent=extent, cmap="viridis", aspect="equal")
-    fig.colorbar(im, ax=ax1, fraction=0.046, pad=0.04, label=f"Σ Θ over {result.views} view(s) ({THETA_UNIT})")
+    fig.colorbar(im, ax=ax1, fraction=0.046, pad=0.04, label=f"{result.objective} ({THETA_UNIT})")
     zdesc = f"max over {len(result.zs)} heights per cell" if len(result.zs) > 1 else f"slice z = {result.zs[0]:.3f} m"
-    ax1.set_title(f"Σ Θ seen from above ({zdesc})")
+    ax1.set_title(f"the objective seen from above ({zdesc})")
 
     top = result.top_cells(top_k)
     ax2.set_facecolor("#f2f2f2")
     sc = ax2.scatter(top[:, 1], top[:, 0], c=top[:, 3], cmap="viridis", s=40, marker="s", edgecolors="none")
     ax2.scatter(top[:1, 1], top[:1, 0], marker="*", s=260, c="red", edgecolors="black", zorder=6)
-    fig.colorbar(sc, ax=ax2, fraction=0.046, pad=0.04, label=f"Σ Θ ({THETA_UNIT})")
+    fig.colorbar(sc, ax=ax2, fraction=0.046, pad=0.04, label=f"the objective ({THETA_UNIT})")
     ax2.set_xlim(extent[0], extent[1])
     ax2.set_ylim(extent[2], extent[3])
     ax2.set_aspect("equal")
@@ -241,11 +251,11 @@ def render_heatmap(
     grasp = np.asarray(sc.grasp_x, dtype=np.float64) if int(sc.grasp_object) >= 0 else None
     out = Path(png) if png is not None else Path(f"heatmap-{ref.replace('@', '-')}-scene{scene_index}.png")
     if isinstance(model, GraspEnsemble):
-        backbone = f"the mean Θ of {len(model.members)} models"
+        backbone = "one per member"
     else:
         backbone = Path(manifest.backbone.path).name if manifest.backbone else "none"
     title = (
-        f"{ref} scene {scene_index}: Σ over {views} view(s) of Θ(g, o_i), d = (0, 0, -1); "
+        f"{ref} scene {scene_index}: {result.objective}, d = (0, 0, -1); "
         f"model {Path(model_run).name} (backbone: {backbone})"
     )
     draw_figure(out, result, sc.rgb[0], sc.intrinsics[0], sc.extrinsics[0], faces, grasp, title)
