@@ -55,6 +55,21 @@ if [[ " ${TASKS[*]} " == *" multi-A-test "* ]]; then
   "$G" gen-scenes --set A --episodes 1 --split test "${GEN[@]}"
 fi
 
+# The fused transfer needs none of the NeRF stages: on a CPU with 2 or more cores it runs in the
+# background beside them, each half of the cores (PARALLEL=0 runs everything one after the other).
+CORES="$(nproc 2>/dev/null || echo 1)"
+fused_cmd=("$G" transfer --backbone none --data multi-B-train --out "$RUNS/grasp/multi-none" "${TRANSFER_FUSED[@]}" "${FORCE_FLAG[@]}")
+fused_pid=""
+if [[ "${PARALLEL:-1}" == "1" && "$CORES" -ge 2 && -z "${OMP_NUM_THREADS:-}" ]]; then
+  mkdir -p "$HOME_DIR/logs"
+  fused_log="$HOME_DIR/logs/transfer-multi-none.log"
+  stage "transfer multi-grasp on no-NeRF (cpu-fused, set B): in the background, log $fused_log"
+  OMP_NUM_THREADS=$(( CORES / 2 )) "${fused_cmd[@]}" > "$fused_log" 2>&1 &
+  fused_pid=$!
+  trap '[[ -n "$fused_pid" ]] && kill "$fused_pid" 2>/dev/null || true' EXIT
+  export OMP_NUM_THREADS=$(( CORES - CORES / 2 ))
+fi
+
 stage "pretrain single-NeRF"
 "$G" pretrain --data single-train --out "$RUNS/nerf/single" "${PRETRAIN[@]}" "${FORCE_FLAG[@]}"
 
@@ -64,7 +79,19 @@ stage "transfer single-grasp on single-NeRF and on no-NeRF"
 "$G" transfer --backbone none --data single-train --out "$RUNS/grasp/single-none" "${TRANSFER[@]}" "${FORCE_FLAG[@]}"
 
 stage "transfer multi-grasp on no-NeRF: the fused Θ (cpu-fused) on set B"
-"$G" transfer --backbone none --data multi-B-train --out "$RUNS/grasp/multi-none" "${TRANSFER_FUSED[@]}" "${FORCE_FLAG[@]}"
+if [[ -n "$fused_pid" ]]; then
+  status=0
+  wait "$fused_pid" || status=$?
+  fused_pid=""
+  unset OMP_NUM_THREADS
+  cat "$fused_log"
+  if [[ $status -ne 0 ]]; then
+    echo "the fused transfer failed (exit $status): its log is $fused_log" >&2
+    exit "$status"
+  fi
+else
+  "${fused_cmd[@]}"
+fi
 
 for task in "${TASKS[@]}"; do
   for model in single-single single-none multi-none; do
