@@ -120,7 +120,7 @@ PRESETS: dict[str, dict[str, Preset]] = {
             "transfer",
             "cpu-fused",
             "the best Θ measured on a 2-core CPU (--backbone none): ViT-free CNN Ω, Φ conditioned on all "
-            "views at once (mean and variance over views), near-surface negatives, 3000 steps",
+            "views at once (mean and variance over views), near-surface and mined negatives, 3000 steps",
             "cpu",
             {
                 "epochs": 30,
@@ -135,6 +135,8 @@ PRESETS: dict[str, dict[str, Preset]] = {
                 "head": {"width": 64},
                 "candidates": 1024,
                 "near_negatives": 256,
+                # chosen over three seeds on two validation sets: docs/RESULTS.md, session 7
+                "mined_negatives": 128,
                 "lr": 1e-3,
             },
         ),
