@@ -7,6 +7,7 @@
 #   GRASPNERF_HOME=/data/gn bash pipelines/paper.sh                  # where everything goes
 #   EVAL_SCENES=0,5,10,15,20,25,30,35,40,45 PRESET=cpu bash pipelines/paper.sh  # 10 of each task's 50 scenes
 #   EVAL_ARGS="--halving 2,4,6,8" PRESET=cpu bash pipelines/paper.sh    # extra flags for every evaluate
+#   JOBS=2 PRESET=cpu bash pipelines/paper.sh     # independent stages 2 at a time, 1 thread each on 2 cores
 #
 # Training data at the paper's sizes: single-NeRF 100 single episodes; multi-NeRF 100 episodes of set
 # A (500 scenes); single-grasp 100 single scenes; multi-grasp 20 episodes of set B (100 scenes).
@@ -46,6 +47,37 @@ else
 fi
 start=$(date +%s)
 stage() { echo; echo "== [$(( $(date +%s) - start )) s] $*"; }
+
+# JOBS=N runs the independent stages of each group (the pretrains beside the no-NeRF transfers, the
+# frozen transfers, the evaluations) N at a time, each with cores/N threads and its output in
+# $HOME_DIR/logs/. On a 2-core CPU two single-thread processes train 2.06x as many rays/s as one and
+# one 2-thread process 0.81x (bench/threads.py, docs/RESULTS.md). JOBS=1 (default): one at a time.
+JOBS="${JOBS:-1}"
+[[ "$JOBS" =~ ^[1-9][0-9]*$ ]] || { echo "JOBS must be a positive integer, got '$JOBS'" >&2; exit 2; }
+LOGS="$HOME_DIR/logs"
+if (( JOBS > 1 )); then
+  CORES="$(nproc 2>/dev/null || echo "$JOBS")"
+  export OMP_NUM_THREADS="${OMP_NUM_THREADS:-$(( CORES / JOBS > 0 ? CORES / JOBS : 1 ))}"
+  mkdir -p "$LOGS"
+  trap 'kill $(jobs -p) 2>/dev/null || true' EXIT
+fi
+reap() {  # wait for one background stage; a failed one stops the script with its exit code
+  local status=0
+  wait -n || status=$?
+  if (( status != 0 )); then
+    echo "a stage failed (exit $status): see the logs in $LOGS" >&2
+    exit "$status"
+  fi
+}
+launch() {  # launch NAME CMD...: run CMD now (JOBS=1), or in the background when a lane is free
+  local name="$1"; shift
+  if (( JOBS <= 1 )); then "$@"; return; fi
+  while (( $(jobs -rp | wc -l) >= JOBS )); do reap; done
+  "$@" > "$LOGS/$name.log" 2>&1 &
+}
+drain() {  # wait for every background stage of the group
+  while (( $(jobs -rp | wc -l) > 0 )); do reap; done
+}
 gen() { "$G" gen-scenes --shard-size 50 "$@"; }
 
 stage "datasets (train and test seeds never overlap)"
@@ -56,10 +88,6 @@ gen --set B --episodes 20 --split train --seed 1 --name grasp-multi-B-train
 gen --set single --episodes 50 --split test --name single-test
 for s in A B C; do gen --set "$s" --episodes 10 --split test --name "multi-$s-test"; done
 
-stage "pretrain single-NeRF and multi-NeRF ($PRESET)"
-"${PRETRAIN_CMD[@]}" --data nerf-single-train --preset "$PRESET" --out "$RUNS/nerf/single" "${TRAIN_FLAG[@]}"
-"${PRETRAIN_CMD[@]}" --data nerf-multi-A-train --preset "$PRESET" --out "$RUNS/nerf/multi" "${TRAIN_FLAG[@]}"
-
 declare -A HEAD_DATA=([single]=grasp-single-train [multi]=grasp-multi-B-train)
 MODELS=()
 for head in single multi; do
@@ -67,18 +95,34 @@ for head in single multi; do
     name="$head-$bb"
     if [[ -n "${ONLY:-}" && " $ONLY " != *" $name "* ]]; then continue; fi
     MODELS+=("$name")
-    backbone="none"; [[ "$bb" != none ]] && backbone="$RUNS/nerf/$bb"
-    stage "transfer $head-grasp on $bb backbone"
-    "$G" transfer --backbone "$backbone" --data "${HEAD_DATA[$head]}" --preset "$PRESET" \
-      --out "$RUNS/grasp/$name" "${TRAIN_FLAG[@]}"
   done
 done
+transfer() {  # transfer MODEL: head-backbone
+  local head="${1%-*}" bb="${1#*-}" backbone="none"
+  if [[ "$bb" != none ]]; then backbone="$RUNS/nerf/$bb"; fi
+  stage "transfer $head-grasp on $bb backbone"
+  launch "transfer-$1" "$G" transfer --backbone "$backbone" --data "${HEAD_DATA[$head]}" --preset "$PRESET" \
+    --out "$RUNS/grasp/$1" "${TRAIN_FLAG[@]}"
+}
+
+stage "pretrain single-NeRF and multi-NeRF ($PRESET)"
+launch pretrain-single "${PRETRAIN_CMD[@]}" --data nerf-single-train --preset "$PRESET" --out "$RUNS/nerf/single" "${TRAIN_FLAG[@]}"
+launch pretrain-multi "${PRETRAIN_CMD[@]}" --data nerf-multi-A-train --preset "$PRESET" --out "$RUNS/nerf/multi" "${TRAIN_FLAG[@]}"
+# The no-NeRF models need no backbone: they train beside the pretrains.
+for model in "${MODELS[@]}"; do
+  if [[ "$model" == *-none ]]; then transfer "$model"; fi
+done
+drain
+for model in "${MODELS[@]}"; do
+  if [[ "$model" != *-none ]]; then transfer "$model"; fi
+done
+drain
 
 for model in "${MODELS[@]}"; do
   for task in single-test multi-A-test multi-B-test multi-C-test; do
     for views in 1 3; do
       stage "evaluate $model on $task ($views-view)"
-      "$G" evaluate --model "$RUNS/grasp/$model" --data "$task" --views "$views" --preset "$PRESET" \
+      launch "eval-$model--$task--${views}v" "$G" evaluate --model "$RUNS/grasp/$model" --data "$task" --views "$views" --preset "$PRESET" \
         --out "$RUNS/eval/$model--$task--gradient-${views}v" "${SCENES_FLAG[@]}" "${EXTRA_EVAL[@]}" "${FORCE_FLAG[@]}"
     done
   done
@@ -88,10 +132,12 @@ base="multi-multi"
 for method in random cem; do
   for task in single-test multi-A-test multi-B-test multi-C-test; do
     stage "baseline $method with $base on $task (3-views)"
-    "$G" evaluate --model "$RUNS/grasp/$base" --data "$task" --views 3 --method "$method" --preset "$PRESET" \
+    launch "eval-$base--$task--$method" "$G" evaluate --model "$RUNS/grasp/$base" --data "$task" --views 3 --method "$method" --preset "$PRESET" \
       --out "$RUNS/eval/$base--$task--$method-3v" "${SCENES_FLAG[@]}" "${FORCE_FLAG[@]}"
   done
 done
+
+drain
 
 stage "report"
 "$G" report "$RUNS/eval" --format markdown --out "$HOME_DIR/report.md" --figures "$HOME_DIR/figures"

@@ -79,3 +79,35 @@ def test_a_failing_stage_stops_the_script(tmp_path: Path) -> None:
 def test_unknown_preset_is_a_usage_error(tmp_path: Path) -> None:
     rc, calls = _run(tmp_path, PRESET="laptop")
     assert rc == 2 and calls == []
+
+
+def test_jobs_runs_the_same_stages_in_lanes_with_their_logs(tmp_path: Path) -> None:
+    (tmp_path / "one").mkdir()
+    (tmp_path / "two").mkdir()
+    rc1, seq = _run(tmp_path / "one", PRESET="cpu")
+    rc2, par = _run(tmp_path / "two", PRESET="cpu", JOBS="2")
+    assert rc1 == rc2 == 0
+
+    def norm(calls, home):
+        return sorted(tuple(a.replace(str(tmp_path / home), "HOME") for a in c) for c in calls)
+
+    assert norm(par, "two") == norm(seq, "one")  # the same commands, in another order
+    order = [c[0] for c in par]
+    # no frozen transfer before both pretrains, no evaluation before every transfer, the report last
+    first_frozen = min(
+        i for i, c in enumerate(par) if c[0] == "transfer" and "none" not in c[c.index("--backbone") + 1]
+    )
+    assert max(i for i, c in enumerate(order) if c == "pretrain") < first_frozen
+    assert max(i for i, c in enumerate(order) if c == "transfer") < order.index("evaluate")
+    assert order[-2:] == ["report", "report"]
+    logs = sorted(p.name for p in (tmp_path / "two" / "home" / "logs").iterdir())
+    assert "pretrain-multi.log" in logs and "transfer-multi-multi.log" in logs and len(logs) == 2 + 6 + 56
+
+
+def test_jobs_a_failing_lane_stops_the_script_and_bad_jobs_is_a_usage_error(tmp_path: Path) -> None:
+    rc, calls = _run(tmp_path, fail_on="nerf-multi-A-train --preset", PRESET="cpu", JOBS="2")
+    assert rc == 3
+    assert not _of(calls, "evaluate") and not _of(calls, "report")
+    (tmp_path / "bad").mkdir()
+    rc, calls = _run(tmp_path / "bad", PRESET="cpu", JOBS="two")
+    assert rc == 2 and not calls
