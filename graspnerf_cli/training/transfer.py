@@ -367,9 +367,8 @@ class TransferTrainer:
                 d = torch.as_tensor(DOWN, device=x.device, dtype=x.dtype).expand_as(x)
             logits = self.model.theta(feats, K, E, x, d).float()  # (B, N [+ mined])
         if mined is not None:  # a mined point that ended on a top face is a grasp, not a negative
-            logits = torch.cat(
-                [logits[:, : -mined.shape[1]], logits[:, -mined.shape[1] :].masked_fill(mined, -torch.inf)], 1
-            )
+            others = mined.new_zeros(mined.shape[0], logits.shape[1] - mined.shape[1])
+            logits = logits.masked_fill(torch.cat([others, mined], 1), -torch.inf)
         target = torch.zeros(len(obs), dtype=torch.long, device=self.device)
         loss = F.cross_entropy(logits, target)
         if not torch.isfinite(loss):
