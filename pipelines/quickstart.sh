@@ -63,7 +63,7 @@ fused_pid=""
 if [[ "${PARALLEL:-1}" == "1" && "$CORES" -ge 2 && -z "${OMP_NUM_THREADS:-}" ]]; then
   mkdir -p "$HOME_DIR/logs"
   fused_log="$HOME_DIR/logs/transfer-multi-none.log"
-  stage "transfer multi-grasp on no-NeRF (cpu-fused, set B): in the background, log $fused_log"
+  echo "(the multi-grasp transfer, cpu-fused on set B, starts in the background: log $fused_log)"
   OMP_NUM_THREADS=$(( CORES / 2 )) "${fused_cmd[@]}" > "$fused_log" 2>&1 &
   fused_pid=$!
   trap '[[ -n "$fused_pid" ]] && kill "$fused_pid" 2>/dev/null || true' EXIT
