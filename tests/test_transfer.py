@@ -281,3 +281,16 @@ def test_heldout_split_keeps_whole_episodes():
     assert train == [0] and held == []
     assert heldout_split(episodes, 0.0, 50) == (list(range(20)), [])
     assert np.array_equal(heldout_split(episodes, 0.5, 3)[1], [10, 11, 12])
+
+
+def test_mined_negatives_on_a_frozen_backbone_leave_it_unchanged(smoke_backbone, multi_dataset, tmp_path):
+    cfg = resolve_transfer_config("smoke", ["mined_negatives=64", "mined_steps=2"])
+    req = TransferRequest(
+        data=str(multi_dataset.path), backbone=smoke_backbone, config=cfg, out=tmp_path / "m", plain=True
+    )
+    tr = TransferTrainer(req)
+    before = {k: v.clone() for k, v in tr.model.nerf.state_dict().items()}
+    result = execute(tr)
+    assert result.status == "trained" and np.isfinite(result.manifest.final_loss)
+    assert result.manifest.config.mined_negatives == 64
+    assert all(torch.equal(before[k], v) for k, v in tr.model.nerf.state_dict().items())
