@@ -94,9 +94,9 @@ def evaluate_grid(
 def objective_label(model: GraspSuccessModel | GraspEnsemble, views: int) -> str:
     """How the objective combines the views: Σ_i Θ(g, o_i) for single-view conditioning, one
     Θ(g, {o_1..o_V}) for a fused model, and the mean over an ensemble's members."""
-    first = model.members[0] if isinstance(model, GraspEnsemble) else model
-    label = f"Θ(g, {{o_1..o_{views}}})" if first.fused else f"Σ over {views} view(s) of Θ(g, o_i)"
-    return f"mean over {len(model.members)} models of {label}" if isinstance(model, GraspEnsemble) else label
+    if isinstance(model, GraspEnsemble):
+        return f"mean over {len(model.members)} models of {objective_label(model.members[0], views)}"
+    return f"Θ(g, {{o_1..o_{views}}})" if model.fused else f"Σ over {views} view(s) of Θ(g, o_i)"
 
 
 def max_on_object(result: HeatmapResult, faces: list[np.ndarray]) -> bool:

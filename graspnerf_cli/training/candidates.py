@@ -192,12 +192,20 @@ def other_top_faces(top_faces: np.ndarray, top_face_count: np.ndarray, obj_count
     return np.concatenate(quads) if quads else np.zeros((0, 4, 3))
 
 
-def point_in_quads(points: np.ndarray, quads: np.ndarray, tol: float = 1e-6, check_height: bool = True) -> np.ndarray:
+def point_in_quads(
+    points: np.ndarray,
+    quads: np.ndarray,
+    tol: float = 1e-6,
+    check_height: bool = True,
+    height_tol: float | None = None,
+) -> np.ndarray:
     """Whether each of points (N, 3) lies on one of the convex quads (F, 4, 3) -> (N,) bool.
 
     A point is inside when it is on the inner side of every edge in x-y and (if ``check_height``)
-    at the quad's height within ``tol``; ``check_height=False`` asks "seen from above".
+    at the quad's height within ``height_tol`` (default: ``tol``, at least 1e-5);
+    ``check_height=False`` asks "seen from above".
     """
+    level = max(tol, 1e-5) if height_tol is None else height_tol
     pts = np.asarray(points, dtype=np.float64)
     inside_any = np.zeros(len(pts), dtype=bool)
     for quad in np.asarray(quads, dtype=np.float64):
@@ -209,7 +217,7 @@ def point_in_quads(points: np.ndarray, quads: np.ndarray, tol: float = 1e-6, che
         # Accept either winding, so a mislabelled order does not silently empty the set.
         inside = np.all(cross >= -tol, axis=1) | np.all(cross <= tol, axis=1)
         if check_height:
-            inside &= np.abs(pts[:, 2] - quad[:, 2].mean()) <= max(tol, 1e-5)
+            inside &= np.abs(pts[:, 2] - quad[:, 2].mean()) <= level
         inside_any |= inside
     return inside_any
 
@@ -217,10 +225,4 @@ def point_in_quads(points: np.ndarray, quads: np.ndarray, tol: float = 1e-6, che
 def on_top_faces(points: np.ndarray, quads: np.ndarray, margin: float) -> np.ndarray:
     """Whether each of points (N, 3) is a grasp on one of the quads (F, 4, 3): above or below it seen
     from above, and within ``margin`` metres of its height -> (N,) bool."""
-    pts = np.asarray(points, dtype=np.float64)
-    hit = np.zeros(len(pts), dtype=bool)
-    for quad in np.asarray(quads, dtype=np.float64):
-        level = np.abs(pts[:, 2] - quad[:, 2].mean()) <= margin
-        if level.any():
-            hit |= level & point_in_quads(pts, quad[None], check_height=False)
-    return hit
+    return point_in_quads(points, quads, height_tol=margin)
