@@ -78,6 +78,21 @@ stage "transfer single-grasp on single-NeRF and on no-NeRF"
   "${TRANSFER_FROZEN[@]}" "${FORCE_FLAG[@]}"
 "$G" transfer --backbone none --data single-train --out "$RUNS/grasp/single-none" "${TRANSFER[@]}" "${FORCE_FLAG[@]}"
 
+# Everything that needs no fused model is evaluated while it may still be training in the background.
+evaluate_model() {  # evaluate_model MODEL: gradient ascent on every task, then the random baseline on so
+  local model="$1" task
+  for task in "${TASKS[@]}"; do
+    stage "evaluate $model on $task (3-views)"
+    "$G" evaluate --model "$RUNS/grasp/$model" --data "$task" --views 3 \
+      --out "$RUNS/eval/$model--$task--gradient-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
+  done
+  stage "baseline: best random candidate by Θ, $model on single-test (3-views)"
+  "$G" evaluate --model "$RUNS/grasp/$model" --data single-test --views 3 --method random \
+    --out "$RUNS/eval/$model--single-test--random-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
+}
+evaluate_model single-single
+evaluate_model single-none
+
 stage "transfer multi-grasp on no-NeRF: the fused Θ (cpu-fused) on set B"
 if [[ -n "$fused_pid" ]]; then
   status=0
@@ -92,19 +107,7 @@ if [[ -n "$fused_pid" ]]; then
 else
   "${fused_cmd[@]}"
 fi
-
-for task in "${TASKS[@]}"; do
-  for model in single-single single-none multi-none; do
-    stage "evaluate $model on $task (3-views)"
-    "$G" evaluate --model "$RUNS/grasp/$model" --data "$task" --views 3 \
-      --out "$RUNS/eval/$model--$task--gradient-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
-  done
-done
-for model in single-single single-none multi-none; do
-  stage "baseline: best random candidate by Θ, $model on single-test (3-views)"
-  "$G" evaluate --model "$RUNS/grasp/$model" --data single-test --views 3 --method random \
-    --out "$RUNS/eval/$model--single-test--random-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
-done
+evaluate_model multi-none
 
 stage "report"
 "$G" report "$RUNS/eval" --format markdown --out "$HOME_DIR/report.md" --figures "$HOME_DIR/figures"
