@@ -88,6 +88,26 @@ def _bases(stage: str) -> dict[str, Preset]:
     return {n: Preset(stage, n, _BASE_TEXT[n], n) for n in BASE_PRESETS}
 
 
+# `cpu-fused` over the cpu transfer preset; `cpu-general` is the same Θ trained for fewer epochs of a larger set.
+_CPU_FUSED: dict[str, Any] = {
+    "epochs": 30,
+    "eval_every_epochs": 30,
+    "joint_model": {
+        "vit_name": "none",
+        "local_layers": 4,
+        "mlp_width": 64,
+        "mlp_blocks": 2,
+        "conditioning": "fused",
+    },
+    "head": {"width": 64},
+    "candidates": 1024,
+    "near_negatives": 256,
+    # chosen over three seeds on two validation sets: docs/RESULTS.md, session 7
+    "mined_negatives": 128,
+    "lr": 1e-3,
+}
+
+
 PRESETS: dict[str, dict[str, Preset]] = {
     "pretrain": {
         **_bases("pretrain"),
@@ -122,23 +142,16 @@ PRESETS: dict[str, dict[str, Preset]] = {
             "the best Θ measured on a 2-core CPU (--backbone none): ViT-free CNN Ω, Φ conditioned on all "
             "views at once (mean and variance over views), near-surface and mined negatives, 3000 steps",
             "cpu",
-            {
-                "epochs": 30,
-                "eval_every_epochs": 30,
-                "joint_model": {
-                    "vit_name": "none",
-                    "local_layers": 4,
-                    "mlp_width": 64,
-                    "mlp_blocks": 2,
-                    "conditioning": "fused",
-                },
-                "head": {"width": 64},
-                "candidates": 1024,
-                "near_negatives": 256,
-                # chosen over three seeds on two validation sets: docs/RESULTS.md, session 7
-                "mined_negatives": 128,
-                "lr": 1e-3,
-            },
+            _CPU_FUSED,
+        ),
+        "cpu-general": Preset(
+            "transfer",
+            "cpu-general",
+            "a member of the general model (train on set R: gen-scenes --set R --episodes 60 --split train "
+            "--seed 2): cpu-fused for 10 epochs; ensemble three seeds (graspnerf ensemble)",
+            "cpu",
+            # measured over three seeds and their ensemble on two validation sets: docs/RESULTS.md, session 8
+            {**_CPU_FUSED, "epochs": 10, "eval_every_epochs": 10},
         ),
         "quick-nonerf": Preset(
             "transfer",

@@ -56,6 +56,14 @@ def test_quick_presets_are_the_quickstart_flags(tmp_path) -> None:
     assert build_config("optimize", "quick") == resolve_optimize_config("cpu", candidates=4096)
 
 
+def test_cpu_general_is_cpu_fused_for_ten_epochs() -> None:
+    """The general model's members were measured as cpu-fused with these two overrides: the preset is
+    that config, so runs made either way share a fingerprint."""
+    fused = build_config("transfer", "cpu-fused", overrides=["epochs=10", "eval_every_epochs=10"])
+    assert build_config("transfer", "cpu-general") == fused
+    assert build_config("transfer", "cpu-general", overrides=["seed=2"]).seed == 2
+
+
 def test_layers_apply_in_order(tmp_path) -> None:
     f = tmp_path / "c.json"
     f.write_text(json.dumps({"epochs": 3, "head": {"width": 24}}))
