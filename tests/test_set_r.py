@@ -21,6 +21,7 @@ from graspnerf_cli.sim.random_objects import (
     RANDOM_SHAPE_BASE,
     TABLE_RGB,
     min_area,
+    random_color,
     random_object,
 )
 
@@ -255,3 +256,56 @@ def test_random_top_faces_are_at_least_8x8_px_in_two_cameras():
             scene = sim.render_placements([_sample_pose(code, cfg, rng, obj)])
             px = np.sort(scene["valid_mask"].reshape(3, -1).sum(1))
             assert px[-2] >= 64, (obj.name, obj.extent, obj.height, px)
+
+
+def test_hsv_colours_are_the_hexcone_model_and_darker_than_rgb_ones():
+    import colorsys
+
+    from graspnerf_cli.sim.random_objects import _hsv_to_rgb
+
+    rng = np.random.default_rng(3)
+    for h, sat, v in rng.random((200, 3)):
+        assert np.allclose(_hsv_to_rgb(h, sat, v), colorsys.hsv_to_rgb(h, sat, v), atol=1e-12)
+    drawn = {c: np.array([random_color(np.random.default_rng(i), c) for i in range(2000)]) for c in ("rgb", "hsv")}
+    for c, colours in drawn.items():
+        assert colours.min() >= 0.0 and colours.max() <= 0.95 + 1e-12, c
+        assert np.linalg.norm(colours - TABLE_RGB, axis=1).min() >= MIN_COLOR_DISTANCE, c
+    dark = {c: float((colours.max(axis=1) < 0.5).mean()) for c, colours in drawn.items()}
+    # rgb: every channel below 0.5 with probability (0.45/0.9)^3 = 1/8; hsv: value < 0.5 for 0.3/0.75 = 0.4
+    assert dark["rgb"] < 0.2 and dark["hsv"] > 0.35, dark
+    with pytest.raises(ValueError, match="rgb or hsv"):
+        random_color(rng, "lab")
+
+
+def test_default_colours_keep_every_set_r_fingerprint():
+    from graspnerf_cli.commands.data import build_config
+
+    # The config fingerprint of session 8's set R (gen-scenes --set R --episodes 60 --split train --seed 2),
+    # made before --colors existed: the default must not change it, hsv must.
+    args = ("R", 60, "train", 2, "grasp-R-train", 50, "128x160", "tiny")
+    assert build_config(*args).fingerprint() == "6b325613a3095b74b2ed5aa4634e666ac977055f4dee2d2602d1c3ec29dd4a41"
+    assert "colors" not in RandomObjects().model_dump()
+    hsv = build_config(*args, colors="hsv")
+    assert hsv.sim.random_objects.colors == "hsv" and hsv.fingerprint() != build_config(*args).fingerprint()
+
+
+def test_hsv_colours_are_recorded_reproducible_and_only_for_set_r(tmp_path):
+    from graspnerf_cli.data import open_dataset
+
+    refs = []
+    for store, colors in (("a", "hsv"), ("b", "hsv"), ("c", "rgb")):
+        r = runner.invoke(
+            app, ["gen-scenes", "--set", "R", "--episodes", "1", "--out", str(tmp_path / store), "--colors", colors,
+                  "--name", "r", "--json", *SMALL],
+        )  # fmt: skip
+        assert r.exit_code == 0, r.output
+        refs.append(json.loads(r.stdout))
+    assert refs[0]["fingerprint"] == refs[1]["fingerprint"] != refs[2]["fingerprint"]
+    with open_dataset("r", store=tmp_path / "a") as hsv, open_dataset("r", store=tmp_path / "c") as rgb:
+        assert hsv.manifest.config.sim.random_objects.colors == "hsv"
+        assert rgb.manifest.config.sim.random_objects == RandomObjects()  # --colors rgb is the default
+        assert not np.allclose(hsv[0].obj_color, rgb[0].obj_color)
+    r = runner.invoke(app, ["gen-scenes", "--set", "B", "--episodes", "1", "--out", str(tmp_path), "--colors", "hsv"])
+    assert r.exit_code == 2 and "only apply to --set R" in r.output
+    r = runner.invoke(app, ["gen-scenes", "--set", "R", "--episodes", "1", "--out", str(tmp_path), "--colors", "lab"])
+    assert r.exit_code == 2

@@ -32,6 +32,11 @@ class RendererChoice(str, Enum):
     egl = "egl"
 
 
+class ColorChoice(str, Enum):
+    rgb = "rgb"
+    hsv = "hsv"
+
+
 _OUT_HELP = "Dataset store folder. Default: $GRASPNERF_DATASETS, else ./datasets."
 
 
@@ -75,6 +80,7 @@ def build_config(
     renderer: str,
     size_cm: str | None = None,
     height_cm: str | None = None,
+    colors: str | None = None,
 ):
     """The GenerationConfig of the gen-scenes options; bad values raise UsageError naming the option."""
     import pydantic
@@ -101,12 +107,17 @@ def build_config(
             spec["extent_m"] = parse_range_cm(size_cm, "--size-cm")
         if height_cm is not None:
             spec["height_m"] = parse_range_cm(height_cm, "--height-cm")
+        if colors is not None:
+            spec["colors"] = colors
         try:
             extra["random_objects"] = RandomObjects(**spec)
         except pydantic.ValidationError as exc:
-            raise UsageError(f"--size-cm/--height-cm: {_msg(exc)}") from exc
-    elif size_cm is not None or height_cm is not None:
-        raise UsageError("--size-cm and --height-cm only apply to --set R", hint="the catalogue sets have fixed sizes")
+            raise UsageError(f"--size-cm/--height-cm/--colors: {_msg(exc)}") from exc
+    elif size_cm is not None or height_cm is not None or colors is not None:
+        raise UsageError(
+            "--size-cm, --height-cm and --colors only apply to --set R",
+            hint="the catalogue sets have fixed sizes and colours",
+        )
     try:
         sim = SimConfig(
             task=task, object_set=object_set, image_size=parse_image_size(image_size), renderer=renderer, **extra
@@ -153,6 +164,12 @@ def gen_scenes(
     height_cm: str | None = typer.Option(
         None, "--height-cm", help="--set R only: object heights MIN-MAX in cm (default 1-10)."
     ),
+    colors: ColorChoice | None = typer.Option(
+        None,
+        "--colors",
+        help="--set R only: object colours uniform in the RGB cube (rgb, the default) or in hue, saturation "
+        "and value (hsv: as many dark colours as bright ones).",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary instead of the ref."),
 ) -> None:
     """Simulate scenes and write a new immutable dataset version OUT/NAME/vK (or reuse an identical one).
@@ -163,7 +180,17 @@ def gen_scenes(
     if workers < 1:
         raise UsageError(f"--workers must be >= 1, got {workers}")
     cfg = build_config(
-        object_set.value, episodes, split.value, seed, name, shard_size, image_size, renderer.value, size_cm, height_cm
+        object_set.value,
+        episodes,
+        split.value,
+        seed,
+        name,
+        shard_size,
+        image_size,
+        renderer.value,
+        size_cm,
+        height_cm,
+        colors.value if colors is not None else None,
     )
     store = _store(out)
     if interactive() and not as_json:

@@ -80,6 +80,20 @@ class RandomObjects(BaseModel):
         (0.04, 0.08), description="Range of each footprint bounding-box side (the catalogue's 4-8 cm)."
     )
     height_m: tuple[float, float] = Field((0.01, 0.10), description="Range of the prism heights (1-10 cm).")
+    colors: Literal["rgb", "hsv"] = Field(
+        "rgb",
+        description="Colour distribution. rgb: uniform in the RGB cube (few dark saturated colours); hsv: hue and "
+        "saturation uniform, value uniform in 0.2-0.95 (as many dark colours as bright ones, like the catalogue's "
+        "dark blue).",
+    )
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        # The default serialises as before the field existed, so existing set-R datasets keep their fingerprints.
+        data = handler(self)
+        if isinstance(data, dict) and data.get("colors") == "rgb":
+            data.pop("colors", None)
+        return data
 
     @field_validator("extent_m")
     @classmethod

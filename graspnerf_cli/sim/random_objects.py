@@ -93,13 +93,15 @@ def random_object(
     rng: np.random.Generator,
     extent_m: tuple[float, float] = (0.04, 0.08),
     height_m: tuple[float, float] = (0.01, 0.10),
+    colors: str = "rgb",
 ) -> tuple[int, CatalogObject]:
-    """(obj_shape code, object) drawn from ``rng``: family, bounding box, part width, height, colour.
-    The family is uniform; sizes whose top-face area is below ``min_area(extent_m)`` are drawn again."""
+    """(obj_shape code, object) drawn from ``rng``: family, bounding box, part width, height, colour
+    (``colors``: see ``random_color``). The family is uniform; sizes whose top-face area is below
+    ``min_area(extent_m)`` are drawn again."""
     need = min_area(extent_m)
     f = int(rng.integers(len(FAMILIES)))
     for _ in range(_MAX_DRAWS):
-        code, obj = _draw_object(rng, f, extent_m, height_m)
+        code, obj = _draw_object(rng, f, extent_m, height_m, colors)
         if obj.area >= need:
             return code, obj
     raise ValueError(
@@ -113,8 +115,36 @@ def min_area(extent_m: tuple[float, float]) -> float:
     return min(MIN_AREA_SHARE * lo * lo, 0.4 * hi * hi)
 
 
+def random_color(rng: np.random.Generator, colors: str = "rgb") -> np.ndarray:
+    """(3,) RGB in [0, 1], at least MIN_COLOR_DISTANCE from the table's colour (redrawn until it is).
+
+    rgb: uniform in [0.05, 0.95]^3, where only 1 in 8 colours has every channel below 0.5. hsv: hue and
+    saturation uniform, value uniform in [0.2, 0.95], so dark saturated colours (the catalogue's dark
+    blue, whose top faces the rgb-trained general model put 6-7 mm too high) are as common as bright ones."""
+    while True:
+        if colors == "rgb":
+            color = rng.uniform(0.05, 0.95, size=3)
+        elif colors == "hsv":
+            h, s, v = rng.random(), rng.random(), rng.uniform(0.2, 0.95)
+            color = _hsv_to_rgb(h, s, v)
+        else:
+            raise ValueError(f"unknown colour distribution {colors!r}; use rgb or hsv")
+        if np.linalg.norm(color - TABLE_RGB) >= MIN_COLOR_DISTANCE:
+            return color
+
+
+def _hsv_to_rgb(h: float, s: float, v: float) -> np.ndarray:
+    """The hexcone model (as colorsys.hsv_to_rgb), h in [0, 1)."""
+    k = (np.array([5.0, 3.0, 1.0]) + 6.0 * h) % 6.0
+    return v - v * s * np.clip(np.minimum(k, 4.0 - k), 0.0, 1.0)
+
+
 def _draw_object(
-    rng: np.random.Generator, f: int, extent_m: tuple[float, float], height_m: tuple[float, float]
+    rng: np.random.Generator,
+    f: int,
+    extent_m: tuple[float, float],
+    height_m: tuple[float, float],
+    colors: str = "rgb",
 ) -> tuple[int, CatalogObject]:
     lo, hi = extent_m
     family = FAMILIES[f]
@@ -132,10 +162,7 @@ def _draw_object(
         s0, s1 = _WIDTH_SHARE[family]
         t = min(dx, dy) * float(rng.uniform(s0, s1))
     height = float(rng.uniform(*height_m))
-    while True:  # colour: uniform, rejecting those too close to the table's
-        color = rng.uniform(0.05, 0.95, size=3)
-        if np.linalg.norm(color - TABLE_RGB) >= MIN_COLOR_DISTANCE:
-            break
+    color = random_color(rng, colors)
     rects = tuple(tuple(round(v, 6) for v in r) for r in _parts(family, dx, dy, t))
     obj = CatalogObject(
         name=f"random {family}",

@@ -153,7 +153,7 @@ def sample_episode(cfg: SimConfig, seed: int, episode: int) -> list[SceneLayout]
 
         spec = cfg.random_objects
         assert spec is not None  # SimConfig fills it in for set R
-        drawn = [random_object(rng, spec.extent_m, spec.height_m) for _ in range(n)]
+        drawn = [random_object(rng, spec.extent_m, spec.height_m, spec.colors) for _ in range(n)]
         shapes, customs = [code for code, _ in drawn], [obj for _, obj in drawn]
     else:
         members = object_set(cfg.object_set)
