@@ -32,10 +32,11 @@ def _ds(object_set: str, split: str) -> DatasetInfo:
 
 
 def make_eval_run(root: Path, name: str, *, task: str, head: str, backbone: str, errors: list[float],
-                  method: str = "gradient", views: int = 3, trajectories: bool = True) -> Path:  # fmt: skip
+                  method: str = "gradient", views: int = 3, trajectories: bool = True,
+                  nms_mm: float = 0.0) -> Path:  # fmt: skip
     """An eval run folder whose per-scene best-success errors are ``errors`` (mm) at every step;
     lowest-from-5 is half of that. The folder name says nothing about the configuration."""
-    cfg = OptimizeConfig(method=method, views=views, candidates=16)
+    cfg = OptimizeConfig(method=method, views=views, candidates=16, nms_mm=nms_mm)
     quads = [[[0.5, 0.0, 0.05], [0.54, 0.0, 0.05], [0.54, 0.04, 0.05], [0.5, 0.04, 0.05]]]
     results = []
     rng = np.random.default_rng(len(name))
@@ -101,15 +102,30 @@ def test_cells_labels_bold_and_blanks(runs) -> None:
 def test_csv_and_json_are_well_formed(runs) -> None:
     tables = build_tables(load_eval_runs(runs))
     rows = list(csv.reader(io.StringIO(to_csv(tables))))
-    assert rows[0][:5] == ["method", "views", "step", "block", "task"] and len(rows[0]) == 12
+    assert rows[0][:5] == ["method", "views", "step", "block", "task"] and len(rows[0]) == 13
+    assert rows[0][-1] == "nms_mm" and {r[-1] for r in rows[1:]} == {"0"}
     assert len(rows) == 1 + 2 * 2 * 4  # 2 tables x 2 blocks x 4 tasks
-    assert all(len(r) == 12 for r in rows)
+    assert all(len(r) == 13 for r in rows)
     mob = next(r for r in rows if r[:5] == ["gradient", "3", "16", "best-success", "mo-B"])
     assert mob[5:11] == ["", "", "", "", "40.00", "20.00"]
     doc = json.loads(to_json(tables))
     cell = doc[0]["blocks"]["best-success"]["mo-B"]["multi-grasp/multi-NeRF"]
     assert cell["mean_mm"] == pytest.approx(20.0) and cell["best"] is True and cell["stats"]["n"] == 2
     assert doc[0]["blocks"]["best-success"]["mo-A"]["single-grasp/no-NeRF"]["mean_mm"] is None
+
+
+def test_runs_with_and_without_nms_make_two_tables(tmp_path: Path) -> None:
+    plain = make_eval_run(tmp_path, "a", task="so", head="single-grasp", backbone="no-NeRF", errors=[1.0])
+    nms = make_eval_run(tmp_path, "b", task="so", head="single-grasp", backbone="no-NeRF", errors=[3.0], nms_mm=10)
+    tables = build_tables(load_eval_runs([tmp_path]))
+    assert [t.nms_mm for t in tables] == [0.0, 10.0]
+    assert "apart" not in tables[0].title and "at least 10 mm apart" in tables[1].title
+    cell = ("best-success", "so", ("single-grasp", "no-NeRF"))
+    assert tables[0].cells[cell] == pytest.approx(1.0) and tables[1].cells[cell] == pytest.approx(3.0)
+    assert tables[1].sources[("so", ("single-grasp", "no-NeRF"))] == str(nms) != str(plain)
+    assert [d["nms_mm"] for d in json.loads(to_json(tables))] == [0.0, 10.0]
+    md = to_markdown(tables)
+    assert md.count("### Table 1") == 2
 
 
 def test_two_runs_for_one_cell_is_an_error(tmp_path: Path) -> None:

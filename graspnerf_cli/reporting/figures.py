@@ -39,7 +39,8 @@ def _save(fig, path: Path) -> Path:
 
 def _config_label(run: EvalRun) -> str:
     head, backbone = run.column
-    return f"{head}\n{backbone}"
+    nms = run.manifest.config.nms_mm
+    return f"{head}\n{backbone}" + (f"\nNMS {nms:g} mm" if nms else "")
 
 
 def _config_order(run: EvalRun) -> int:

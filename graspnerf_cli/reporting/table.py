@@ -4,7 +4,7 @@ Rows are the tasks so, mo-A, mo-B, mo-C; the column groups are single-grasp and 
 split into no-NeRF, single-NeRF and multi-NeRF, then the Transporter (RGB-D) baseline's group, split
 by the task it was trained on (single-grasp, multi-grasp data); a best-success block and a lowest-from-5 block; the
 best (lowest) of each row is bold; cells without a run are blank. Labels come from the manifests.
-One table is built per (method, objective); the cells are at the last recorded step.
+One table is built per (method, objective, `--nms-mm`); the cells are at the last recorded step.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ class Table1:
     method: str
     views: int
     step: int
+    nms_mm: float = 0.0  # the top five's minimum spacing (`--nms-mm`); 0: the paper's top five
     cells: dict[tuple[str, str, tuple[str, str]], float] = field(default_factory=dict)
     stats: dict[tuple[str, str, tuple[str, str]], dict] = field(default_factory=dict)
     sources: dict[tuple[str, tuple[str, str]], str] = field(default_factory=dict)
@@ -43,7 +44,8 @@ class Table1:
     @property
     def title(self) -> str:
         view = "1-view" if self.views == 1 else "3-views"
-        return f"Table 1: mean translation error (mm), {self.method}, {view} objective, after step {self.step}"
+        nms = f", top five at least {self.nms_mm:g} mm apart" if self.nms_mm else ""
+        return f"Table 1: mean translation error (mm), {self.method}, {view} objective, after step {self.step}{nms}"
 
     def best_column(self, block: str, row: str) -> tuple[str, str] | None:
         vals = {c: self.cells[(block, row, c)] for c in self.columns if (block, row, c) in self.cells}
@@ -51,16 +53,17 @@ class Table1:
 
 
 def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
-    """Group runs by (method, views); fill each table's cells; two runs for one cell is an error."""
-    groups: dict[tuple[str, int], list[EvalRun]] = {}
+    """Group runs by (method, views, NMS radius); fill each table's cells; two runs for one cell is an error."""
+    groups: dict[tuple[str, int, float], list[EvalRun]] = {}
     for r in runs:
-        groups.setdefault((r.manifest.method, r.manifest.views), []).append(r)
+        groups.setdefault((r.manifest.method, r.manifest.views, r.manifest.config.nms_mm), []).append(r)
     order = {"gradient": 0, "cem": 1, "random": 2}
     columns = COLUMNS + tuple(c for c in PICK_COLUMNS if any(r.column == c for r in runs))
     tables = []
-    for (method, views), members in sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), -kv[0][1])):
+    ranked = sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), -kv[0][1], kv[0][2]))
+    for (method, views, nms_mm), members in ranked:
         at = step if step is not None else min(r.manifest.config.record[-1] for r in members)
-        t = Table1(method=method, views=views, step=at, columns=columns)
+        t = Table1(method=method, views=views, step=at, nms_mm=nms_mm, columns=columns)
         uniform: dict[str, list[float]] = {}
         for r in members:
             m = r.manifest
@@ -69,7 +72,8 @@ def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
                 continue  # e.g. a mixed-NeRF backbone: not a Table 1 column (the json output keeps it)
             if (row, col) in t.sources:
                 raise UsageError(
-                    f"two eval runs fill the same cell ({row}, {col[0]}/{col[1]}, {method}, {views}-view): "
+                    f"two eval runs fill the same cell ({row}, {col[0]}/{col[1]}, {method}, {views}-view"
+                    f"{f', NMS {nms_mm:g} mm' if nms_mm else ''}): "
                     f"{t.sources[(row, col)]} and {r.path}",
                     hint="pass only one of them",
                 )
@@ -118,12 +122,23 @@ def to_csv(tables: list[Table1]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     columns = tables[0].columns if tables else COLUMNS  # build_tables gives every table the same columns
-    w.writerow(["method", "views", "step", "block", "task", *[f"{h}/{b}" for h, b in columns], "random_candidate"])
+    w.writerow(
+        ["method", "views", "step", "block", "task", *[f"{h}/{b}" for h, b in columns], "random_candidate", "nms_mm"]
+    )
     for t in tables:
         for block in BLOCKS:
             for row, cells in _rows(t, block):
                 w.writerow(
-                    [t.method, t.views, t.step, block, row, *[_fmt(v) for v, _ in cells], _fmt(t.uniform.get(row))]
+                    [
+                        t.method,
+                        t.views,
+                        t.step,
+                        block,
+                        row,
+                        *[_fmt(v) for v, _ in cells],
+                        _fmt(t.uniform.get(row)),
+                        f"{t.nms_mm:g}",
+                    ]
                 )
     return buf.getvalue()
 
@@ -150,6 +165,7 @@ def to_json(tables: list[Table1]) -> str:
                 "method": t.method,
                 "views": t.views,
                 "step": t.step,
+                "nms_mm": t.nms_mm,
                 "blocks": blocks,
                 "random_candidate_mm": {row: t.uniform.get(row) for row in ROWS},
             }
