@@ -1,4 +1,5 @@
-"""Ω's local CNN on an average-pooled image (`local_downsample`): map sizes, and features at pixels."""
+"""Ω's local CNN on an average-pooled image (`local_downsample`) or at full resolution (`local_stride` 1):
+map sizes, and features at pixels."""
 
 from __future__ import annotations
 
@@ -9,12 +10,17 @@ from graspnerf_cli.model.config import ModelConfig
 from graspnerf_cli.model.encoder import Encoder
 
 
-def test_local_downsample_halves_the_map_and_reads_the_pooled_image():
+def _twins(layers: int, **other) -> tuple[Encoder, Encoder, torch.Tensor]:
+    """A no-ViT encoder, one with ``other`` set and the same weights, and a batch of 64x80 images."""
     torch.manual_seed(0)
-    images = torch.rand(2, 3, 64, 80)
-    full = Encoder(ModelConfig(vit_name="none", image_size=(64, 80), local_layers=1))
-    half = Encoder(ModelConfig(vit_name="none", image_size=(64, 80), local_layers=1, local_downsample=2))
-    half.load_state_dict(full.state_dict())  # the same weights: only the input differs
+    base = Encoder(ModelConfig(vit_name="none", image_size=(64, 80), local_layers=layers))
+    changed = Encoder(ModelConfig(vit_name="none", image_size=(64, 80), local_layers=layers, **other))
+    changed.load_state_dict(base.state_dict())
+    return base, changed, torch.rand(2, 3, 64, 80)
+
+
+def test_local_downsample_halves_the_map_and_reads_the_pooled_image():
+    full, half, images = _twins(1, local_downsample=2)
     assert full(images).shape == (2, 32, 32, 40)
     out = half(images)
     assert out.shape == (2, 32, 16, 20)
@@ -26,3 +32,18 @@ def test_local_downsample_halves_the_map_and_reads_the_pooled_image():
 def test_local_downsample_with_a_vit_is_upsampled_to_the_global_map():
     enc = Encoder(ModelConfig(image_size=(64, 80), local_downsample=4))
     assert enc(torch.rand(1, 3, 64, 80)).shape == (1, 64 + 32, 32, 40)
+
+
+def test_local_stride_one_keeps_full_resolution_and_the_same_stem_at_every_pixel():
+    half, full, images = _twins(0, local_stride=1)
+    out = full(images)
+    assert out.shape == (2, 32, 64, 80)
+    # The stride-2 map is the stride-1 map at the even pixels (both pad by one).
+    torch.testing.assert_close(half(images), out[:, :, ::2, ::2])
+
+
+def test_local_stride_is_left_out_of_the_dump_at_its_default():
+    # Runs made before the option existed keep their fingerprints.
+    assert "local_stride" not in ModelConfig().model_dump()
+    assert ModelConfig(local_stride=1).model_dump()["local_stride"] == 1
+    assert ModelConfig.model_validate(ModelConfig(local_stride=1).model_dump()).local_stride == 1

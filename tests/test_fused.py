@@ -103,6 +103,8 @@ def test_fused_joint_transfer_trains_reloads_and_evaluates(multi_dataset, single
             "--set",
             "joint_model.conditioning=fused",
             "--set",
+            "joint_model.local_stride=1",  # full-resolution features must reload for evaluate too
+            "--set",
             "near_negatives=8",
             "--out",
             str(out),
@@ -112,6 +114,7 @@ def test_fused_joint_transfer_trains_reloads_and_evaluates(multi_dataset, single
     assert res.exit_code == 0, res.output
     m = json.loads((out / "manifest.json").read_text())
     assert m["model"]["conditioning"] == "fused" and m["config"]["view_subsets"] is True
+    assert m["model"]["local_stride"] == 1
     # A fused model's held-out metric ranks one candidate set per scene (all views at once).
     assert m["heldout"]["observations"] == len(m["heldout_scenes"])
     for views in ("1", "3"):

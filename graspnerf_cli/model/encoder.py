@@ -95,11 +95,12 @@ class GlobalBranch(nn.Module):
 
 
 class LocalBranch(nn.Module):
-    """A small CNN: stride-2 stem to H/2, then residual 3x3 convs. Keeps the pixel-level detail."""
+    """A small CNN: a stem to H/2 (stride 2, or H with ``local_stride`` 1), then residual 3x3 convs.
+    Keeps the pixel-level detail."""
 
     def __init__(self, cfg: ModelConfig):
         super().__init__()
-        self.stem = nn.Conv2d(3, cfg.local_dim, 3, stride=2, padding=1)
+        self.stem = nn.Conv2d(3, cfg.local_dim, 3, stride=cfg.local_stride, padding=1)
         self.layers = nn.ModuleList(ResidualConv(cfg.local_dim) for _ in range(cfg.local_layers))
         self.downsample = cfg.local_downsample
 
@@ -114,7 +115,7 @@ class LocalBranch(nn.Module):
 
 class Encoder(nn.Module):
     """Ω: images (B, 3, H, W) in [0, 1] -> features (B, global_dim + local_dim, H/2, W/2)
-    (H/2k, W/2k without a ViT and with local_downsample k)."""
+    (H/2k, W/2k without a ViT and with local_downsample k; H/k, W/k with local_stride 1)."""
 
     def __init__(self, cfg: ModelConfig):
         super().__init__()
