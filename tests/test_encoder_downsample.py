@@ -42,6 +42,14 @@ def test_local_stride_one_keeps_full_resolution_and_the_same_stem_at_every_pixel
     torch.testing.assert_close(half(images), out[:, :, ::2, ::2])
 
 
+def test_feature_map_size_is_the_encoders_output_size():
+    images = torch.rand(1, 3, 64, 80)
+    for kw in ({}, {"local_stride": 1}, {"local_downsample": 2}, {"local_stride": 1, "local_downsample": 4}):
+        cfg = ModelConfig(vit_name="none", image_size=(64, 80), local_layers=0, **kw)
+        assert tuple(Encoder(cfg)(images).shape[-2:]) == cfg.feature_map_size, kw
+    assert ModelConfig(image_size=(64, 80), local_stride=1).feature_map_size == (32, 40)  # the ViT's map
+
+
 def test_local_stride_is_left_out_of_the_dump_at_its_default():
     # Runs made before the option existed keep their fingerprints.
     assert "local_stride" not in ModelConfig().model_dump()

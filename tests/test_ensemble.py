@@ -101,6 +101,12 @@ def test_bad_ensembles_exit_2_and_write_nothing(smoke_grasp_model, multi_dataset
     assert res.exit_code == 0, res.output
     mixed = invoke("ensemble", "--model", smoke_grasp_model, "--model", tmp_path / "nonerf", "--out", out)
     assert mixed.exit_code == 2 and "different Table 1 columns" in mixed.stderr
+    res = invoke("transfer", "--backbone", "none", "--data", multi_dataset.path, "--preset", "smoke",
+                 "--override", "epochs=1", "--override", "joint_model.vit_name=none",
+                 "--override", "joint_model.local_stride=1", "--out", tmp_path / "full")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    maps = invoke("ensemble", "--model", tmp_path / "nonerf", "--model", tmp_path / "full", "--out", out)
+    assert maps.exit_code == 2 and "feature maps of different sizes" in maps.stderr
     missing = invoke("ensemble", "--model", smoke_grasp_model, "--model", tmp_path / "nope", "--out", out)
     assert missing.exit_code == 2 and "does not exist" in missing.stderr
     assert not out.exists()

@@ -11,6 +11,7 @@ from ..common.atomic import fingerprint
 from ..common.errors import UsageError
 from ..common.runs import RunDir, run_path, runs_root
 from ..common.stage import StageResult, StageRun, run_stage
+from ..model.config import ModelConfig
 from ..training.ensemble import ENSEMBLE_KIND, EnsembleManifest, MemberLink
 from .lineage import read_lineage
 
@@ -22,7 +23,7 @@ def make_ensemble(models: list[Path], out: Path | None, *, force: bool = False) 
     paths = [Path(m).absolute() for m in models]
     if len(set(map(str, paths))) != len(paths):
         raise UsageError("the same --model run is given twice", hint="ensemble different runs (e.g. other seeds)")
-    links, labels, sizes = [], set(), set()
+    links, labels, sizes, maps = [], set(), set(), set()
     for p in paths:
         lineage = read_lineage(p)  # a missing, unfinished or broken run fails here
         doc = RunDir(p).read_manifest_json()
@@ -32,6 +33,7 @@ def make_ensemble(models: list[Path], out: Path | None, *, force: bool = False) 
             )
         labels.add((lineage.backbone, lineage.head))
         sizes.add(tuple(doc["model"]["image_size"]))
+        maps.add(ModelConfig.model_validate(doc["model"]).feature_map_size)
         links.append(MemberLink(path=str(p), fingerprint=lineage.fingerprint))
     if len(labels) != 1:
         raise UsageError(
@@ -40,6 +42,12 @@ def make_ensemble(models: list[Path], out: Path | None, *, force: bool = False) 
         )
     if len(sizes) != 1:
         raise UsageError(f"the --model runs take images of different sizes: {sorted(sizes)}")
+    if len(maps) != 1:
+        # GraspEnsemble stacks the members' feature maps, so they must be of one size.
+        raise UsageError(
+            f"the --model runs have feature maps of different sizes: {sorted(maps)}",
+            hint="ensemble models of one local_stride and local_downsample (e.g. the same preset, other seeds)",
+        )
     fp = fingerprint({"kind": ENSEMBLE_KIND, "members": [m.fingerprint for m in links]})
     if out is None:
         out = run_path(runs_root() / "grasp", "ensemble--" + "+".join(p.name for p in paths)[:200])

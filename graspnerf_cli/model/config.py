@@ -82,6 +82,13 @@ class ModelConfig(BaseModel):
         return self.vit_name != NO_VIT
 
     @property
+    def feature_map_size(self) -> tuple[int, int]:
+        """(h, w) of Ω's feature map: H/2 with a ViT; else H / (stride x local_downsample)."""
+        h, w = self.image_size
+        k = 2 if self.has_vit else self.local_stride * self.local_downsample
+        return h // k, w // k
+
+    @property
     def feature_dim(self) -> int:
         """C of encode(): global + local channels (local only without a ViT)."""
         return (self.global_dim if self.has_vit else 0) + self.local_dim
