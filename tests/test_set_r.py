@@ -281,7 +281,8 @@ def test_default_colours_keep_every_set_r_fingerprint():
     from graspnerf_cli.commands.data import build_config
 
     # The config fingerprint of session 8's set R (gen-scenes --set R --episodes 60 --split train --seed 2),
-    # made before --colors existed: the default must not change it, hsv must.
+    # made before --colors existed: the default must not change it, hsv must. (A deliberate SIM_VERSION or
+    # shard-schema bump changes every fingerprint; only then does this value change.)
     args = ("R", 60, "train", 2, "grasp-R-train", 50, "128x160", "tiny")
     assert build_config(*args).fingerprint() == "6b325613a3095b74b2ed5aa4634e666ac977055f4dee2d2602d1c3ec29dd4a41"
     assert "colors" not in RandomObjects().model_dump()
