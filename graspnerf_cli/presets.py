@@ -148,9 +148,9 @@ PRESETS: dict[str, dict[str, Preset]] = {
             "transfer",
             "cpu-general",
             "a member of the general model (train on set R: gen-scenes --set R --episodes 60 --split train "
-            "--seed 2): cpu-fused for 10 epochs; ensemble three seeds (graspnerf ensemble)",
+            "--seed 2): cpu-fused for 10 epochs; ensemble five seeds (graspnerf ensemble)",
             "cpu",
-            # measured over three seeds and their ensemble on two validation sets: docs/RESULTS.md, session 8
+            # measured over five seeds and their ensembles on two validation sets: docs/RESULTS.md, sessions 8-9
             {**_CPU_FUSED, "epochs": 10, "eval_every_epochs": 10},
         ),
         "quick-nonerf": Preset(
