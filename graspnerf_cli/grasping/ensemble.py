@@ -32,8 +32,9 @@ def make_ensemble(models: list[Path], out: Path | None, *, force: bool = False) 
                 f"--model {p} is a '{doc.get('kind')}' run", hint="ensemble `graspnerf transfer` runs only"
             )
         labels.add((lineage.backbone, lineage.head))
-        sizes.add(tuple(doc["model"]["image_size"]))
-        maps.add(ModelConfig.model_validate(doc["model"]).feature_map_size)
+        model = ModelConfig.model_validate(doc["model"])
+        sizes.add(model.image_size)
+        maps.add(model.feature_map_size)
         links.append(MemberLink(path=str(p), fingerprint=lineage.fingerprint))
     if len(labels) != 1:
         raise UsageError(

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_serializer, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from ..common.dumps import OmitsAddedDefaults
 
 NO_VIT = "none"
 
 
-class ModelConfig(BaseModel):
+class ModelConfig(OmitsAddedDefaults):
     """Shapes of the VisionNeRF. Two runs with equal configs have weights of equal shapes."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -38,6 +40,8 @@ class ModelConfig(BaseModel):
         description="Stride of the local CNN's stem: 2 (its features at H/2) or 1 (at full resolution, where a "
         "dark object's top-face edge is one pixel wide; about 4x the CNN's cost).",
     )
+    # At stride 2 a config dumps as before local_stride existed: every earlier run keeps its fingerprint.
+    ADDED_FIELDS = ("local_stride",)
     # Φ
     pe_freqs: int = Field(6, ge=0, description="M: frequencies of the positional encoding of x.")
     pe_freqs_dir: int = Field(4, ge=0, description="Frequencies of the positional encoding of d.")
@@ -52,14 +56,6 @@ class ModelConfig(BaseModel):
         "fused_blocks run per view, are pooled over the views (mean and variance), the rest is shared.",
     )
     fused_blocks: int = Field(1, ge=0, description="fused only: Φ blocks that run per view before the pooling.")
-
-    @model_serializer(mode="wrap")
-    def _dump(self, handler):
-        # The default serialises as before the field existed: every earlier run keeps its fingerprint.
-        data = handler(self)
-        if isinstance(data, dict) and data.get("local_stride") == 2:
-            data.pop("local_stride", None)
-        return data
 
     @model_validator(mode="after")
     def _check(self) -> ModelConfig:

@@ -8,8 +8,9 @@ from __future__ import annotations
 from typing import Literal, NamedTuple
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_serializer, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from ..common.dumps import OmitsAddedDefaults
 from .catalog import OBJECT_SETS
 
 RANDOM_SET = "R"
@@ -71,7 +72,7 @@ DEFAULT_CAMERAS: tuple[CameraSpec, CameraSpec, CameraSpec] = (
 )
 
 
-class RandomObjects(BaseModel):
+class RandomObjects(OmitsAddedDefaults):
     """Set R's object distribution: bounding-box sides and heights uniform in these ranges (metres)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -87,13 +88,8 @@ class RandomObjects(BaseModel):
         "dark blue).",
     )
 
-    @model_serializer(mode="wrap")
-    def _dump(self, handler):
-        # The default serialises as before the field existed, so existing set-R datasets keep their fingerprints.
-        data = handler(self)
-        if isinstance(data, dict) and data.get("colors") == "rgb":
-            data.pop("colors", None)
-        return data
+    # The default rgb dumps as before the field existed: every earlier set R keeps its fingerprint.
+    ADDED_FIELDS = ("colors",)
 
     @field_validator("extent_m")
     @classmethod
@@ -112,7 +108,7 @@ class RandomObjects(BaseModel):
         return v
 
 
-class SimConfig(BaseModel):
+class SimConfig(OmitsAddedDefaults):
     """Scene generation settings. ``task`` single: 1 object, 1 scene per episode; multi: 5 objects, 5 scenes."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -127,14 +123,9 @@ class SimConfig(BaseModel):
     light_direction: Vec3 = (0.4, 0.3, 1.0)
     random_objects: RandomObjects | None = None  # set R only (then required); absent from dumps otherwise
 
-    @model_serializer(mode="wrap")
-    def _dump(self, handler):
-        # Configs without random objects serialise exactly as before the field existed, so the
-        # fingerprints (and bytes) of every dataset of sets single/A/B/C are unchanged.
-        data = handler(self)
-        if isinstance(data, dict) and data.get("random_objects") is None:
-            data.pop("random_objects", None)
-        return data
+    # Without random objects a config dumps as before the field existed: the fingerprints (and bytes) of
+    # every dataset of sets single/A/B/C are unchanged.
+    ADDED_FIELDS = ("random_objects",)
 
     @classmethod
     def for_set(cls, object_set: str, **kwargs) -> SimConfig:

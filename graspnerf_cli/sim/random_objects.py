@@ -120,7 +120,7 @@ def random_color(rng: np.random.Generator, colors: str = "rgb") -> np.ndarray:
 
     rgb: uniform in [0.05, 0.95]^3, where only 1 in 8 colours has every channel below 0.5. hsv: hue and
     saturation uniform, value uniform in [0.2, 0.95], so dark saturated colours (the catalogue's dark
-    blue, whose top faces the rgb-trained general model put 6-7 mm too high) are as common as bright ones."""
+    blue, whose top faces the rgb-trained general models put 5-10 mm too high) are as common as bright ones."""
     while True:
         if colors == "rgb":
             color = rng.uniform(0.05, 0.95, size=3)
