@@ -8,7 +8,16 @@ import torch
 from grasp_fixtures import invoke, json_out
 
 from graspnerf_cli.common.errors import UsageError
-from graspnerf_cli.inference.heatmap import HeatmapResult, evaluate_grid, grid_axes, max_on_object
+from graspnerf_cli.inference.heatmap import (
+    HeatmapResult,
+    evaluate_grid,
+    evaluate_section,
+    face_below,
+    face_intervals,
+    grid_axes,
+    max_on_object,
+    section_xs,
+)
 from graspnerf_cli.inference.load import encode_observations, load_grasp_model
 from graspnerf_cli.training.candidates import DOWN
 
@@ -46,6 +55,35 @@ def test_grid_values_are_the_3_view_objective_and_best_is_max_over_z(smoke_grasp
     assert res.values[iz, iy, ix] == pytest.approx(float(direct), rel=1e-4, abs=1e-5)
     top = res.top_cells(4)
     assert top[0, 3] == res.best.max() and np.all(np.diff(top[:, 3]) <= 0)
+
+
+def test_face_intervals_cut_squares_and_diamonds_exactly():
+    square = np.array([[0.45, -0.02, 0.05], [0.5, -0.02, 0.05], [0.5, 0.03, 0.05], [0.45, 0.03, 0.05]])
+    diamond = np.array([[0.6, 0.0, 0.03], [0.62, 0.02, 0.03], [0.6, 0.04, 0.03], [0.58, 0.02, 0.03]])
+    cut = face_intervals([square, diamond], 0.01)
+    assert cut == [pytest.approx((0.45, 0.5, 0.05)), pytest.approx((0.59, 0.61, 0.03))]  # |x - 0.6| <= y
+    assert face_intervals([square, diamond], 0.05) == []  # the plane misses both
+    assert face_intervals([diamond], 0.0) == []  # touching a corner is no segment
+    assert face_below(cut, 0.47) == 0.05 and face_below(cut, 0.6) == 0.03 and face_below(cut, 0.55) is None
+    stacked = [(0.4, 0.5, 0.02), (0.45, 0.55, 0.06)]
+    assert face_below(stacked, 0.47) == 0.06  # the highest face at x is the one a grasp from above reaches
+
+
+def test_section_is_the_grid_on_one_vertical_plane(smoke_grasp_model, single_dataset):
+    model, _ = load_grasp_model(smoke_grasp_model, "cpu")
+    scene = single_dataset[0]
+    feats = encode_observations(model, scene.rgb, scene.intrinsics, scene.extrinsics)
+    K, E = (torch.as_tensor(a, dtype=torch.float32) for a in (scene.intrinsics, scene.extrinsics))
+    low, high = single_dataset.workspace
+    grid = evaluate_grid(model, feats, K, E, low, high, resolution=6, z="auto", z_levels=4)
+    sec = evaluate_section(model, feats, K, E, low, high, grid.ys[2], grid.xs, z_levels=4, chunk=7)
+    np.testing.assert_allclose(sec.zs, grid.zs)
+    np.testing.assert_allclose(sec.values, grid.values[:, 2, :], rtol=1e-5, atol=1e-6)
+    best = sec.maximum()
+    assert best[3] == sec.values.max() and best[1] == grid.ys[2]
+    xs = section_xs(low, high, float(low[0]) + 0.01, z_levels=97)
+    assert xs[0] == low[0] and xs[-1] == pytest.approx(low[0] + 0.07)  # clipped to the workspace
+    np.testing.assert_allclose(np.diff(xs), 0.00125, rtol=0.02)  # as fine as the z levels
 
 
 def test_max_on_object_seen_from_above(single_dataset):
@@ -111,6 +149,30 @@ def test_heatmap_cli_writes_one_png(smoke_grasp_model, single_dataset, tmp_path)
     )
     assert res.exit_code == 0, res.output
     assert json_out(res)["views"] == 1 and json_out(res)["grid"][2] == 1
+
+
+def test_heatmap_cli_section_names_the_height_above_the_face(smoke_grasp_model, single_dataset, tmp_path):
+    import matplotlib.image as mpimg
+
+    png = tmp_path / "fig3.png"
+    args = ["heatmap", "--model", smoke_grasp_model, "--data", single_dataset.path, "--scene", "0"]
+    res = invoke(*args, "--resolution", "8", "--z-levels", "3", "--png", png, "--section", "--json")
+    assert res.exit_code == 0, res.output
+    sec = json_out(res)["section"]
+    assert sec["png"] == str(tmp_path / "fig3-section.png")
+    img = mpimg.imread(sec["png"])
+    assert img.ndim == 3 and img[..., :3].std() > 0.05
+    low, high = single_dataset.workspace
+    assert low[2] <= sec["max_x"][2] <= high[2] and sec["y"] == sec["max_x"][1]
+    if sec["face_height"] is None:
+        assert sec["height_above_face_mm"] is None
+    else:
+        assert sec["height_above_face_mm"] == pytest.approx((sec["max_x"][2] - sec["face_height"]) * 1000)
+    res = invoke(*args, "--resolution", "8", "--z-levels", "3", "--png", tmp_path / "b.png", "--section")
+    assert res.exit_code == 0, res.output
+    lines = res.stdout.strip().splitlines()
+    assert lines[-2:] == [str(tmp_path / "b-section.png"), str(tmp_path / "b.png")]
+    assert "section y =" in res.stderr
 
 
 def test_heatmap_bad_input(smoke_grasp_model, single_dataset, tmp_path):

@@ -104,10 +104,17 @@ def heatmap(
     resolution: int = typer.Option(64, "--resolution", min=4, max=512, help="Cells along the longer workspace side."),
     z: str = typer.Option("auto", "--z", help="'auto': max over heights; or a height in metres (one slice)."),
     z_levels: int = typer.Option(16, "--z-levels", min=1, max=128, help="Heights evaluated with --z auto."),
+    section: bool = typer.Option(
+        False,
+        "--section",
+        help="Also draw the objective on the vertical x-z plane through its maximum, with the top faces the "
+        "plane cuts (PNG-section.png): where along d it peaks, and how far above or below the face.",
+    ),
     device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
     json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
 ) -> None:
-    """Draw the paper's Fig. 3: the scene, Σ_i Θ(g, o_i) seen from above, and the top cells."""
+    """Draw the paper's Fig. 3: the scene, Σ_i Θ(g, o_i) seen from above, and the top cells; with
+    --section, also Θ on a vertical plane, which shows height errors that a view from above hides."""
     from ..inference.heatmap import render_heatmap
 
     if views not in (1, 3):
@@ -118,15 +125,25 @@ def heatmap(
         except ValueError as exc:
             raise UsageError(f"--z {z!r} is neither 'auto' nor a number", hint="e.g. --z 0.05") from exc
     summary = render_heatmap(
-        model, data, scene, views=views, png=png, resolution=resolution, z=z, z_levels=z_levels, device=device
-    )
+        model, data, scene, views=views, png=png, resolution=resolution, z=z, z_levels=z_levels, section=section,
+        device=device,
+    )  # fmt: skip
     if json_out:
         print_json(summary)
         return
     where = "on an object" if summary["max_on_object"] else "NOT on an object"
     mx = summary["max_x"]
     err_console.print(f"maximum at ({mx[0]:.3f}, {mx[1]:.3f}, {mx[2]:.3f}) m, {where}", highlight=False)
-    typer.echo(summary["png"])  # the last line on stdout is the file written
+    if section:
+        sec = summary["section"]
+        above = sec["height_above_face_mm"]
+        err_console.print(
+            f"section y = {sec['y']:.3f} m: maximum at z = {sec['max_x'][2]:.3f} m, "
+            + ("over no top face" if above is None else f"{above:+.1f} mm from the top face under it"),
+            highlight=False,
+        )
+        typer.echo(sec["png"])
+    typer.echo(summary["png"])  # the last line on stdout is the main figure
 
 
 @handle_errors

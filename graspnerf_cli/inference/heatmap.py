@@ -78,17 +78,133 @@ def evaluate_grid(
     xs, ys, zs = grid_axes(np.asarray(low), np.asarray(high), resolution, z, z_levels)
     gz, gy, gx = np.meshgrid(zs, ys, xs, indexing="ij")
     pts = np.stack([gx, gy, gz], axis=-1).reshape(-1, 3)
+    values = _objective_at(model, feats, K, E, pts, chunk).reshape(len(zs), len(ys), len(xs))
+    arg = values.argmax(0)
+    best = np.take_along_axis(values, arg[None], 0)[0]
+    views = int(feats.shape[0])
+    return HeatmapResult(xs, ys, zs, values, best, zs[arg], views=views, objective=objective_label(model, views))
+
+
+@torch.no_grad()
+def _objective_at(
+    model, feats: torch.Tensor, K: torch.Tensor, E: torch.Tensor, pts: np.ndarray, chunk: int
+) -> np.ndarray:
+    """The objective at world points pts (N, 3), d = DOWN, in chunks -> (N,) float64."""
     dtype = feats.dtype
     out = np.empty(len(pts), dtype=np.float64)
     for start in range(0, len(pts), chunk):
         x = torch.as_tensor(pts[start : start + chunk], dtype=dtype, device=feats.device)
         d = torch.as_tensor(DOWN, dtype=dtype, device=feats.device).expand_as(x)
         out[start : start + chunk] = model.objective(feats, K, E, x, d).double().cpu().numpy()
-    values = out.reshape(len(zs), len(ys), len(xs))
-    arg = values.argmax(0)
-    best = np.take_along_axis(values, arg[None], 0)[0]
-    views = int(feats.shape[0])
-    return HeatmapResult(xs, ys, zs, values, best, zs[arg], views=views, objective=objective_label(model, views))
+    return out
+
+
+SECTION_Z_LEVELS = 97  # 1.25 mm apart over the default 12 cm workspace height: finer than a face's error
+SECTION_HALF_WIDTH = 0.06  # metres either side of the maximum: an object and its neighbours
+SECTION_WINDOW = 12.0  # logit units below the maximum that the section's colours span
+
+
+@dataclass
+class SectionResult:
+    """The objective on the vertical plane y = ``y``: where along d it peaks, object by object."""
+
+    xs: np.ndarray  # (nx,) m
+    zs: np.ndarray  # (nz,) m
+    y: float
+    values: np.ndarray  # (nz, nx)
+
+    def maximum(self) -> np.ndarray:
+        """(4,): x, y, z, value of the section's highest cell."""
+        iz, ix = np.unravel_index(int(np.argmax(self.values)), self.values.shape)
+        return np.array([self.xs[ix], self.y, self.zs[iz], self.values[iz, ix]])
+
+
+def section_xs(low, high, x: float, z_levels: int = SECTION_Z_LEVELS) -> np.ndarray:
+    """x positions SECTION_HALF_WIDTH either side of ``x`` (inside the workspace), spaced as the z levels."""
+    step = (float(high[2]) - float(low[2])) / max(z_levels - 1, 1)
+    x0, x1 = max(float(low[0]), x - SECTION_HALF_WIDTH), min(float(high[0]), x + SECTION_HALF_WIDTH)
+    return np.linspace(x0, x1, max(2, round((x1 - x0) / step) + 1))
+
+
+def evaluate_section(model, feats, K, E, low, high, y: float, xs: np.ndarray, *, z_levels: int = SECTION_Z_LEVELS,
+                     chunk: int = 8192) -> SectionResult:  # fmt: skip
+    """The objective on the x-z plane at ``z_levels`` heights over the workspace, at ``xs`` and ``y``."""
+    zs = np.linspace(float(low[2]), float(high[2]), z_levels)
+    gz, gx = np.meshgrid(zs, xs, indexing="ij")
+    pts = np.stack([gx, np.full_like(gx, y), gz], axis=-1).reshape(-1, 3)
+    values = _objective_at(model, feats, K, E, pts, chunk).reshape(len(zs), len(xs))
+    return SectionResult(np.asarray(xs, dtype=np.float64), zs, float(y), values)
+
+
+def face_intervals(faces: list[np.ndarray], y: float) -> list[tuple[float, float, float]]:
+    """Where the plane y = ``y`` cuts each convex top face (4, 3): (x_min, x_max, height) per face it
+    crosses, so a section can draw the faces as the segments a grasp should land on."""
+    out = []
+    for quad in faces:
+        q = np.asarray(quad, dtype=np.float64)
+        a, b = q, np.roll(q, -1, axis=0)
+        xs = []
+        for (xa, ya, _), (xb, yb, _) in zip(a, b, strict=True):
+            if (ya - y) * (yb - y) <= 0 and ya != yb:
+                xs.append(xa + (y - ya) / (yb - ya) * (xb - xa))
+            elif ya == yb == y:
+                xs += [xa, xb]
+        if len(xs) >= 2 and max(xs) > min(xs):
+            out.append((float(min(xs)), float(max(xs)), float(q[:, 2].mean())))
+    return out
+
+
+def face_below(intervals: list[tuple[float, float, float]], x: float) -> float | None:
+    """The height of the highest cut face at ``x`` (None: no face there): what a grasp at x should reach."""
+    heights = [z for x0, x1, z in intervals if x0 <= x <= x1]
+    return max(heights) if heights else None
+
+
+def draw_section(path: Path, section: SectionResult, intervals, title: str, objective: str) -> None:
+    """One PNG: the objective on the x-z plane, the cut top faces as white segments, its maximum."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    fig, ax = plt.subplots(figsize=(8, 6))
+    dx = (section.xs[1] - section.xs[0]) if len(section.xs) > 1 else 0.01
+    dz = (section.zs[1] - section.zs[0]) if len(section.zs) > 1 else 0.01
+    extent = (section.xs[0] - dx / 2, section.xs[-1] + dx / 2, section.zs[0] - dz / 2, section.zs[-1] + dz / 2)
+    v = section.values
+    floor = v.max() - SECTION_WINDOW  # far-away negatives would otherwise take the whole colour range
+    im = ax.imshow(np.maximum(v, floor), origin="lower", extent=extent, aspect="equal", cmap="viridis")
+    fig.colorbar(im, ax=ax, label=f"{objective}\n({THETA_UNIT}; lower values drawn as max − {SECTION_WINDOW:g})")
+    for x0, x1, z in intervals:
+        ax.plot([x0, x1], [z, z], color="white", lw=2.5)
+    best = section.maximum()
+    ax.scatter([best[0]], [best[2]], marker="*", s=260, c="red", edgecolors="black", zorder=6)
+    handles = [
+        Line2D([], [], color="white", lw=3, label="top face cut by the plane (ground truth)"),
+        Line2D([], [], marker="*", ms=14, mfc="red", mec="black", ls="none", label="maximum in the plane"),
+    ]
+    leg = ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8)
+    leg.get_frame().set_facecolor("0.75")
+    ax.set_xlabel("x (m, away from the robot)")
+    ax.set_ylabel("height z (m)")
+    ax.set_title(f"{title}\nthe objective on the vertical plane y = {section.y:.3f} m through its maximum")
+    fig.tight_layout()
+    with atomic_path(Path(path)) as tmp:
+        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def section_summary(section: SectionResult, intervals) -> dict[str, Any]:
+    best = section.maximum()
+    face = face_below(intervals, float(best[0]))
+    return {
+        "y": section.y,
+        "max_x": best[:3].tolist(),
+        "max_value": float(best[3]),
+        "face_height": face,
+        "height_above_face_mm": None if face is None else float((best[2] - face) * 1000.0),
+    }
 
 
 def objective_label(model: GraspSuccessModel | GraspEnsemble, views: int) -> str:
@@ -220,9 +336,11 @@ def render_heatmap(
     resolution: int = 64,
     z: str | float = "auto",
     z_levels: int = 16,
+    section: bool = False,
     device: str = "auto",
 ) -> dict[str, Any]:
-    """Load a grasp model, evaluate Σ_i Θ over the workspace for one scene and write the figure."""
+    """Load a grasp model, evaluate Σ_i Θ over the workspace for one scene and write the figure;
+    ``section`` also draws the objective on the vertical plane through its maximum (PNG-section.png)."""
     from ..common.torch_utils import pick_device
     from ..data import open_dataset
     from .load import encode_observations, load_grasp_model
@@ -259,4 +377,13 @@ def render_heatmap(
         f"model {Path(model_run).name} (backbone: {backbone})"
     )
     draw_figure(out, result, sc.rgb[0], sc.intrinsics[0], sc.extrinsics[0], faces, grasp, title)
-    return {"png": str(out), "scene": scene_index, "data": ref, **heatmap_summary(result, faces)}
+    summary = {"png": str(out), "scene": scene_index, "data": ref, **heatmap_summary(result, faces)}
+    if section:
+        y = float(result.top_cells(1)[0, 1])
+        x = float(result.top_cells(1)[0, 0])
+        sec = evaluate_section(model, feats, K, E, low, high, y, section_xs(low, high, x))
+        cut = face_intervals(faces, y)
+        sec_png = out.with_name(f"{out.stem}-section{out.suffix or '.png'}")
+        draw_section(sec_png, sec, cut, title, result.objective)
+        summary["section"] = {"png": str(sec_png), **section_summary(sec, cut)}
+    return summary
