@@ -99,6 +99,15 @@ def _objective_at(
     return out
 
 
+def _save_png(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    with atomic_path(Path(path)) as tmp:
+        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
 SECTION_Z_LEVELS = 97  # 1.25 mm apart over the default 12 cm workspace height: finer than a face's error
 SECTION_HALF_WIDTH = 0.06  # metres either side of the maximum: an object and its neighbours
 SECTION_WINDOW = 12.0  # logit units below the maximum that the section's colours span
@@ -189,10 +198,7 @@ def draw_section(path: Path, section: SectionResult, intervals, title: str, obje
     ax.set_xlabel("x (m, away from the robot)")
     ax.set_ylabel("height z (m)")
     ax.set_title(f"{title}\nthe objective on the vertical plane y = {section.y:.3f} m through its maximum")
-    fig.tight_layout()
-    with atomic_path(Path(path)) as tmp:
-        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    _save_png(fig, path)
 
 
 def section_summary(section: SectionResult, intervals) -> dict[str, Any]:
@@ -309,10 +315,7 @@ def draw_figure(
         ax.set_xlabel("y (m)")
         ax.set_ylabel("x (m, away from the robot)")
     fig.suptitle(f"{title}\n{THETA_NOTE}")
-    fig.tight_layout()
-    with atomic_path(Path(path)) as tmp:
-        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    _save_png(fig, path)
 
 
 def heatmap_summary(result: HeatmapResult, faces: list[np.ndarray]) -> dict[str, Any]:
