@@ -173,6 +173,17 @@ def test_heatmap_cli_section_names_the_height_above_the_face(smoke_grasp_model, 
     lines = res.stdout.strip().splitlines()
     assert lines[-2:] == [str(tmp_path / "b-section.png"), str(tmp_path / "b.png")]
     assert "section y =" in res.stderr
+    low, high = single_dataset.workspace
+    x, y = float(low[0]) + 0.1, float(low[1]) + 0.05
+    res = invoke(*args, "--resolution", "8", "--z-levels", "3", "--png", tmp_path / "c.png", "--section-at", f"{x},{y}",
+                 "--json")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    sec = json_out(res)["section"]
+    assert sec["y"] == pytest.approx(y) and abs(sec["max_x"][0] - x) <= 0.06 + 1e-9
+    for bad, msg in (("0.5", "not X,Y"), ("a,b", "not X,Y"), ("5,0", "outside the workspace")):
+        res = invoke(*args, "--png", tmp_path / "d.png", "--section-at", bad)
+        assert res.exit_code == 2 and msg in res.stderr, res.output
+        assert not (tmp_path / "d.png").exists()  # refused before any figure
 
 
 def test_heatmap_bad_input(smoke_grasp_model, single_dataset, tmp_path):

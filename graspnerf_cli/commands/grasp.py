@@ -110,6 +110,13 @@ def heatmap(
         help="Also draw the objective on the vertical x-z plane through its maximum, with the top faces the "
         "plane cuts (PNG-section.png): where along d it peaks, and how far above or below the face.",
     ),
+    section_at: str | None = typer.Option(
+        None,
+        "--section-at",
+        metavar="X,Y",
+        help="Put the section's plane at y = Y, centred on x = X (metres), e.g. an evaluated best candidate; "
+        "implies --section.",
+    ),
     device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
     json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
 ) -> None:
@@ -124,9 +131,18 @@ def heatmap(
             z = float(z)
         except ValueError as exc:
             raise UsageError(f"--z {z!r} is neither 'auto' nor a number", hint="e.g. --z 0.05") from exc
+    at = None
+    if section_at is not None:
+        try:
+            x, y = (float(v) for v in section_at.split(","))
+        except ValueError as exc:
+            raise UsageError(
+                f"--section-at {section_at!r} is not X,Y in metres", hint="e.g. --section-at 0.46,-0.09"
+            ) from exc
+        at = (x, y)
     summary = render_heatmap(
         model, data, scene, views=views, png=png, resolution=resolution, z=z, z_levels=z_levels, section=section,
-        device=device,
+        section_at=at, device=device,
     )  # fmt: skip
     if json_out:
         print_json(summary)
@@ -134,7 +150,7 @@ def heatmap(
     where = "on an object" if summary["max_on_object"] else "NOT on an object"
     mx = summary["max_x"]
     err_console.print(f"maximum at ({mx[0]:.3f}, {mx[1]:.3f}, {mx[2]:.3f}) m, {where}", highlight=False)
-    if section:
+    if "section" in summary:
         sec = summary["section"]
         above = sec["height_above_face_mm"]
         err_console.print(

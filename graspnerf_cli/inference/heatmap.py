@@ -169,7 +169,7 @@ def face_below(intervals: list[tuple[float, float, float]], x: float) -> float |
     return max(heights) if heights else None
 
 
-def draw_section(path: Path, section: SectionResult, intervals, title: str, objective: str) -> None:
+def draw_section(path: Path, section: SectionResult, intervals, title: str, objective: str, where: str) -> None:
     """One PNG: the objective on the x-z plane, the cut top faces as white segments, its maximum."""
     import matplotlib
 
@@ -177,7 +177,7 @@ def draw_section(path: Path, section: SectionResult, intervals, title: str, obje
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    fig, ax = plt.subplots(figsize=(8, 6))
+    fig, ax = plt.subplots(figsize=(8, 6.5))
     dx = (section.xs[1] - section.xs[0]) if len(section.xs) > 1 else 0.01
     dz = (section.zs[1] - section.zs[0]) if len(section.zs) > 1 else 0.01
     extent = (section.xs[0] - dx / 2, section.xs[-1] + dx / 2, section.zs[0] - dz / 2, section.zs[-1] + dz / 2)
@@ -186,7 +186,9 @@ def draw_section(path: Path, section: SectionResult, intervals, title: str, obje
     im = ax.imshow(np.maximum(v, floor), origin="lower", extent=extent, aspect="equal", cmap="viridis")
     fig.colorbar(im, ax=ax, label=f"{objective}\n({THETA_UNIT}; lower values drawn as max − {SECTION_WINDOW:g})")
     for x0, x1, z in intervals:
-        ax.plot([x0, x1], [z, z], color="white", lw=2.5)
+        x0, x1 = max(x0, extent[0]), min(x1, extent[1])
+        if x1 > x0:
+            ax.plot([x0, x1], [z, z], color="white", lw=2.5)
     best = section.maximum()
     ax.scatter([best[0]], [best[2]], marker="*", s=260, c="red", edgecolors="black", zorder=6)
     handles = [
@@ -195,9 +197,11 @@ def draw_section(path: Path, section: SectionResult, intervals, title: str, obje
     ]
     leg = ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8)
     leg.get_frame().set_facecolor("0.75")
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
     ax.set_xlabel("x (m, away from the robot)")
     ax.set_ylabel("height z (m)")
-    ax.set_title(f"{title}\nthe objective on the vertical plane y = {section.y:.3f} m through its maximum")
+    fig.suptitle(f"{title}\n{where}", fontsize=10)
     _save_png(fig, path)
 
 
@@ -340,10 +344,12 @@ def render_heatmap(
     z: str | float = "auto",
     z_levels: int = 16,
     section: bool = False,
+    section_at: tuple[float, float] | None = None,
     device: str = "auto",
 ) -> dict[str, Any]:
     """Load a grasp model, evaluate Σ_i Θ over the workspace for one scene and write the figure;
-    ``section`` also draws the objective on the vertical plane through its maximum (PNG-section.png)."""
+    ``section`` also draws the objective on the vertical plane through its maximum (PNG-section.png),
+    or with ``section_at`` (x, y) on the plane y = y, centred on x (e.g. an evaluated best candidate)."""
     from ..common.torch_utils import pick_device
     from ..data import open_dataset
     from .load import encode_observations, load_grasp_model
@@ -363,6 +369,11 @@ def render_heatmap(
         sc = ds[scene_index]
         low, high = (np.asarray(a, dtype=np.float64) for a in ds.workspace)
         ref = ds.ref
+    if section_at is not None and not (low[0] <= section_at[0] <= high[0] and low[1] <= section_at[1] <= high[1]):
+        raise UsageError(  # before any work: nothing is written
+            f"--section-at {section_at[0]:g},{section_at[1]:g} is outside the workspace's x-y range "
+            f"[{low[0]:g}, {high[0]:g}] x [{low[1]:g}, {high[1]:g}]"
+        )
     cams = list(range(views))
     feats = encode_observations(model, sc.rgb[cams], sc.intrinsics[cams], sc.extrinsics[cams])
     K = torch.as_tensor(sc.intrinsics[cams], dtype=feats.dtype, device=dev)
@@ -381,12 +392,16 @@ def render_heatmap(
     )
     draw_figure(out, result, sc.rgb[0], sc.intrinsics[0], sc.extrinsics[0], faces, grasp, title)
     summary = {"png": str(out), "scene": scene_index, "data": ref, **heatmap_summary(result, faces)}
-    if section:
-        y = float(result.top_cells(1)[0, 1])
-        x = float(result.top_cells(1)[0, 0])
+    if section or section_at is not None:
+        if section_at is None:
+            x, y = (float(v) for v in result.top_cells(1)[0, :2])
+            where = f"the objective on the vertical plane y = {y:.3f} m through the maximum seen from above"
+        else:
+            x, y = section_at
+            where = f"the objective on the vertical plane y = {y:.3f} m, centred on x = {x:.3f} m"
         sec = evaluate_section(model, feats, K, E, low, high, y, section_xs(low, high, x))
         cut = face_intervals(faces, y)
         sec_png = out.with_name(f"{out.stem}-section{out.suffix or '.png'}")
-        draw_section(sec_png, sec, cut, title, result.objective)
+        draw_section(sec_png, sec, cut, title, result.objective, where)
         summary["section"] = {"png": str(sec_png), **section_summary(sec, cut)}
     return summary
