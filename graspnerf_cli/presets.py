@@ -148,9 +148,10 @@ PRESETS: dict[str, dict[str, Preset]] = {
             "transfer",
             "cpu-general",
             "a member of the general model (train on set R: gen-scenes --set R --episodes 60 --split train "
-            "--seed 2): cpu-fused for 10 epochs; ensemble five seeds (graspnerf ensemble)",
+            "--seed 2): cpu-fused for 10 epochs; ensemble five seeds and four more with --override epochs=20 "
+            "(graspnerf ensemble)",
             "cpu",
-            # measured over five seeds and their ensembles on two validation sets: docs/RESULTS.md, sessions 8-9
+            # measured over nine seeds and their ensembles on two validation sets: docs/RESULTS.md, sessions 8-10
             {**_CPU_FUSED, "epochs": 10, "eval_every_epochs": 10},
         ),
         "quick-nonerf": Preset(
