@@ -35,12 +35,18 @@ def test_grid_axes_square_cells_inside_the_workspace():
         grid_axes(low, high, 8, 0.5, 5)
 
 
-def test_grid_values_are_the_3_view_objective_and_best_is_max_over_z(smoke_grasp_model, single_dataset):
-    model, _ = load_grasp_model(smoke_grasp_model, "cpu")
-    scene = single_dataset[0]
+def _encoded_scene(model_run, dataset):
+    """The smoke model, scene 0's features and cameras, and the workspace: what the grid functions take."""
+    model, _ = load_grasp_model(model_run, "cpu")
+    scene = dataset[0]
     feats = encode_observations(model, scene.rgb, scene.intrinsics, scene.extrinsics)
     K, E = (torch.as_tensor(a, dtype=torch.float32) for a in (scene.intrinsics, scene.extrinsics))
-    low, high = single_dataset.workspace
+    low, high = dataset.workspace
+    return model, feats, K, E, low, high
+
+
+def test_grid_values_are_the_3_view_objective_and_best_is_max_over_z(smoke_grasp_model, single_dataset):
+    model, feats, K, E, low, high = _encoded_scene(smoke_grasp_model, single_dataset)
     res = evaluate_grid(model, feats, K, E, low, high, resolution=6, z="auto", z_levels=3, chunk=17)
     assert res.values.shape == (3, 6, 6) and res.views == 3
     np.testing.assert_allclose(res.best, res.values.max(0))
@@ -70,11 +76,7 @@ def test_face_intervals_cut_squares_and_diamonds_exactly():
 
 
 def test_section_is_the_grid_on_one_vertical_plane(smoke_grasp_model, single_dataset):
-    model, _ = load_grasp_model(smoke_grasp_model, "cpu")
-    scene = single_dataset[0]
-    feats = encode_observations(model, scene.rgb, scene.intrinsics, scene.extrinsics)
-    K, E = (torch.as_tensor(a, dtype=torch.float32) for a in (scene.intrinsics, scene.extrinsics))
-    low, high = single_dataset.workspace
+    model, feats, K, E, low, high = _encoded_scene(smoke_grasp_model, single_dataset)
     grid = evaluate_grid(model, feats, K, E, low, high, resolution=6, z="auto", z_levels=4)
     sec = evaluate_section(model, feats, K, E, low, high, grid.ys[2], grid.xs, z_levels=4, chunk=7)
     np.testing.assert_allclose(sec.zs, grid.zs)
