@@ -311,6 +311,23 @@ def test_beside_negatives_lie_beside_the_faces_below_them_and_outside_every_face
     np.testing.assert_array_equal(again, beside_faces(every, 50, (0.003, 0.03), low, high, np.random.default_rng(1)))
 
 
+def test_beside_negatives_above_the_faces_reach_the_air_over_a_hole_and_stay_outside_every_face():
+    from graspnerf_cli.training.candidates import beside_faces, point_in_quads
+
+    low, high = np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12])
+    u = _u_faces()  # face height 0.06
+    flat = beside_faces(u, 400, (0.003, 0.03), low, high, np.random.default_rng(3))
+    up = beside_faces(u, 400, (0.003, 0.03), low, high, np.random.default_rng(3), above=0.04)
+    np.testing.assert_array_equal(flat[:, :2], up[:, :2])  # the same draws: only the height range grows
+    assert flat[:, 2].max() <= 0.06 + 1e-12 and (up[:, 2] <= 0.10 + 1e-12).all()
+    # the heights are uniform on [floor, face + above]: 40 % of them above the face, none through the box top
+    assert 0.3 < (up[:, 2] > 0.06).mean() < 0.5
+    np.testing.assert_allclose(up[:, 2] / flat[:, 2], 0.10 / 0.06)
+    assert point_in_quads(up, u, check_height=False).mean() < 0.05
+    capped = beside_faces(u, 400, (0.003, 0.03), low, high, np.random.default_rng(3), above=0.1)
+    assert capped[:, 2].max() <= high[2]
+
+
 def test_beside_negatives_are_validated_and_left_out_of_the_fingerprint_at_zero():
     from graspnerf_cli.common.errors import UsageError
     from graspnerf_cli.training.transfer_config import resolve_transfer_config
@@ -319,6 +336,8 @@ def test_beside_negatives_are_validated_and_left_out_of_the_fingerprint_at_zero(
     assert "beside_negatives" not in cfg.fingerprint_dump() and "beside_distance" not in cfg.fingerprint_dump()
     on = resolve_transfer_config("cpu", ["beside_negatives=128"])
     assert on.fingerprint_dump()["beside_negatives"] == 128
+    assert "beside_above" not in on.fingerprint_dump()
+    assert resolve_transfer_config("cpu", ["beside_above=0.04"]).fingerprint_dump()["beside_above"] == 0.04
     assert {k: v for k, v in on.fingerprint_dump().items() if k != "beside_negatives"} == cfg.fingerprint_dump()
     with pytest.raises(UsageError, match="beside_negatives"):
         resolve_transfer_config("cpu", ["near_negatives=1000", "beside_negatives=1048"])

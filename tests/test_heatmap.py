@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -241,3 +243,11 @@ def test_objective_label_names_how_the_views_are_combined():
     assert objective_label(model("fused"), 3) == "Θ(g, {o_1..o_3})"
     ens = GraspEnsemble([model("fused"), model("fused")])
     assert objective_label(ens, 1) == "mean over 2 models of Θ(g, {o_1..o_1})"
+
+
+def test_a_run_folder_called_model_is_titled_with_its_parent():
+    from graspnerf_cli.inference.heatmap import _run_label
+
+    assert _run_label(Path("runs/general/model")) == "general/model"
+    assert _run_label(Path("runs/transfer-b3")) == "transfer-b3"
+    assert _run_label(Path("model")) == "model"

@@ -169,6 +169,11 @@ def face_below(intervals: list[tuple[float, float, float]], x: float) -> float |
     return max(heights) if heights else None
 
 
+def _run_label(path: Path) -> str:
+    """A run folder's name for a title; a folder called ``model`` (``--out runs/x/model``) is named with its parent."""
+    return f"{path.parent.name}/{path.name}" if path.name == "model" and path.parent.name else path.name
+
+
 def draw_section(path: Path, section: SectionResult, intervals, title: str, objective: str, where: str) -> None:
     """One PNG: the objective on the x-z plane, the cut top faces as white segments, its maximum."""
     import matplotlib
@@ -388,7 +393,7 @@ def render_heatmap(
         backbone = Path(manifest.backbone.path).name if manifest.backbone else "none"
     title = (
         f"{ref} scene {scene_index}: {result.objective}, d = (0, 0, -1); "
-        f"model {Path(model_run).name} (backbone: {backbone})"
+        f"model {_run_label(Path(model_run))} (backbone: {backbone})"
     )
     draw_figure(out, result, sc.rgb[0], sc.intrinsics[0], sc.extrinsics[0], faces, grasp, title)
     summary = {"png": str(out), "scene": scene_index, "data": ref, **heatmap_summary(result, faces)}

@@ -97,6 +97,7 @@ def sample_candidates(
     near_other: float = 0.0,
     beside_negatives: int = 0,
     beside_distance: tuple[float, float] = (0.003, 0.03),
+    beside_above: float = 0.0,
 ) -> np.ndarray:
     """(n_candidates, 3): index 0 one positive on ``faces`` (F, 4, 3), then negatives in the box.
 
@@ -112,7 +113,9 @@ def sample_candidates(
     of an edge of any face in the scene moved ``beside_distance`` metres outwards, at a random height
     between the workspace floor and the face (a U's notch, the side of a block, the floor next to
     it), where uniform negatives almost never land and where Θ's maximum otherwise ends below a face.
-    Their draws come after all others, so ``beside_negatives=0`` changes nothing."""
+    ``beside_above`` metres raises the top of their height range above the face (the air over a
+    ring's hole or a U's notch, where Θ's maximum otherwise ends above a face). Their draws come after
+    all others, so ``beside_negatives=0`` changes nothing."""
     pos = sample_on_faces(faces, 1, rng)
     neg = sample_uniform_box(low, high, n_candidates - 1, rng)
     k = min(near_negatives, n_candidates - 1)  # the near negatives: the last k
@@ -134,7 +137,7 @@ def sample_candidates(
         end = n_candidates - 1 - k
         kb = min(beside_negatives, end)
         every = faces if other_faces is None or len(other_faces) == 0 else np.concatenate([faces, other_faces])
-        neg[end - kb : end] = beside_faces(every, kb, beside_distance, low, high, rng)
+        neg[end - kb : end] = beside_faces(every, kb, beside_distance, low, high, rng, above=beside_above)
     return np.concatenate([pos, neg], axis=0)
 
 
@@ -146,9 +149,11 @@ def beside_faces(
     high: np.ndarray,
     rng: np.random.Generator,
     tries: int = 8,
+    above: float = 0.0,
 ) -> np.ndarray:
     """n points (n, 3) beside the convex quads ``faces`` (F, 4, 3): a random point of a random edge
-    moved U[distance] outwards, at a random height between the floor and the face.
+    moved U[distance] outwards, at a random height between the floor and ``above`` metres over the
+    face (clipped to the box).
 
     A point that lands on another quad seen from above (the next quad of the same cross or U, a
     neighbour) is redrawn up to ``tries`` times; one still inside is below that face, that is inside
@@ -174,7 +179,7 @@ def beside_faces(
         normal[flip] *= -1.0
         pts = on_edge.copy()
         pts[:, :2] += rng.uniform(distance[0], distance[1], size=m)[:, None] * normal
-        pts[:, 2] = low[2] + rng.random(m) * np.maximum(on_edge[:, 2] - low[2], 0.0)
+        pts[:, 2] = low[2] + rng.random(m) * np.maximum(on_edge[:, 2] + above - low[2], 0.0)
         out[todo] = np.clip(pts, low, high)
         todo = todo[point_in_quads(out[todo], faces, check_height=False)]
         if len(todo) == 0:

@@ -308,6 +308,7 @@ class TransferTrainer:
                     near_other=self.cfg.near_other,
                     beside_negatives=beside,
                     beside_distance=self.cfg.beside_distance,
+                    beside_above=self.cfg.beside_above,
                 )
                 for k, s in enumerate(scene)
             ]

@@ -23,6 +23,7 @@ PresetName = Literal["smoke", "cpu", "paper"]
 FINGERPRINT_NEUTRAL = (
     "beside_negatives",
     "beside_distance",
+    "beside_above",
     "lr_schedule",
     "mined_negatives",
     "mined_steps",
@@ -73,6 +74,13 @@ class TransferConfig(BaseModel):
     )
     beside_distance: tuple[float, float] = Field(
         (0.003, 0.03), description="metres sideways from a face point, [min, max], of the beside negatives"
+    )
+    beside_above: float = Field(
+        0.0,
+        ge=0,
+        le=0.2,
+        description="metres above its face that a beside negative's height may reach (the air over a hole or "
+        "a notch); 0: from the floor to the face",
     )
     mined_negatives: int = Field(
         0,
