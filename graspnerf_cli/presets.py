@@ -149,9 +149,9 @@ PRESETS: dict[str, dict[str, Preset]] = {
             "cpu-general",
             "a member of the general model (train on set R: gen-scenes --set R --episodes 60 --split train "
             "--seed 2): cpu-fused for 10 epochs; ensemble five seeds and four more with --override epochs=20 "
-            "(graspnerf ensemble)",
+            "(graspnerf ensemble), and evaluate the ensemble with --candidates 4096",
             "cpu",
-            # measured over nine seeds and their ensembles on two validation sets: docs/RESULTS.md, sessions 8-10
+            # measured over nine seeds and their ensembles on two validation sets: docs/RESULTS.md, sessions 8-11
             {**_CPU_FUSED, "epochs": 10, "eval_every_epochs": 10},
         ),
         "quick-nonerf": Preset(
