@@ -273,8 +273,27 @@ def test_hsv_colours_are_the_hexcone_model_and_darker_than_rgb_ones():
     dark = {c: float((colours.max(axis=1) < 0.5).mean()) for c, colours in drawn.items()}
     # rgb: every channel below 0.5 with probability (0.45/0.9)^3 = 1/8; hsv: value < 0.5 for 0.3/0.75 = 0.4
     assert dark["rgb"] < 0.2 and dark["hsv"] > 0.35, dark
-    with pytest.raises(ValueError, match="rgb or hsv"):
+    with pytest.raises(ValueError, match="rgb, hsv or rgb-grey"):
         random_color(rng, "lab")
+
+
+def test_rgb_grey_colours_add_whites_and_blacks_and_keep_the_rgb_cube():
+    from graspnerf_cli.sim.random_objects import GREY_SHARE
+
+    drawn = {c: np.array([random_color(np.random.default_rng(i), c) for i in range(4000)]) for c in ("rgb", "rgb-grey")}
+    for c, colours in drawn.items():
+        assert colours.min() >= 0.05 - 1e-12 and colours.max() <= 0.95 + 1e-12, c
+        assert np.linalg.norm(colours - TABLE_RGB, axis=1).min() >= MIN_COLOR_DISTANCE, c
+    grey = drawn["rgb-grey"][np.ptp(drawn["rgb-grey"], axis=1) == 0.0]
+    # the table's colour rejects greys of value about 0.48-0.71: 0.23 of the 0.9 range, so the kept share is
+    # GREY_SHARE * 0.74 / (1 - GREY_SHARE * 0.26) of the draws, about 0.20
+    share = len(grey) / len(drawn["rgb-grey"])
+    assert 0.17 < share < GREY_SHARE, share
+    assert np.ptp(drawn["rgb"], axis=1).min() > 0.0  # no exact greys in the plain cube
+    white = {c: float((colours.min(axis=1) > 0.85).mean()) for c, colours in drawn.items()}
+    # rgb: (0.1/0.9)^3 = 1/730 near-white; rgb-grey: about 0.25 * 0.1/0.9 = 1/36 more
+    assert white["rgb"] < 0.005 and white["rgb-grey"] > 0.02, white
+    assert (grey[:, 0] < 0.15).mean() > 0.08  # near-black greys too
 
 
 def test_default_colours_keep_every_set_r_fingerprint():
@@ -288,6 +307,8 @@ def test_default_colours_keep_every_set_r_fingerprint():
     assert "colors" not in RandomObjects().model_dump()
     hsv = build_config(*args, colors="hsv")
     assert hsv.sim.random_objects.colors == "hsv" and hsv.fingerprint() != build_config(*args).fingerprint()
+    grey = build_config(*args, colors="rgb-grey")
+    assert grey.fingerprint() not in {hsv.fingerprint(), build_config(*args).fingerprint()}
 
 
 def test_hsv_colours_are_recorded_reproducible_and_only_for_set_r(tmp_path):

@@ -35,6 +35,7 @@ class RendererChoice(str, Enum):
 class ColorChoice(str, Enum):
     rgb = "rgb"
     hsv = "hsv"
+    rgb_grey = "rgb-grey"
 
 
 _OUT_HELP = "Dataset store folder. Default: $GRASPNERF_DATASETS, else ./datasets."
@@ -168,7 +169,8 @@ def gen_scenes(
         None,
         "--colors",
         help="--set R only: object colours uniform in the RGB cube (rgb, the default) or in hue, saturation "
-        "and value (hsv: as many dark colours as bright ones).",
+        "and value (hsv: as many dark colours as bright ones), or rgb with a quarter of them grey, white to black "
+        "(rgb-grey).",
     ),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary instead of the ref."),
 ) -> None:

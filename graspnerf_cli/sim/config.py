@@ -81,11 +81,12 @@ class RandomObjects(OmitsAddedDefaults):
         (0.04, 0.08), description="Range of each footprint bounding-box side (the catalogue's 4-8 cm)."
     )
     height_m: tuple[float, float] = Field((0.01, 0.10), description="Range of the prism heights (1-10 cm).")
-    colors: Literal["rgb", "hsv"] = Field(
+    colors: Literal["rgb", "hsv", "rgb-grey"] = Field(
         "rgb",
         description="Colour distribution. rgb: uniform in the RGB cube (few dark saturated colours); hsv: hue and "
         "saturation uniform, value uniform in 0.2-0.95 (as many dark colours as bright ones, like the catalogue's "
-        "dark blue).",
+        "dark blue); rgb-grey: rgb, but a quarter of the draws are greys of value 0.05-0.95 (near-white and "
+        "near-black objects, like the catalogue's white U, which rgb almost never draws).",
     )
 
     # The default rgb dumps as before the field existed: every earlier set R keeps its fingerprint.

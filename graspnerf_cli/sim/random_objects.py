@@ -47,6 +47,7 @@ _MAX_DRAWS = 1000
 
 TABLE_RGB = np.array([0.62, 0.60, 0.57])
 MIN_COLOR_DISTANCE = 0.2  # RGB distance from the table's colour: objects must stand out from the table
+GREY_SHARE = 0.25  # --colors rgb-grey: the share of achromatic draws (before the table's colour is rejected)
 
 # Packing bound of the feasibility check: random sequential placement of discs jams at about 0.547 of
 # the plane; each object needs a disc of its half-diagonal plus half the placement margin.
@@ -120,15 +121,20 @@ def random_color(rng: np.random.Generator, colors: str = "rgb") -> np.ndarray:
 
     rgb: uniform in [0.05, 0.95]^3, where only 1 in 8 colours has every channel below 0.5. hsv: hue and
     saturation uniform, value uniform in [0.2, 0.95], so dark saturated colours (the catalogue's dark
-    blue, whose top faces the rgb-trained general models put 5-10 mm too high) are as common as bright ones."""
+    blue, whose top faces the rgb-trained general models put 5-10 mm too high) are as common as bright ones.
+    rgb-grey: rgb, but one colour in GREY_SHARE is an achromatic grey of value uniform in [0.05, 0.95], so
+    near-white objects (the catalogue's white U, 1 in about 730 rgb draws) and near-black ones occur."""
     while True:
         if colors == "rgb":
             color = rng.uniform(0.05, 0.95, size=3)
+        elif colors == "rgb-grey":
+            grey = rng.random() < GREY_SHARE
+            color = np.full(3, rng.uniform(0.05, 0.95)) if grey else rng.uniform(0.05, 0.95, size=3)
         elif colors == "hsv":
             h, s, v = rng.random(), rng.random(), rng.uniform(0.2, 0.95)
             color = _hsv_to_rgb(h, s, v)
         else:
-            raise ValueError(f"unknown colour distribution {colors!r}; use rgb or hsv")
+            raise ValueError(f"unknown colour distribution {colors!r}; use rgb, hsv or rgb-grey")
         if np.linalg.norm(color - TABLE_RGB) >= MIN_COLOR_DISTANCE:
             return color
 
