@@ -33,6 +33,7 @@ class RendererChoice(str, Enum):
 
 
 class ColorChoice(str, Enum):
+    # sim.random_objects.COLOR_MODES spelled out: importing graspnerf_cli.sim here would load pybullet at startup
     rgb = "rgb"
     hsv = "hsv"
     rgb_grey = "rgb-grey"

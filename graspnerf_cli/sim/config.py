@@ -12,6 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from ..common.dumps import OmitsAddedDefaults
 from .catalog import OBJECT_SETS
+from .random_objects import ColorMode
 
 RANDOM_SET = "R"
 """The procedurally randomised training set (sim/random_objects.py); not a catalogue set."""
@@ -81,7 +82,7 @@ class RandomObjects(OmitsAddedDefaults):
         (0.04, 0.08), description="Range of each footprint bounding-box side (the catalogue's 4-8 cm)."
     )
     height_m: tuple[float, float] = Field((0.01, 0.10), description="Range of the prism heights (1-10 cm).")
-    colors: Literal["rgb", "hsv", "rgb-grey"] = Field(
+    colors: ColorMode = Field(
         "rgb",
         description="Colour distribution. rgb: uniform in the RGB cube (few dark saturated colours); hsv: hue and "
         "saturation uniform, value uniform in 0.2-0.95 (as many dark colours as bright ones, like the catalogue's "

@@ -16,6 +16,7 @@ the quads, the position and the yaw).
 from __future__ import annotations
 
 import math
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -47,6 +48,9 @@ _MAX_DRAWS = 1000
 
 TABLE_RGB = np.array([0.62, 0.60, 0.57])
 MIN_COLOR_DISTANCE = 0.2  # RGB distance from the table's colour: objects must stand out from the table
+# Set R's colour distributions (see random_color): the config field's type and random_color's error list.
+ColorMode = Literal["rgb", "hsv", "rgb-grey"]
+COLOR_MODES: tuple[str, ...] = get_args(ColorMode)
 GREY_SHARE = 0.25  # --colors rgb-grey: the share of achromatic draws (before the table's colour is rejected)
 
 # Packing bound of the feasibility check: random sequential placement of discs jams at about 0.547 of
@@ -134,7 +138,8 @@ def random_color(rng: np.random.Generator, colors: str = "rgb") -> np.ndarray:
             h, s, v = rng.random(), rng.random(), rng.uniform(0.2, 0.95)
             color = _hsv_to_rgb(h, s, v)
         else:
-            raise ValueError(f"unknown colour distribution {colors!r}; use rgb, hsv or rgb-grey")
+            modes = f"{', '.join(COLOR_MODES[:-1])} or {COLOR_MODES[-1]}"
+            raise ValueError(f"unknown colour distribution {colors!r}; use {modes}")
         if np.linalg.norm(color - TABLE_RGB) >= MIN_COLOR_DISTANCE:
             return color
 
