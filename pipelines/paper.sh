@@ -45,39 +45,12 @@ if [[ -n "${TORCHRUN:-}" ]]; then
 else
   PRETRAIN_CMD=("$G" pretrain)
 fi
-start=$(date +%s)
-stage() { echo; echo "== [$(( $(date +%s) - start )) s] $*"; }
-
 # JOBS=N runs the independent stages of each group (the pretrains beside the no-NeRF transfers, the
-# frozen transfers, the evaluations) N at a time, each with cores/N threads and its output in
-# $HOME_DIR/logs/. On a 2-core CPU two single-thread processes train 2.06x as many rays/s as one and
-# one 2-thread process 0.81x (bench/threads.py, docs/RESULTS.md). JOBS=1 (default): one at a time.
-JOBS="${JOBS:-1}"
-[[ "$JOBS" =~ ^[1-9][0-9]*$ ]] || { echo "JOBS must be a positive integer, got '$JOBS'" >&2; exit 2; }
+# frozen transfers, the evaluations) N at a time (pipelines/lanes.sh).
 LOGS="$HOME_DIR/logs"
-if (( JOBS > 1 )); then
-  CORES="$(nproc 2>/dev/null || echo "$JOBS")"
-  export OMP_NUM_THREADS="${OMP_NUM_THREADS:-$(( CORES / JOBS > 0 ? CORES / JOBS : 1 ))}"
-  mkdir -p "$LOGS"
-  trap 'kill $(jobs -p) 2>/dev/null || true' EXIT
-fi
-reap() {  # wait for one background stage; a failed one stops the script with its exit code
-  local status=0
-  wait -n || status=$?
-  if (( status != 0 )); then
-    echo "a stage failed (exit $status): see the logs in $LOGS" >&2
-    exit "$status"
-  fi
-}
-launch() {  # launch NAME CMD...: run CMD now (JOBS=1), or in the background when a lane is free
-  local name="$1"; shift
-  if (( JOBS <= 1 )); then "$@"; return; fi
-  while (( $(jobs -rp | wc -l) >= JOBS )); do reap; done
-  "$@" > "$LOGS/$name.log" 2>&1 &
-}
-drain() {  # wait for every background stage of the group
-  while (( $(jobs -rp | wc -l) > 0 )); do reap; done
-}
+# shellcheck source=pipelines/lanes.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lanes.sh"
+start=$lanes_start
 gen() { "$G" gen-scenes --shard-size 50 "$@"; }
 
 stage "datasets (train and test seeds never overlap)"

@@ -6,30 +6,15 @@ EVAL_SCENES, and that a failing stage stops the script."""
 
 from __future__ import annotations
 
-import os
-import subprocess
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+from pipeline_fakes import calls_of as _of
+from pipeline_fakes import run_pipeline
 
 
 def _run(tmp_path: Path, fail_on: str = "", **env_extra: str) -> tuple[int, list[list[str]]]:
-    log = tmp_path / "calls.txt"
-    fake = tmp_path / "fake-graspnerf"
-    fake.write_text(
-        f'#!/usr/bin/env bash\necho "$*" >> {log}\nif [[ -n "{fail_on}" && "$*" == *"{fail_on}"* ]]; then exit 3; fi\n'
-    )
-    fake.chmod(0o755)
-    env = {**os.environ, "GRASPNERF": str(fake), "GRASPNERF_HOME": str(tmp_path / "home"), **env_extra}
-    proc = subprocess.run(
-        ["bash", str(REPO / "pipelines" / "paper.sh")], env=env, cwd=tmp_path, capture_output=True, text=True
-    )
-    calls = [line.split() for line in log.read_text().splitlines()] if log.exists() else []
-    return proc.returncode, calls
-
-
-def _of(calls: list[list[str]], command: str) -> list[list[str]]:
-    return [c for c in calls if c[0] == command]
+    rc, calls, _ = run_pipeline("paper.sh", tmp_path, fail_on, **env_extra)
+    return rc, calls
 
 
 def test_full_matrix_at_the_cpu_preset(tmp_path: Path) -> None:
