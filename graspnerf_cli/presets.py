@@ -147,11 +147,11 @@ PRESETS: dict[str, dict[str, Preset]] = {
         "cpu-general": Preset(
             "transfer",
             "cpu-general",
-            "a member of the general model (train on set R: gen-scenes --set R --episodes 60 --split train "
-            "--seed 2): cpu-fused for 10 epochs; ensemble five seeds and four more with --override epochs=20 "
-            "(graspnerf ensemble), and evaluate the ensemble with --candidates 4096",
+            "a member of the general model: cpu-fused for 10 epochs of set R (gen-scenes --set R --episodes 60 "
+            "--split train --seed 2, default and --colors rgb-grey); pipelines/general.sh trains five seeds "
+            "and four more with --override epochs=20 on each and averages all 18 (graspnerf ensemble)",
             "cpu",
-            # measured over nine seeds and their ensembles on two validation sets: docs/RESULTS.md, sessions 8-11
+            # measured over 18 seeds and their ensembles on three scene sets: docs/RESULTS.md, sessions 8-13
             {**_CPU_FUSED, "epochs": 10, "eval_every_epochs": 10},
         ),
         "quick-nonerf": Preset(
