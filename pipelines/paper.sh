@@ -50,7 +50,6 @@ fi
 LOGS="$HOME_DIR/logs"
 # shellcheck source=pipelines/lanes.sh
 source "$(dirname "${BASH_SOURCE[0]}")/lanes.sh"
-start=$lanes_start
 gen() { "$G" gen-scenes --shard-size 50 "$@"; }
 
 stage "datasets (train and test seeds never overlap)"
@@ -115,4 +114,4 @@ drain
 stage "report"
 "$G" report "$RUNS/eval" --format markdown --out "$HOME_DIR/report.md" --figures "$HOME_DIR/figures"
 "$G" report "$RUNS/eval" --format csv --out "$HOME_DIR/report.csv" >/dev/null
-echo "report: $HOME_DIR/report.md, figures: $HOME_DIR/figures; total $(( $(date +%s) - start )) s"
+echo "report: $HOME_DIR/report.md, figures: $HOME_DIR/figures; total $(( $(date +%s) - lanes_start )) s"
