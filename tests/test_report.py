@@ -33,10 +33,10 @@ def _ds(object_set: str, split: str) -> DatasetInfo:
 
 def make_eval_run(root: Path, name: str, *, task: str, head: str, backbone: str, errors: list[float],
                   method: str = "gradient", views: int = 3, trajectories: bool = True,
-                  nms_mm: float = 0.0) -> Path:  # fmt: skip
+                  nms_mm: float = 0.0, polish_mm: float = 0.0) -> Path:  # fmt: skip
     """An eval run folder whose per-scene best-success errors are ``errors`` (mm) at every step;
     lowest-from-5 is half of that. The folder name says nothing about the configuration."""
-    cfg = OptimizeConfig(method=method, views=views, candidates=16, nms_mm=nms_mm)
+    cfg = OptimizeConfig(method=method, views=views, candidates=16, nms_mm=nms_mm, polish_mm=polish_mm)
     quads = [[[0.5, 0.0, 0.05], [0.54, 0.0, 0.05], [0.54, 0.04, 0.05], [0.5, 0.04, 0.05]]]
     results = []
     rng = np.random.default_rng(len(name))
@@ -102,10 +102,10 @@ def test_cells_labels_bold_and_blanks(runs) -> None:
 def test_csv_and_json_are_well_formed(runs) -> None:
     tables = build_tables(load_eval_runs(runs))
     rows = list(csv.reader(io.StringIO(to_csv(tables))))
-    assert rows[0][:5] == ["method", "views", "step", "block", "task"] and len(rows[0]) == 13
-    assert rows[0][-1] == "nms_mm" and {r[-1] for r in rows[1:]} == {"0"}
+    assert rows[0][:5] == ["method", "views", "step", "block", "task"] and len(rows[0]) == 14
+    assert rows[0][-2:] == ["nms_mm", "polish_mm"] and {(r[-2], r[-1]) for r in rows[1:]} == {("0", "0")}
     assert len(rows) == 1 + 2 * 2 * 4  # 2 tables x 2 blocks x 4 tasks
-    assert all(len(r) == 13 for r in rows)
+    assert all(len(r) == 14 for r in rows)
     mob = next(r for r in rows if r[:5] == ["gradient", "3", "16", "best-success", "mo-B"])
     assert mob[5:11] == ["", "", "", "", "40.00", "20.00"]
     doc = json.loads(to_json(tables))
@@ -126,6 +126,15 @@ def test_runs_with_and_without_nms_make_two_tables(tmp_path: Path) -> None:
     assert [d["nms_mm"] for d in json.loads(to_json(tables))] == [0.0, 10.0]
     md = to_markdown(tables)
     assert md.count("### Table 1") == 2
+
+
+def test_runs_with_and_without_the_polish_make_two_tables(tmp_path: Path) -> None:
+    make_eval_run(tmp_path, "a", task="so", head="single-grasp", backbone="no-NeRF", errors=[2.0])
+    make_eval_run(tmp_path, "b", task="so", head="single-grasp", backbone="no-NeRF", errors=[1.0], polish_mm=4)
+    tables = build_tables(load_eval_runs([tmp_path]))  # one cell twice would be a UsageError
+    assert [t.polish_mm for t in tables] == [0.0, 4.0]
+    assert "polished" not in tables[0].title and "polished ±4 mm along d" in tables[1].title
+    assert [d["polish_mm"] for d in json.loads(to_json(tables))] == [0.0, 4.0]
 
 
 def test_two_runs_for_one_cell_is_an_error(tmp_path: Path) -> None:

@@ -16,6 +16,7 @@ from .optimize import (
     HALVING_HELP,
     OPT_PRESET_HELP,
     OVERRIDE_OPTION,
+    POLISH_HELP,
     PresetChoice,
     _base_preset,
     _config,
@@ -92,6 +93,7 @@ def declutter(
     candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
     steps: int | None = typer.Option(None, "--steps", help="Optimisation steps (paper: 16)."),
     halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
+    polish_mm: float | None = typer.Option(None, "--polish-mm", help=POLISH_HELP),
     precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP + " Default: auto."),
     out: Path | None = typer.Option(
         None, "--out", help="Run folder. Default: runs/declutter/<model>--<set>--<method>-<views>v."
@@ -109,7 +111,7 @@ def declutter(
     opt = "gradient" if method is DeclutterMethod.oracle else method.value
     cfg = _config(
         preset.value, config, override, views=_views(views), method=opt, candidates=candidates, steps=steps,
-        halving=halving, precision=precision.value if precision else None,
+        halving=halving, polish_mm=polish_mm, precision=precision.value if precision else None,
     )  # fmt: skip
     log = (lambda msg: None) if json_out else (lambda msg: err_console.print(msg, highlight=False))
     result = run_declutter(

@@ -44,6 +44,10 @@ HALVING_HELP = (
     "Successive halving: after each listed step drop the lower-scoring half, e.g. 2,4,6,8; 'off' = none "
     "(cpu preset: 2,4,6,8 for gradient ascent)."
 )
+POLISH_HELP = (
+    "After the last step, move the 5 best to Θ's maximum on their line along d within ± this many mm "
+    "(0.25 mm spacing; 0: the paper)."
+)
 
 
 def _config(preset: str, config: Path | None, override: list[str], **flags):
@@ -82,6 +86,7 @@ def optimize(
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates."),
     halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
     nms_mm: float | None = typer.Option(None, "--nms-mm", help="Top five at least this many mm apart (0: paper)."),
+    polish_mm: float | None = typer.Option(None, "--polish-mm", help=POLISH_HELP),
     precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP + " Default: auto."),
     preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=OPT_PRESET_HELP),  # type: ignore[valid-type]
     config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
@@ -97,7 +102,7 @@ def optimize(
     cfg = _config(
         preset.value, config, override, views=_views(views), method=method.value if method else None,
         candidates=candidates, steps=steps, record=record, lr=lr, decay=decay, seed=seed, halving=halving,
-        nms_mm=nms_mm, precision=precision.value if precision else None,
+        nms_mm=nms_mm, polish_mm=polish_mm, precision=precision.value if precision else None,
     )  # fmt: skip
     output, status = optimize_grasps(
         model, cfg, data_ref=data, scenes=_scenes(scenes), observation=observation or None, out=out,
@@ -135,6 +140,7 @@ def evaluate(
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates (scene i: seed + i)."),
     halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
     nms_mm: float | None = typer.Option(None, "--nms-mm", help="Top five at least this many mm apart (0: paper)."),
+    polish_mm: float | None = typer.Option(None, "--polish-mm", help=POLISH_HELP),
     precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP + " Default: auto."),
     preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=OPT_PRESET_HELP),  # type: ignore[valid-type]
     config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
@@ -157,7 +163,7 @@ def evaluate(
     cfg = _config(
         preset.value, config, override, views=_views(views), method=method.value if method else None,
         candidates=candidates, steps=steps, record=record, lr=lr, decay=decay, seed=seed, halving=halving,
-        nms_mm=nms_mm, precision=precision.value if precision else None,
+        nms_mm=nms_mm, polish_mm=polish_mm, precision=precision.value if precision else None,
     )  # fmt: skip
     result = run_evaluate(
         model, data, out, cfg, preset=_base_preset(preset.value), scenes=_scenes(scenes), force=force, device=device,

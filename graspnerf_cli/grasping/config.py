@@ -38,6 +38,14 @@ class OptimizeConfig(BaseModel):
     nms_mm: float = Field(
         0.0, ge=0, le=1000, description="recorded top-k at least this far apart, mm, greedy by score (0 = the paper)"
     )
+    polish_mm: float = Field(
+        0.0,
+        ge=0,
+        le=100,
+        description="after the last step, line search Θ along d within ± this many mm (0 = the paper)",
+    )
+    polish_step_mm: float = Field(0.25, gt=0, le=100, description="spacing of the polish's line search, mm")
+    polish_top: int = Field(5, ge=1, le=1024, description="how many of the final best candidates are polished")
     precision: Literal["auto", "fp32", "bf16"] = Field(
         "auto", description="Θ's layers in bf16 autocast or fp32; auto = bf16 where the hardware runs it natively"
     )
@@ -68,6 +76,14 @@ class OptimizeConfig(BaseModel):
                 raise ValueError(
                     f"{len(self.halving)} halvings leave fewer than the top {self.top_k} of {self.candidates} candidates"
                 )
+        if self.polish_mm > 0:
+            if self.method != "gradient":
+                raise ValueError("--polish-mm (the polish) applies to --method gradient only")
+            if self.polish_mm / self.polish_step_mm > 1000:
+                raise ValueError(
+                    f"--polish-mm ±{self.polish_mm:g} mm at {self.polish_step_mm:g} mm spacing is over 2001 points per"
+                    " candidate; widen polish_step_mm"
+                )
         if self.record[-1] > self.steps:
             raise ValueError(f"--record step {self.record[-1]} is beyond --steps {self.steps}")
         if self.top_k > self.candidates:
@@ -85,7 +101,12 @@ class OptimizeConfig(BaseModel):
             total += n
             if step in self.halving:
                 n -= n // 2
-        return total
+        return total + min(self.polish_top, n) * self.polish_points
+
+    @property
+    def polish_points(self) -> int:
+        """Points on each polished candidate's line (the offsets -R..R at the spacing); 0 when off."""
+        return 2 * round(self.polish_mm / self.polish_step_mm) + 1 if self.polish_mm > 0 else 0
 
 
 _FLAGS = {
@@ -96,6 +117,7 @@ _FLAGS = {
     "decay": "--decay",
     "halving": "--halving",
     "nms_mm": "--nms-mm",
+    "polish_mm": "--polish-mm",
     "precision": "--precision",
 }
 
@@ -130,6 +152,7 @@ def preset_values(preset: str, method: str, steps: int | None = None) -> dict[st
     values = dict(PRESETS[preset])
     if method != "gradient":
         values.pop("halving", None)
+        values.pop("polish_mm", None)
     elif steps is not None and "halving" in values:
         values["halving"] = tuple(h for h in values["halving"] if h < steps)  # type: ignore[union-attr]
     return values

@@ -3,7 +3,8 @@
 2^13 candidates start uniformly in the workspace with d fixed; Adam minimises -Θ with a learning
 rate of 0.05 multiplied by 0.8 after each step, for 16 steps, clamping x to the workspace after
 each step. After each recorded step the top five by Θ are kept, and the trajectories of the final
-top five are kept for Fig. 4. Every option lives in `OptimizeConfig`.
+top five are kept for Fig. 4. Optionally (`polish_mm`, not in the paper) the best five then take
+Θ's maximum on a fine grid along d before the last record. Every option lives in `OptimizeConfig`.
 """
 
 from __future__ import annotations
@@ -98,6 +99,8 @@ def gradient_ascent(
         xs.append(pos)
     ss.append(_scatter(scores_only(counted, x.detach(), cfg.chunk), alive, n))
     radius = cfg.nms_mm / 1000.0
+    if cfg.polish_mm > 0:
+        xs[-1], ss[-1] = polish(counted, box, xs[-1], ss[-1], cfg, radius)
     records = {step: top_k(xs[step], ss[step], cfg.top_k, radius) for step in cfg.record}
     final = select(xs[-1], ss[-1], cfg.top_k, radius)
     traj = torch.stack([p[final] for p in xs]).double().cpu().numpy()
@@ -111,6 +114,36 @@ def gradient_ascent(
         trajectory_scores=traj_scores,
         initial=x0.double().cpu().numpy(),
     )
+
+
+def polish(
+    objective: Objective, box: Box, x: torch.Tensor, scores: torch.Tensor, cfg: OptimizeConfig, radius: float = 0.0
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Move each of the ``cfg.polish_top`` best candidates (``radius`` apart, as the record picks
+    them) to Θ's maximum on its line along d.
+
+    Adam's last steps are still about a millimetre long (0.05 m × 0.8^15 = 1.8 mm), so the search
+    stops within a step of Θ's maximum, and the error is almost all height (docs/RESULTS.md, session
+    13). A grid of offsets -R..R along d (offset 0 included, so no candidate's score falls) finds the
+    maximum to the grid's spacing; the polished candidates are then ranked with the rest.
+    """
+    idx = select(x, scores, min(cfg.polish_top, int(torch.isfinite(scores).sum())), radius)
+    k = int(idx.shape[0])
+    if k == 0:
+        return x, scores
+    half = cfg.polish_points // 2
+    offsets = torch.arange(-half, half + 1, dtype=x.dtype, device=x.device) * (cfg.polish_step_mm / 1000.0)
+    d = torch.tensor(cfg.direction, dtype=x.dtype, device=x.device)
+    d = d / d.norm()
+    line = x[idx, None, :] + offsets[None, :, None] * d  # (k, points, 3)
+    line = box.clamp_(line.reshape(-1, 3)).reshape(k, -1, 3)
+    s = scores_only(objective, line.reshape(-1, 3), cfg.chunk).reshape(k, -1)
+    best = torch.nan_to_num(s, nan=-torch.inf).argmax(dim=1)
+    rows = torch.arange(k, device=x.device)
+    x, scores = x.clone(), scores.clone()
+    x[idx] = line[rows, best]
+    scores[idx] = s[rows, best]
+    return x, scores
 
 
 def _scatter(scores: torch.Tensor, alive: torch.Tensor, n: int) -> torch.Tensor:

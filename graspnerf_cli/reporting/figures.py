@@ -39,8 +39,8 @@ def _save(fig, path: Path) -> Path:
 
 def _config_label(run: EvalRun) -> str:
     head, backbone = run.column
-    nms = run.manifest.config.nms_mm
-    return f"{head}\n{backbone}" + (f"\nNMS {nms:g} mm" if nms else "")
+    nms, pol = run.manifest.config.nms_mm, run.manifest.config.polish_mm
+    return f"{head}\n{backbone}" + (f"\npolish {pol:g} mm" if pol else "") + (f"\nNMS {nms:g} mm" if nms else "")
 
 
 def _config_order(run: EvalRun) -> int:

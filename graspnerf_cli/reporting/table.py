@@ -4,7 +4,7 @@ Rows are the tasks so, mo-A, mo-B, mo-C; the column groups are single-grasp and 
 split into no-NeRF, single-NeRF and multi-NeRF, then the Transporter (RGB-D) baseline's group, split
 by the task it was trained on (single-grasp, multi-grasp data); a best-success block and a lowest-from-5 block; the
 best (lowest) of each row is bold; cells without a run are blank. Labels come from the manifests.
-One table is built per (method, objective, `--nms-mm`); the cells are at the last recorded step.
+One table is built per (method, objective, `--nms-mm`, `--polish-mm`); the cells are at the last recorded step.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ class Table1:
     views: int
     step: int
     nms_mm: float = 0.0  # the top five's minimum spacing (`--nms-mm`); 0: the paper's top five
+    polish_mm: float = 0.0  # the final line search's half-width along d (`--polish-mm`); 0: none, the paper
     cells: dict[tuple[str, str, tuple[str, str]], float] = field(default_factory=dict)
     stats: dict[tuple[str, str, tuple[str, str]], dict] = field(default_factory=dict)
     sources: dict[tuple[str, tuple[str, str]], str] = field(default_factory=dict)
@@ -45,7 +46,10 @@ class Table1:
     def title(self) -> str:
         view = "1-view" if self.views == 1 else "3-views"
         nms = f", top five at least {self.nms_mm:g} mm apart" if self.nms_mm else ""
-        return f"Table 1: mean translation error (mm), {self.method}, {view} objective, after step {self.step}{nms}"
+        pol = f", polished ±{self.polish_mm:g} mm along d" if self.polish_mm else ""
+        return (
+            f"Table 1: mean translation error (mm), {self.method}, {view} objective, after step {self.step}{pol}{nms}"
+        )
 
     def best_column(self, block: str, row: str) -> tuple[str, str] | None:
         vals = {c: self.cells[(block, row, c)] for c in self.columns if (block, row, c) in self.cells}
@@ -53,17 +57,18 @@ class Table1:
 
 
 def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
-    """Group runs by (method, views, NMS radius); fill each table's cells; two runs for one cell is an error."""
-    groups: dict[tuple[str, int, float], list[EvalRun]] = {}
+    """Group runs by (method, views, NMS radius, polish); fill each table's cells; two runs for one cell is an error."""
+    groups: dict[tuple[str, int, float, float], list[EvalRun]] = {}
     for r in runs:
-        groups.setdefault((r.manifest.method, r.manifest.views, r.manifest.config.nms_mm), []).append(r)
+        c = r.manifest.config
+        groups.setdefault((r.manifest.method, r.manifest.views, c.nms_mm, c.polish_mm), []).append(r)
     order = {"gradient": 0, "cem": 1, "random": 2}
     columns = COLUMNS + tuple(c for c in PICK_COLUMNS if any(r.column == c for r in runs))
     tables = []
-    ranked = sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), -kv[0][1], kv[0][2]))
-    for (method, views, nms_mm), members in ranked:
+    ranked = sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), -kv[0][1], kv[0][3], kv[0][2]))
+    for (method, views, nms_mm, polish_mm), members in ranked:
         at = step if step is not None else min(r.manifest.config.record[-1] for r in members)
-        t = Table1(method=method, views=views, step=at, nms_mm=nms_mm, columns=columns)
+        t = Table1(method=method, views=views, step=at, nms_mm=nms_mm, polish_mm=polish_mm, columns=columns)
         uniform: dict[str, list[float]] = {}
         for r in members:
             m = r.manifest
@@ -73,7 +78,7 @@ def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
             if (row, col) in t.sources:
                 raise UsageError(
                     f"two eval runs fill the same cell ({row}, {col[0]}/{col[1]}, {method}, {views}-view"
-                    f"{f', NMS {nms_mm:g} mm' if nms_mm else ''}): "
+                    f"{f', NMS {nms_mm:g} mm' if nms_mm else ''}{f', polish {polish_mm:g} mm' if polish_mm else ''}): "
                     f"{t.sources[(row, col)]} and {r.path}",
                     hint="pass only one of them",
                 )
@@ -123,7 +128,17 @@ def to_csv(tables: list[Table1]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     columns = tables[0].columns if tables else COLUMNS  # build_tables gives every table the same columns
     w.writerow(
-        ["method", "views", "step", "block", "task", *[f"{h}/{b}" for h, b in columns], "random_candidate", "nms_mm"]
+        [
+            "method",
+            "views",
+            "step",
+            "block",
+            "task",
+            *[f"{h}/{b}" for h, b in columns],
+            "random_candidate",
+            "nms_mm",
+            "polish_mm",
+        ]  # fmt: skip
     )
     for t in tables:
         for block in BLOCKS:
@@ -138,6 +153,7 @@ def to_csv(tables: list[Table1]) -> str:
                         *[_fmt(v) for v, _ in cells],
                         _fmt(t.uniform.get(row)),
                         f"{t.nms_mm:g}",
+                        f"{t.polish_mm:g}",
                     ]
                 )
     return buf.getvalue()
@@ -166,6 +182,7 @@ def to_json(tables: list[Table1]) -> str:
                 "views": t.views,
                 "step": t.step,
                 "nms_mm": t.nms_mm,
+                "polish_mm": t.polish_mm,
                 "blocks": blocks,
                 "random_candidate_mm": {row: t.uniform.get(row) for row in ROWS},
             }
