@@ -13,6 +13,7 @@ from graspnerf_cli.grasping import make_config
 from graspnerf_cli.grasping.config import resolve_optimize_config
 from graspnerf_cli.grasping.optimize import gradient_ascent, polish
 from graspnerf_cli.grasping.search_space import Box
+from graspnerf_cli.presets import build_config
 
 runner = CliRunner()
 WORKSPACE = (np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12]))
@@ -61,8 +62,12 @@ def test_polish_is_gradient_ascent_only_and_bounded() -> None:
     with pytest.raises(UsageError, match="widen polish_step_mm"):
         make_config(polish_mm=100.0, polish_step_mm=0.01)
     assert make_config(polish_mm=0.0).polish_points == 0 and make_config(polish_mm=2.0).polish_points == 17
-    # The cpu preset's gradient polish is not handed to the baselines that share its budget.
+    # The cpu preset polishes gradient ascent; not the baselines that share its budget, nor the paper.
+    assert resolve_optimize_config("cpu").polish_mm == 4.0 == build_config("optimize", "quick").polish_mm
     assert resolve_optimize_config("cpu", method="random").polish_mm == 0.0
+    assert resolve_optimize_config("cpu", method="cem").polish_mm == 0.0
+    assert resolve_optimize_config("paper").polish_mm == 0.0
+    assert resolve_optimize_config("cpu", polish_mm=0.0).polish_mm == 0.0  # --polish-mm 0 turns it off
 
 
 def test_polish_for_the_random_baseline_exits_2(smoke_grasp_model, single_dataset) -> None:

@@ -39,14 +39,16 @@ def _scenes(text: str | None) -> list[int] | None:
         ) from exc
 
 
-OPT_PRESET_HELP = "smoke: 256 candidates; cpu: 2048, halving 2,4,6,8; paper: 8192; quick: the quickstart's (cpu, 4096)."
+OPT_PRESET_HELP = (
+    "smoke: 256 candidates; cpu: 2048, halving 2,4,6,8, polish 4 mm; paper: 8192; quick: the quickstart's (cpu, 4096)."
+)
 HALVING_HELP = (
     "Successive halving: after each listed step drop the lower-scoring half, e.g. 2,4,6,8; 'off' = none "
     "(cpu preset: 2,4,6,8 for gradient ascent)."
 )
 POLISH_HELP = (
     "After the last step, move the 5 best to Θ's maximum on their line along d within ± this many mm "
-    "(0.25 mm spacing; 0: the paper)."
+    "(0.25 mm spacing; cpu preset: 4; 0: the paper)."
 )
 
 
