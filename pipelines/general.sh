@@ -10,6 +10,7 @@
 #   EVAL_SCENES=0,10,20,30,40 bash pipelines/general.sh         # a subset of every test set's 50 scenes
 #   METHODS="gradient random" bash pipelines/general.sh         # also the best-random-candidate baseline
 #   EVAL_ARGS="--nms-mm 10" bash pipelines/general.sh           # extra flags for every evaluate
+#   EVAL_ARGS="--polish-mm 0" bash pipelines/general.sh        # the search without the cpu preset's polish (session 13)
 #   PRESET=smoke TRAIN_EPISODES=2 SHORT_SEEDS=0 LONG_SEEDS= CANDIDATES=256 EVAL_SCENES=0 \
 #     bash pipelines/general.sh                # the wiring only, in minutes (no useful model)
 #
