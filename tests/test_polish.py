@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -85,3 +87,15 @@ def test_polish_with_nms_refines_the_distinct_grasps_the_record_keeps() -> None:
     new_x, _ = polish(ridge, Box.of(WORKSPACE, dtype=torch.float64), x, ridge(x), cfg, radius=0.01)
     moved = (new_x != x).any(dim=1).tolist()
     assert moved == [True, False, True]
+
+
+def test_evaluate_with_the_polish_on_a_real_model_says_so(smoke_grasp_model, single_dataset, tmp_path) -> None:
+    args = ["evaluate", "--model", str(smoke_grasp_model), "--data", str(single_dataset.path), "--preset", "smoke",
+            "--scenes", "0", "--candidates", "64", "--out", str(tmp_path / "ev")]  # fmt: skip
+    res = runner.invoke(app, [*args, "--polish-mm", "2"])
+    assert res.exit_code == 0, res.output
+    assert "step  16, polished ±2 mm along d:" in res.output and "step  12:" in res.output
+    doc = json.loads((tmp_path / "ev" / "manifest.json").read_text())
+    assert doc["config"]["polish_mm"] == 2.0
+    # 64 candidates for 17 evaluations each, then 5 lines of 17 points.
+    assert doc["summary"]["theta_evaluations_per_scene"] == 64 * 17 + 5 * 17
