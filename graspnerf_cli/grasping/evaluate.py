@@ -341,8 +341,9 @@ def summary_lines(m: EvalManifest) -> list[str]:
     ]
     polished = f", polished ±{m.config.polish_mm:g} mm along d" if m.config.polish_mm else ""
     for s in m.summary.steps:
+        label = f"step {s.step:>3}" + (polished if s.step == m.config.steps else "")
         lines.append(
-            f"  step {s.step:>3}{polished if s.step == m.config.steps else ''}: best-success mean {s.best_success.mean_mm:7.2f} mm "
+            f"  {label}: best-success mean {s.best_success.mean_mm:7.2f} mm "
             f"(median {s.best_success.median_mm:.2f}, <5mm {s.best_success.under_5mm:.0%}) | "
             f"lowest-from-5 mean {s.lowest_from_5.mean_mm:7.2f} mm"
             + ("" if s.best_height_mean_mm is None else f" | top-1 height {s.best_height_mean_mm:+.2f} mm")

@@ -127,19 +127,8 @@ def to_csv(tables: list[Table1]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     columns = tables[0].columns if tables else COLUMNS  # build_tables gives every table the same columns
-    w.writerow(
-        [
-            "method",
-            "views",
-            "step",
-            "block",
-            "task",
-            *[f"{h}/{b}" for h, b in columns],
-            "random_candidate",
-            "nms_mm",
-            "polish_mm",
-        ]  # fmt: skip
-    )
+    head = ["method", "views", "step", "block", "task", *[f"{h}/{b}" for h, b in columns]]
+    w.writerow([*head, "random_candidate", "nms_mm", "polish_mm"])
     for t in tables:
         for block in BLOCKS:
             for row, cells in _rows(t, block):
