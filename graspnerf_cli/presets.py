@@ -108,9 +108,32 @@ _CPU_FUSED: dict[str, Any] = {
 }
 
 
+# The fused Θ's Ω and Φ, as a VisionNeRF to pretrain: exactly cpu-fused's joint_model over the cpu model.
+_FUSED_MODEL: dict[str, Any] = dict(_CPU_FUSED["joint_model"])
+
+
 PRESETS: dict[str, dict[str, Preset]] = {
     "pretrain": {
         **_bases("pretrain"),
+        "cpu-fused": Preset(
+            "pretrain",
+            "cpu-fused",
+            "the cpu-fused Θ's Ω (ViT-free CNN) and fused Φ, trained by rendering leave-one-view-out: each step "
+            "conditions on the two other cameras and renders the third; half the rays on objects; then "
+            "`transfer --backbone RUN --preset cpu-fused`",
+            "cpu",
+            {
+                "model": _FUSED_MODEL,
+                "steps": 4000,
+                "rays_per_step": 512,
+                "object_ray_fraction": 0.5,
+                "lr_omega": 1e-3,
+                "lr_phi": 1e-3,
+                "warmup_steps": 200,
+                "eval_every": 2000,
+                "checkpoint_every": 500,
+            },
+        ),
         "quick": Preset(
             "pretrain",
             "quick",

@@ -22,3 +22,18 @@ def json_out(result) -> dict:
 def smoke_transfer_args(backbone, data, out) -> list:
     """The `transfer` command that made ``smoke_grasp_model`` (a test re-runs it to see it skipped)."""
     return ["transfer", "--backbone", backbone, "--data", data, "--preset", "smoke", "--out", out, "--json"]
+
+
+def interrupted_copy(run, part, keep: str):
+    """A copy of a finished run as a kill would leave it: no manifest, no weights, one checkpoint ``keep``."""
+    import shutil
+
+    from graspnerf_cli.common.runs import RunDir
+
+    shutil.copytree(run, part)
+    (part / "manifest.json").unlink()
+    (part / "weights.safetensors").unlink()
+    for p in RunDir(part).checkpoint_paths():
+        if p.name != keep:
+            p.unlink()
+    return part

@@ -141,27 +141,6 @@ def test_fused_joint_transfer_trains_reloads_and_evaluates(multi_dataset, single
         assert json.loads(ev.stdout)["views"] == int(views)
 
 
-def test_pretrain_refuses_fused_conditioning(multi_dataset, tmp_path):
-    cfg = tmp_path / "fused.json"
-    cfg.write_text(json.dumps({"model": {"conditioning": "fused"}}))
-    res = runner.invoke(
-        app,
-        [
-            "pretrain",
-            "--preset",
-            "smoke",
-            "--data",
-            str(multi_dataset.path),
-            "--config",
-            str(cfg),
-            "--out",
-            str(tmp_path / "nerf"),
-        ],
-    )
-    assert res.exit_code == 2 and "fused" in res.output and "--backbone none" in res.output
-    assert not (tmp_path / "nerf" / "manifest.json").exists()
-
-
 def test_three_views_of_a_two_image_observation_names_the_missing_view():
     from graspnerf_cli.common.errors import UsageError
     from graspnerf_cli.grasping.config import OptimizeConfig

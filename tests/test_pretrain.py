@@ -7,6 +7,7 @@ import shutil
 
 import pytest
 import torch
+from grasp_fixtures import interrupted_copy
 from safetensors.torch import load_file, save_file
 from typer.testing import CliRunner
 
@@ -74,13 +75,7 @@ def test_identical_rerun_skips_and_force_redoes(smoke_run, multi_dataset):
 def test_resume_matches_uninterrupted(smoke_run, multi_dataset, tmp_path):
     out, first = smoke_run
     # Interrupted copy: only the step-4 checkpoint of the same run, no manifest/weights, then resume.
-    part = tmp_path / "part"
-    shutil.copytree(out, part)
-    (part / "manifest.json").unlink()
-    (part / "weights.safetensors").unlink()
-    for p in RunDir(part).checkpoint_paths():
-        if p.name != "ckpt-00000004.pt":
-            p.unlink()
+    part = interrupted_copy(out, tmp_path / "part", keep="ckpt-00000004.pt")
     resumed = _summary(_pretrain(multi_dataset.path, part, "--resume"))
     assert resumed["status"] == "resumed"
     assert resumed["final_loss"] == pytest.approx(first["final_loss"], rel=1e-4)

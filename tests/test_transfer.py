@@ -120,7 +120,7 @@ def test_backbone_none_trains_all_jointly(multi_dataset, tmp_path):
     torch.testing.assert_close(model.nerf.encoder.state_dict(), tr.model.nerf.encoder.state_dict())
 
 
-def test_backbone_none_without_vit_is_a_local_cnn_and_reloads(multi_dataset, tmp_path):
+def test_backbone_none_without_vit_is_a_local_cnn_and_reloads(multi_dataset, smoke_backbone, tmp_path):
     cfg = resolve_transfer_config(
         "smoke", ["epochs=1", "joint_model.vit_name=none", "joint_model.local_layers=3", "near_negatives=16"]
     )
@@ -135,8 +135,9 @@ def test_backbone_none_without_vit_is_a_local_cnn_and_reloads(multi_dataset, tmp
     assert m["vit_init"]["source"] == "none" and m["model"]["vit_name"] == "none"
     model, _ = load_grasp_model(tmp_path / "cnn")
     torch.testing.assert_close(model.state_dict(), tr.model.state_dict())
-    with pytest.raises(UsageError, match="joint_model only applies"):
-        TransferTrainer(TransferRequest(data=str(multi_dataset.path), backbone=tmp_path / "cnn", config=cfg))
+    # A backbone run whose model is not the one joint_model describes (a ViT) is refused.
+    with pytest.raises(UsageError, match="joint_model.vit_name='none' does not match"):
+        TransferTrainer(TransferRequest(data=str(multi_dataset.path), backbone=smoke_backbone, config=cfg))
 
 
 def test_backbone_none_via_cli(single_dataset, tmp_path):

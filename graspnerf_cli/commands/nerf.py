@@ -85,6 +85,7 @@ def pretrain(
         vit_pretrained=vit_pretrained,
         device=device.value,
         plain=True if as_json else None,
+        preset_name=preset.value,
     )
     result = run_pretrain(req)
     if not result.main_process:

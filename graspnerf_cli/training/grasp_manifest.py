@@ -54,8 +54,9 @@ class GraspModelManifest(RunManifest):
     graspnerf_version: str
     fingerprint: str = Field(description="sha256 over config, inputs' fingerprints and init: skip-if-identical")
     created_utc: str
-    backbone_mode: Literal["frozen", "joint"] = Field(
-        description="'frozen': Ω, Φ from the backbone run, only Ψ trained; 'joint': the no-NeRF baseline"
+    backbone_mode: Literal["frozen", "finetuned", "joint"] = Field(
+        description="'frozen': Ω, Φ from the backbone run, only Ψ trained; 'finetuned': Ω, Φ started from the "
+        "backbone run and trained with Ψ; 'joint': the no-NeRF baseline"
     )
     backbone: BackboneLink | None = Field(None, description="None for --backbone none")
     vit_init: VitInit | None = Field(None, description="how the ViT was initialised; None: Ω from the backbone run")

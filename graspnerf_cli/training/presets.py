@@ -36,6 +36,13 @@ class PretrainConfig(BaseModel):
         description="Weight W of an L1 loss (metres of camera-frame z) between the rendered expected depth and "
         "the shard's depth on the colour loss's rays, coarse and fine; 0 = the paper (colour only).",
     )
+    source_views: int = Field(
+        0,
+        ge=0,
+        le=64,
+        description="fused models only: the cameras Φ is conditioned on per step, drawn from those other than "
+        "the target (leave-one-view-out); 0 = all the others",
+    )
     lr_omega: float = Field(1e-4, gt=0, description="Adam learning rate of Ω (the paper: 1e-4).")
     lr_phi: float = Field(1e-5, gt=0, description="Adam learning rate of Φ (the paper: 1e-5).")
     warmup_steps: int = Field(10000, ge=0, description="Linear warm-up from 0 to the learning rates.")
@@ -59,6 +66,12 @@ class PretrainConfig(BaseModel):
     eval_every: int = Field(500, gt=0, description="Steps between held-out evaluations (and at the end).")
     checkpoint_every: int = Field(250, gt=0, description="Steps between atomic checkpoints.")
     log_every: int = Field(10, gt=0, description="Steps between metrics.jsonl lines.")
+
+    @model_validator(mode="after")
+    def _check_sources(self) -> PretrainConfig:
+        if self.source_views and not self.model.fused:
+            raise ValueError("source_views applies to model.conditioning=fused only (a single model sees one view)")
+        return self
 
     @model_validator(mode="before")
     @classmethod

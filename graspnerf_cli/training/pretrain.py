@@ -1,7 +1,9 @@
 """`graspnerf pretrain`: VisionNeRF novel-view training on the three fixed cameras.
 
 Each step takes one scene (per process), a source and a target camera drawn from the three, and a
-batch of rays from the target image inside the workspace box. The loss is the MSE of the coarse and of
+batch of rays from the target image inside the workspace box. A fused model (conditioning on all
+views at once) is trained leave-one-view-out: the target camera is drawn, and Φ is conditioned on the
+other cameras only (``source_views`` of them; 0 = all the others), so it never sees the view it renders. The loss is the MSE of the coarse and of
 the fine render, plus, with ``depth_weight`` W > 0, W x the L1 error (metres of camera-frame z) of
 their expected depths against the shard's depth on the same rays. Every step's randomness derives from (seed, step, rank), so a resumed run repeats the
 uninterrupted one exactly.
@@ -43,7 +45,10 @@ from .presets import PretrainConfig
 
 
 class RenderStep(nn.Module):
-    """One source image -> rendered target rays. A module so DDP sees the whole step as forward()."""
+    """One source image -> rendered target rays. A module so DDP sees the whole step as forward().
+
+    Fused models take the source views of one scene together: image (B, V, 3, H, W), K (B, V, 3, 3),
+    E (B, V, 4, 4)."""
 
     def __init__(self, model: VisionNeRF, render: RenderConfig):
         super().__init__()
@@ -51,8 +56,25 @@ class RenderStep(nn.Module):
         self.render = render
 
     def forward(self, image, K, E, origins, dirs, near, far, perturb: bool, generator=None) -> RenderOutput:
-        feats = self.model.encode(image)
+        if self.model.cfg.fused:
+            B, V = image.shape[:2]
+            feats = self.model.encode(image.flatten(0, 1))
+            feats = feats.view(B, V, *feats.shape[1:])
+        else:
+            feats = self.model.encode(image)
         return render_rays(self.model.field(feats, K, E), origins, dirs, near, far, self.render, perturb, generator)
+
+
+def source_inputs(views: Views, scene: int, sources: list[int], fused: bool, device) -> dict[str, torch.Tensor]:
+    """image, K, E of a scene's source cameras as RenderStep takes them: one view (single conditioning,
+    ``sources`` of length 1) or all of ``sources`` at once (fused)."""
+    src = list(sources)
+    image = images_to_tensor(views.rgb[scene, src], device)
+    K = torch.from_numpy(views.K[scene, src]).float().to(device)
+    E = torch.from_numpy(views.E[scene, src]).float().to(device)
+    if fused:
+        return {"image": image[None], "K": K[None], "E": E[None]}
+    return {"image": image, "K": K, "E": E}
 
 
 @dataclass
@@ -67,6 +89,7 @@ class PretrainRequest:
     vit_pretrained: bool = False
     device: str = "auto"
     plain: bool | None = None  # progress as plain lines (None: when stderr is not a terminal)
+    preset_name: str | None = None  # the --preset given, for the default run folder (None: config.preset)
 
 
 def summary(status: str, run: Path, manifest: BackboneManifest) -> dict[str, Any]:
@@ -95,12 +118,6 @@ def _open(refs: list[str], flag: str):
 
 def _check_compatible(datasets, cfg: PretrainConfig) -> tuple[PretrainConfig, np.ndarray, np.ndarray]:
     """One image size and one workspace for all inputs; the model takes the data's image size."""
-    if cfg.model.fused:
-        raise UsageError(
-            "model.conditioning 'fused' cannot be pretrained in this version: the renderer conditions on one "
-            "source view",
-            hint="train a fused Θ jointly: graspnerf transfer --backbone none --override joint_model.conditioning=fused",
-        )
     sizes = {tuple(d.image_size) for d in datasets}
     spaces = {(tuple(d.workspace.low), tuple(d.workspace.high)) for d in datasets}
     if len(sizes) > 1:
@@ -164,24 +181,33 @@ class _EvalSet:
     @torch.no_grad()
     def evaluate(self, step_module: RenderStep, views: Views, device, precision: Precision) -> EvalResult:
         """Novel-view PSNR (source != target), same-view PSNR, each the mean over images; novel-view depth
-        MAE over all evaluated pixels and over those on objects (pooled over images)."""
+        MAE over all evaluated pixels and over those on objects (pooled over images).
+
+        Single conditioning renders each target from every camera in turn; fused conditioning renders it
+        from all the other cameras together (novel) and from all cameras, the target's included (same)."""
         if not self.items:
             return EvalResult()
+        fused = step_module.model.cfg.fused
         was_training = step_module.training
         step_module.eval()
         novel, same = [], []
         err_all, err_obj = [], []
+        n_views = views.rgb.shape[1]
         for it in self.items:
-            for s in range(views.rgb.shape[1]):
-                img = images_to_tensor(views.rgb[it.scene, s][None], device)
-                K = torch.from_numpy(views.K[it.scene, s]).float()[None].to(device)
-                E = torch.from_numpy(views.E[it.scene, s]).float()[None].to(device)
+            if fused:
+                others = [v for v in range(n_views) if v != it.target]
+                conditions = ([others] if others else []) + [list(range(n_views))]
+            else:
+                conditions = [[s] for s in range(n_views)]
+            for sources in conditions:
+                is_novel = it.target not in sources
+                src = source_inputs(views, it.scene, sources, fused, device)
                 o, d, near, far = (r[None].to(device) for r in it.rays)
                 with precision.autocast(device):
-                    out = step_module(img, K, E, o, d, near, far, perturb=False)
+                    out = step_module(**src, origins=o, dirs=d, near=near, far=far, perturb=False)
                 mse = float(((out.rgb_fine[0].float().cpu() - it.rgb) ** 2).mean())
-                (same if s == it.target else novel).append(psnr(mse))
-                if s != it.target:
+                (novel if is_novel else same).append(psnr(mse))
+                if is_novel:
                     z = terminated_depth(out.depth.float(), out.acc.float(), far)[0].cpu() * it.cos
                     err = (z - it.z).abs()
                     err_all.append(err)
@@ -216,18 +242,28 @@ def depth_l1(out: RenderOutput, target: dict[str, torch.Tensor]) -> torch.Tensor
 
 def _choose_views(
     views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, rank: int
-) -> tuple[np.random.Generator, int, int, int]:
-    """The step's generator (seeded by seed, step, rank), after drawing the scene, source and target camera."""
+) -> tuple[np.random.Generator, int, list[int], int]:
+    """The step's generator (seeded by seed, step, rank), after drawing the scene, the source cameras and
+    the target camera. Single conditioning: one source, drawn independently of the target (it may be
+    the target). Fused: the target first, then the sources among the other cameras only."""
     rng = np.random.default_rng([cfg.seed, step, rank])
     i = int(train_idx[rng.integers(len(train_idx))])
-    s, t = (int(c) for c in rng.integers(views.rgb.shape[1], size=2))
-    return rng, i, s, t
+    n_views = views.rgb.shape[1]
+    if not cfg.model.fused:
+        s, t = (int(c) for c in rng.integers(n_views, size=2))
+        return rng, i, [s], t
+    t = int(rng.integers(n_views))
+    others = [v for v in range(n_views) if v != t]
+    k = len(others) if cfg.source_views == 0 else min(cfg.source_views, len(others))
+    if k < len(others):
+        others = sorted(int(v) for v in rng.choice(others, size=k, replace=False))
+    return rng, i, others, t
 
 
 def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, rank: int, low, high, device):
     """The batch of one step for one process: a scene, source and target cameras, target rays; and, with
     depth_weight > 0, the depth target of the same rays (else None). Depth takes nothing from the RNG."""
-    rng, i, s, t = _choose_views(views, train_idx, cfg, step, rank)
+    rng, i, sources, t = _choose_views(views, train_idx, cfg, step, rank)
     o, d, near, far, hit = box_rays(views.K[i, t], views.E[i, t], low, high, views.image_size)
     hit_np = hit.numpy()
     pix = _sample_pixels(rng, np.flatnonzero(hit_np), cfg.rays_per_step)
@@ -239,9 +275,7 @@ def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, r
     gt = torch.from_numpy(views.rgb[i, t].reshape(-1, 3)[pix].astype(np.float32) / 255.0)[None].to(device)
     gen = torch.Generator(device=device).manual_seed(int(rng.integers(1 << 62)))
     batch = dict(
-        image=images_to_tensor(views.rgb[i, s][None], device),
-        K=torch.from_numpy(views.K[i, s]).float()[None].to(device),
-        E=torch.from_numpy(views.E[i, s]).float()[None].to(device),
+        **source_inputs(views, i, sources, cfg.model.fused, device),
         origins=o[pix].float()[None].to(device),
         dirs=d[pix].float()[None].to(device),
         near=near[pix].float()[None].to(device),
@@ -280,6 +314,8 @@ def run_fingerprint(inputs, val_inputs, cfg: PretrainConfig, vit: VitInit) -> st
     config = cfg.model_dump(mode="json")
     if config.get("depth_weight") == 0.0:
         del config["depth_weight"]  # colour-only runs keep the fingerprint they had before the option existed
+    if config.get("source_views") == 0:
+        del config["source_views"]  # likewise for runs made before fused pretraining
     return json_fingerprint(
         {
             "kind": "backbone",
@@ -462,7 +498,7 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
         return manifest
 
     return run_stage(
-        req.out or default_out([d.ref for d in datasets], cfg.preset),
+        req.out or default_out([d.ref for d in datasets], req.preset_name or cfg.preset),
         fp,
         kind="backbone",
         manifest=BackboneManifest,

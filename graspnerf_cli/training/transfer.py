@@ -159,6 +159,37 @@ def default_out(req: TransferRequest, data_ref: str) -> Path:
     return run_path(runs_root() / "grasp", f"{check_name(name)}-{version}--{bb}--{req.config.preset}")
 
 
+def first_episodes(episodes: list[int], n: int | None) -> list[tuple[int, int]]:
+    """(scene index, episode) of the scenes in the first ``n`` episodes (in episode order); all for None."""
+    scenes = list(enumerate(episodes))
+    if n is None:
+        return scenes
+    order = sorted(set(episodes))
+    if n > len(order):
+        raise ValidationError(
+            f"train_episodes={n} but the training data has {len(order)} episodes",
+            hint=f"use train_episodes <= {len(order)}, or generate more episodes",
+        )
+    keep = set(order[:n])
+    return [(i, e) for i, e in scenes if e in keep]
+
+
+def check_backbone_agrees(model: ModelConfig, joint_model: dict[str, Any], backbone: Path) -> None:
+    """A preset's joint_model (its Ω, Φ shapes) must describe the backbone run's model, or the preset's
+    other choices were made for another network."""
+    have = model.model_dump(mode="json")
+    for key, value in joint_model.items():
+        if key not in have:
+            raise UsageError(f"joint_model key '{key}' is not a model field", hint=f"use one of {', '.join(have)}")
+        want = list(value) if isinstance(value, tuple) else value
+        if have[key] != want:
+            raise UsageError(
+                f"the preset's joint_model.{key}={value!r} does not match backbone {backbone} ({key}={have[key]!r})",
+                hint="pretrain with the matching pretrain preset (cpu-fused for transfer --preset cpu-fused), "
+                "or use --backbone none",
+            )
+
+
 def joint_model_config(
     preset: str, image_size: tuple[int, int], overrides: dict[str, Any] | None = None
 ) -> ModelConfig:
@@ -198,27 +229,23 @@ class TransferTrainer:
         if req.backbone is not None:
             if req.vit_weights is not None:
                 raise UsageError("--vit-weights only applies to --backbone none", hint="Ω comes from the backbone run")
-            if self.cfg.joint_model:
-                raise UsageError(
-                    "joint_model only applies to --backbone none",
-                    hint="Ω, Φ come from the backbone run; the presets that set joint_model "
-                    "(cpu-fused, quick-nonerf) train Θ jointly: use them with --backbone none",
-                )
             nerf, self.backbone_manifest = load_backbone(req.backbone, "cpu")
-            if nerf.cfg.fused:
-                raise ValidationError(
-                    f"backbone {req.backbone} has conditioning 'fused', but frozen transfer caches one view's "
-                    "features at a time (conditioning 'single')",
-                    hint="use a single-view backbone, or train a fused Θ with --backbone none",
-                )
-            self.model = GraspSuccessModel(nerf, self.cfg.head).freeze_backbone()
+            check_backbone_agrees(nerf.cfg, self.cfg.joint_model, req.backbone)
+            self.model = GraspSuccessModel(nerf, self.cfg.head)
+            if self.cfg.backbone_training == "frozen":
+                self.model.freeze_backbone()
         else:
+            if self.cfg.backbone_training != "frozen":
+                raise UsageError(
+                    "backbone_training=finetune needs a backbone run", hint="pass --backbone RUN (a pretrain run)"
+                )
             model_cfg = joint_model_config(self.cfg.preset, self.ds.image_size, self.cfg.joint_model)
             nerf = VisionNeRF(model_cfg)
             self.vit_init = init_vit(nerf.encoder, model_cfg, file=req.vit_weights)
             self.model = GraspSuccessModel(nerf, self.cfg.head)
         self.model.to(self.device)
-        self.frozen = req.backbone is not None
+        self.frozen = req.backbone is not None and self.cfg.backbone_training == "frozen"
+        self.finetune = req.backbone is not None and not self.frozen
         mcfg = self.model.nerf.cfg
         for d in (self.ds, self.val_ds):
             if d is not None and tuple(d.image_size) != tuple(mcfg.image_size):
@@ -229,11 +256,13 @@ class TransferTrainer:
                 )
 
         self.low, self.high = (np.asarray(a, dtype=np.float64) for a in self.ds.workspace)
-        episodes = [int(self.ds[i].episode) for i in range(len(self.ds))]
+        scenes = first_episodes([int(self.ds[i].episode) for i in range(len(self.ds))], self.cfg.train_episodes)
+        episodes = [e for _, e in scenes]
         if self.val_ds is None:
-            train_idx, held_idx = heldout_split(episodes, self.cfg.heldout_fraction, self.cfg.heldout_max_scenes)
+            train_pos, held_pos = heldout_split(episodes, self.cfg.heldout_fraction, self.cfg.heldout_max_scenes)
+            train_idx, held_idx = [scenes[k][0] for k in train_pos], [scenes[k][0] for k in held_pos]
         else:
-            train_idx, held_idx = list(range(len(self.ds))), []
+            train_idx, held_idx = [i for i, _ in scenes], []
         self.heldout_scenes = held_idx if self.val_ds is None else []
         self.train = load_observations(self.ds, train_idx)
         if self.val_ds is not None:
@@ -243,7 +272,16 @@ class TransferTrainer:
             self.held = load_observations(self.ds, held_idx) if held_idx else None
 
         self.trainable = [p for p in self.model.parameters() if p.requires_grad]
-        self.optim = torch.optim.Adam(self.trainable, lr=self.cfg.lr)
+        if self.finetune:  # Ω and Φ move at a fraction of Ψ's rate, so the pretrained features are kept
+            factor = self.cfg.backbone_lr_factor
+            self.optim = torch.optim.Adam(
+                [
+                    {"params": list(self.model.nerf.parameters()), "lr": self.cfg.lr * factor, "lr_factor": factor},
+                    {"params": list(self.model.head.parameters()), "lr": self.cfg.lr, "lr_factor": 1.0},
+                ]
+            )
+        else:
+            self.optim = torch.optim.Adam(self.trainable, lr=self.cfg.lr)
         # A fused Θ trains on whole scenes (all their views at once); obs_per_step stays the images per step.
         self.fused = self.model.fused
         self.views = self.train.rgb.shape[1]
@@ -321,6 +359,9 @@ class TransferTrainer:
             rgb = obs_set.rgb[scene][:, sel]
             K = torch.as_tensor(obs_set.K[scene][:, sel], device=dev, dtype=dt)
             E = torch.as_tensor(obs_set.E[scene][:, sel], device=dev, dtype=dt)
+            if cache is not None:  # a frozen fused backbone: Ω's features of every view, computed once
+                feats = cache.feats[torch.as_tensor(scene)][:, torch.as_tensor(sel)]
+                return feats.to(dev, dt), K, E, xt, d
             feats = self.model.encode(images_to_tensor(rgb.reshape(-1, *rgb.shape[2:]), dev, dt))
             return feats.view(len(scene), len(sel), *feats.shape[1:]), K, E, xt, d
         K = torch.as_tensor(obs_set.K[scene, cam], device=dev, dtype=dt)
@@ -381,7 +422,7 @@ class TransferTrainer:
         loss.backward()
         if self.cfg.lr_schedule != "constant":
             for group in self.optim.param_groups:
-                group["lr"] = self.lr_at(epoch * self.steps_per_epoch + b)
+                group["lr"] = self.lr_at(epoch * self.steps_per_epoch + b) * group.get("lr_factor", 1.0)
         self.optim.step()
         return float(loss.item())
 
@@ -491,7 +532,7 @@ def _train(tr: TransferTrainer, sr: StageRun) -> GraspModelManifest:
     tr.build_caches()
     held: HeldoutMetrics | None = None
     loss = float("nan")
-    desc = "transfer" if tr.frozen else "transfer (joint, no-NeRF)"
+    desc = "transfer" if tr.frozen else ("transfer (fine-tuning Ω, Φ)" if tr.finetune else "transfer (joint, no-NeRF)")
     with TrainingProgress(tr.total_steps, desc, plain=req.plain) as progress:
         if tr.cache is not None:
             progress.log(
@@ -539,7 +580,7 @@ def _train(tr: TransferTrainer, sr: StageRun) -> GraspModelManifest:
         graspnerf_version=__version__,
         fingerprint=fp,
         created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        backbone_mode="frozen" if tr.frozen else "joint",
+        backbone_mode="frozen" if tr.frozen else ("finetuned" if tr.finetune else "joint"),
         backbone=BackboneLink(
             path=str(Path(req.backbone).resolve()),
             fingerprint=bm.fingerprint,

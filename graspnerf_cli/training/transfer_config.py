@@ -29,6 +29,9 @@ FINGERPRINT_NEUTRAL = (
     "mined_steps",
     "mined_lr",
     "mined_margin",
+    "backbone_training",
+    "backbone_lr_factor",
+    "train_episodes",
 )
 
 
@@ -99,9 +102,23 @@ class TransferConfig(BaseModel):
         le=0.05,
         description="metres: a mined point this close to a top face's height (above it) is a grasp",
     )
+    backbone_training: Literal["frozen", "finetune"] = Field(
+        "frozen",
+        description="with --backbone RUN: frozen (the paper: Ω and Φ fixed, only Ψ trained) or finetune (Ω and "
+        "Φ train with Ψ, at backbone_lr_factor x lr)",
+    )
+    backbone_lr_factor: float = Field(
+        0.1, gt=0, le=1, description="finetune only: Ω's and Φ's learning rate as a share of lr"
+    )
+    train_episodes: int | None = Field(
+        None,
+        ge=1,
+        description="train on the first N episodes of --data only (label-efficiency studies); None: all of them",
+    )
     joint_model: dict[str, Any] = Field(
         default_factory=dict,
-        description="--backbone none only: ModelConfig fields over the pretrain preset's (e.g. vit_name: none)",
+        description="--backbone none: ModelConfig fields over the pretrain preset's (e.g. vit_name: none); "
+        "with a backbone run they must agree with its model",
     )
     view_subsets: bool = Field(
         True,
