@@ -18,6 +18,7 @@ from .commands import baselines as baseline_commands
 from .commands import data as data_commands
 from .commands import execute as execute_commands
 from .commands import grasp as grasp_commands
+from .commands import models as models_commands
 from .commands import nerf as nerf_commands
 from .commands import optimize as optimize_commands
 from .commands import report as report_commands
@@ -60,6 +61,7 @@ for module in (
     execute_commands,
     report_commands,
     runs_commands,
+    models_commands,
     schema_commands,
     view_commands,
 ):
@@ -74,7 +76,7 @@ EXAMPLES = {
     "ensemble": "graspnerf ensemble --model runs/fused-s0 --model runs/fused-s1 --out runs/fused-x2",
     "train-baseline": "graspnerf train-baseline transporter --data multi-B-train --preset cpu   # prints the run folder",
     "heatmap": "graspnerf heatmap --model runs/grasp/M --data multi-B-test --scene 0 --png fig3.png",
-    "optimize": "graspnerf optimize --model runs/grasp/M --observation front.png left.png right.png cameras.json",
+    "optimize": "graspnerf optimize --observation examples/scene0 --png grasps.png   # the shipped general model",
     "evaluate": "graspnerf evaluate --model runs/grasp/M --data multi-B-test --views 3   # prints the eval run folder",
     "execute": "graspnerf execute --data multi-B-test --scene 0 --grasp 0.596 0.027 0.02 --json",
     "declutter": "graspnerf declutter --model runs/grasp/M --set B --episodes 10   # GSR and DR",
@@ -83,6 +85,8 @@ EXAMPLES = {
     "datasets list": "graspnerf datasets list --json",
     "datasets show": "graspnerf datasets show multi-B-train --scene 0 --png scene.png",
     "datasets verify": "graspnerf datasets verify multi-B-train@v1",
+    "datasets export-observation": "graspnerf datasets export-observation multi-B-test --scene 0 --out obs0",
+    "models list": "graspnerf models list",
     "schema export": "graspnerf schema export --out schemas",
     "schema check": "graspnerf schema check",
     "runs list": "GRASPNERF_RUNS=quickstart-out/runs graspnerf runs list",

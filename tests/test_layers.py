@@ -21,6 +21,7 @@ LAYERS = [
     "baselines",
     "inference",
     "grasping",
+    "models",
     "presets",
     "reporting",
     "commands",

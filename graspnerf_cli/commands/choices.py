@@ -38,3 +38,23 @@ def config_options() -> tuple[object, object]:
         typer.Option(None, "--config", help=CONFIG_HELP),
         typer.Option([], OVERRIDE_FLAG, help=OVERRIDE_HELP),
     )
+
+
+MODEL_HELP = (
+    "Grasp model: a run folder (transfer, ensemble or train-baseline), or a shipped model's name "
+    "(general; `graspnerf models list`). Default: the shipped general model."
+)
+
+
+def model_option():
+    """``--model``, optional: without it a command uses the shipped general model (`resolve_grasp_model`)."""
+    import typer
+
+    return typer.Option(None, "--model", help=MODEL_HELP)
+
+
+def resolve_grasp_model(value: str | None, log=None):
+    """The run folder a ``--model`` value names (None: the shipped general model, said in one log line)."""
+    from ..models import resolve_model
+
+    return resolve_model(value, log)

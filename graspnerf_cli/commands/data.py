@@ -297,6 +297,33 @@ def show_cmd(
         typer.echo(str(png))  # the last line on stdout is the file written
 
 
+@datasets_app.command("export-observation")
+@handle_errors
+def export_observation_cmd(
+    ref: str = typer.Argument(..., help="name@vK, name (latest version) or a version folder path."),
+    scene: int = typer.Option(..., "--scene", min=0, help="Scene index (0-based)."),
+    out: Path = typer.Option(..., "--out", help="The observation folder to write (must not exist)."),
+    store: Path | None = typer.Option(None, "--store", help=_OUT_HELP),
+) -> None:
+    """Write one scene as a camera user would give it: front/left/right.png and cameras.json.
+
+    `graspnerf optimize --observation DIR` reads such a folder (docs/OBSERVATION.md)."""
+    from ..data.reader import open_dataset
+    from ..grasping.observation import write_observation
+
+    if out.exists():
+        raise UsageError(f"--out {out} already exists", hint="choose a new folder")
+    with open_dataset(ref, _store(store), verify_bytes=True) as ds:
+        if scene >= len(ds):
+            raise UsageError(f"--scene {scene} is out of range", hint=f"{ds.ref} has scenes 0..{len(ds) - 1}")
+        sc = ds[scene]
+        ws = ds.workspace
+        names = ("front", "left", "right")[: sc.rgb.shape[0]]
+        folder = write_observation(out, sc.rgb, sc.intrinsics, sc.extrinsics, (ws.low, ws.high), names)
+    err_console.print(f"wrote scene {scene} of {ds.ref} as an observation:", highlight=False)
+    typer.echo(str(folder))  # the last line on stdout is the folder written
+
+
 @datasets_app.command("verify")
 @handle_errors
 def verify_cmd(

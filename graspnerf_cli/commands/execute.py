@@ -8,8 +8,7 @@ from pathlib import Path
 import typer
 
 from ..common.cli_support import console, err_console, handle_errors, print_json
-from ..common.errors import UsageError
-from .choices import PRECISION_HELP, PrecisionChoice
+from .choices import MODEL_HELP, PRECISION_HELP, PrecisionChoice, resolve_grasp_model
 from .data import SetChoice, parse_image_size
 from .optimize import (
     CONFIG_OPTION,
@@ -77,7 +76,9 @@ def execute(
 
 @handle_errors
 def declutter(
-    model: Path | None = typer.Option(None, "--model", help="Grasp model run folder (not needed for the oracle)."),
+    model: str | None = typer.Option(
+        None, "--model", help=MODEL_HELP.replace("Default:", "Not needed for --method oracle; default:")
+    ),
     object_set: SetChoice = typer.Option(..., "--set", help="Task: single (one object) or A, B, C (five objects)."),
     episodes: int = typer.Option(..., "--episodes", help="Episodes: test episodes 0..N-1 of gen-scenes --seed S."),
     seed: int = typer.Option(0, "--seed", help="Base seed of the episodes, as gen-scenes --split test --seed."),
@@ -106,16 +107,17 @@ def declutter(
     from ..grasping.declutter import declutter as run_declutter
     from ..grasping.declutter import summary_lines
 
-    if method is not DeclutterMethod.oracle and model is None:
-        raise UsageError(f"--method {method.value} needs --model", hint="pass a grasp model run, or --method oracle")
+    log = (lambda msg: None) if json_out else (lambda msg: err_console.print(msg, highlight=False))
+    model_dir = Path(model) if model is not None else None
+    if method is not DeclutterMethod.oracle:
+        model_dir = resolve_grasp_model(model, log)
     opt = "gradient" if method is DeclutterMethod.oracle else method.value
     cfg = _config(
         preset.value, config, override, views=_views(views), method=opt, candidates=candidates, steps=steps,
         halving=halving, polish_mm=polish_mm, precision=precision.value if precision else None,
     )  # fmt: skip
-    log = (lambda msg: None) if json_out else (lambda msg: err_console.print(msg, highlight=False))
     result = run_declutter(
-        model, object_set.value, episodes, method.value, cfg, seed=seed, max_failures=max_failures,
+        model_dir, object_set.value, episodes, method.value, cfg, seed=seed, max_failures=max_failures,
         image_size=parse_image_size(image_size), out=out, preset=_base_preset(preset.value), force=force, device=device, log=log,
     )  # fmt: skip
     if json_out:

@@ -9,10 +9,19 @@ import typer
 
 from ..common.cli_support import err_console, handle_errors, print_json
 from ..common.errors import UsageError
-from .choices import PRECISION_HELP, PrecisionChoice, config_options, preset_choice, preset_help
+from .choices import (
+    PRECISION_HELP,
+    PrecisionChoice,
+    config_options,
+    model_option,
+    preset_choice,
+    preset_help,
+    resolve_grasp_model,
+)
 
 PresetChoice = preset_choice("transfer")
 CONFIG_OPTION, OVERRIDE_OPTION = config_options()
+MODEL_OPTION = model_option()
 
 
 def _backbone_path(text: str) -> Path | None:
@@ -96,7 +105,7 @@ def transfer(
 
 @handle_errors
 def heatmap(
-    model: Path = typer.Option(..., "--model", help="Grasp model run folder (from `graspnerf transfer`)."),
+    model: str | None = MODEL_OPTION,  # type: ignore[assignment]
     data: str = typer.Option(..., "--data", help="Dataset REF holding the scene."),
     scene: int = typer.Option(..., "--scene", min=0, help="Scene index in the dataset."),
     views: int = typer.Option(3, "--views", min=1, max=3, help="1: front camera only; 3: Σ over the three cameras."),
@@ -140,8 +149,9 @@ def heatmap(
                 f"--section-at {section_at!r} is not X,Y in metres", hint="e.g. --section-at 0.46,-0.09"
             ) from exc
         at = (x, y)
+    log = None if json_out else (lambda msg: err_console.print(msg, highlight=False))
     summary = render_heatmap(
-        model, data, scene, views=views, png=png, resolution=resolution, z=z, z_levels=z_levels, section=section,
+        resolve_grasp_model(model, log), data, scene, views=views, png=png, resolution=resolution, z=z, z_levels=z_levels, section=section,
         section_at=at, device=device,
     )  # fmt: skip
     if json_out:

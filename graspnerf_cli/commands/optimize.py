@@ -9,7 +9,7 @@ import typer
 
 from ..common.cli_support import console, err_console, handle_errors, print_json
 from ..common.errors import UsageError
-from .choices import PRECISION_HELP, PrecisionChoice, config_options, preset_choice
+from .choices import PRECISION_HELP, PrecisionChoice, config_options, model_option, preset_choice, resolve_grasp_model
 
 
 class MethodChoice(str, Enum):
@@ -39,6 +39,7 @@ def _scenes(text: str | None) -> list[int] | None:
         ) from exc
 
 
+MODEL_OPTION = model_option()
 OPT_PRESET_HELP = (
     "smoke: 256 candidates; cpu: 2048, halving 2,4,6,8, polish 4 mm; paper: 8192; quick: the quickstart's (cpu, 4096)."
 )
@@ -59,6 +60,20 @@ def _config(preset: str, config: Path | None, override: list[str], **flags):
     return build_config("optimize", preset, config_file=config, overrides=override, **flags)
 
 
+def _top_table(where: str, sc):
+    """The last recorded top five as a table: rank, position, Θ, approach direction."""
+    from rich.table import Table
+
+    top = sc.records[max(sc.records, key=int)]
+    table = Table(title=f"{where}: top grasps (world frame; 1 = the grasp to execute)")
+    for col in ("rank", "x (m)", "y (m)", "z (m)", "Θ", "approach d"):
+        table.add_column(col, justify="right")
+    for rank, g in enumerate(top, 1):
+        d = ", ".join(f"{c:.0f}" for c in g.d)
+        table.add_row(str(rank), *(f"{c:.4f}" for c in g.x), f"{g.score:.3f}", f"({d})")
+    return table
+
+
 def _base_preset(preset: str) -> str:
     """The base preset a registry preset starts from: what evaluate and declutter record."""
     from ..presets import get_preset
@@ -72,11 +87,14 @@ def _log(quiet: bool):
 
 @handle_errors
 def optimize(
-    model: Path = typer.Option(..., "--model", help="Grasp model run folder (from `graspnerf transfer`)."),
+    model: str | None = MODEL_OPTION,  # type: ignore[assignment]
     data: str | None = typer.Option(None, "--data", help="Dataset REF whose scenes to optimise on."),
     scenes: str | None = typer.Option(None, "--scenes", help="Scene indices, e.g. 0,3,5 (default: all)."),
     observation: list[Path] = typer.Option(
-        [], "--observation", help="Image files (PNG/JPG) plus one camera file (.json/.npz with K, extrinsics)."
+        [],
+        "--observation",
+        help="An observation folder (images + cameras.json), or image files (PNG/JPG) plus one camera file "
+        "(.json/.npz with K, extrinsics); docs/OBSERVATION.md.",
     ),
     views: int | None = typer.Option(None, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i) (default)."),
     method: MethodChoice | None = typer.Option(None, "--method", help="gradient (default), random or cem."),
@@ -94,6 +112,9 @@ def optimize(
     config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
     override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
     out: Path | None = typer.Option(None, "--out", help="Write the grasps: FILE.json, or FILE.h5 for many scenes."),
+    png: Path | None = typer.Option(
+        None, "--png", help="Draw the top five on the images (an observation, or --data with one --scenes N)."
+    ),
     force: bool = typer.Option(False, "--force", help="Redo even if --out holds this exact result."),
     device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
     json_out: bool = typer.Option(False, "--json", help="Print the grasps as JSON on stdout."),
@@ -107,8 +128,8 @@ def optimize(
         nms_mm=nms_mm, polish_mm=polish_mm, precision=precision.value if precision else None,
     )  # fmt: skip
     output, status = optimize_grasps(
-        model, cfg, data_ref=data, scenes=_scenes(scenes), observation=observation or None, out=out,
-        force=force, device=device, log=_log(json_out),
+        resolve_grasp_model(model, _log(json_out)), cfg, data_ref=data, scenes=_scenes(scenes),
+        observation=observation or None, out=out, force=force, device=device, log=_log(json_out), png=png,
     )  # fmt: skip
     if json_out:
         print_json(output.model_dump(mode="json"))
@@ -116,18 +137,22 @@ def optimize(
     for sc in output.scenes:
         b = sc.best
         where = "observation" if sc.scene is None else f"scene {sc.scene}"
-        console.print(
-            f"{where}: best grasp x = ({b.x[0]:.4f}, {b.x[1]:.4f}, {b.x[2]:.4f}) m, "
-            f"d = ({b.d[0]:.0f}, {b.d[1]:.0f}, {b.d[2]:.0f}), Θ = {b.score:.3f}",
-            highlight=False,
-        )
-    if out is not None:  # the last line on stdout is the file written
-        typer.echo(str(out))
+        if len(output.scenes) > 1:
+            console.print(
+                f"{where}: best grasp x = ({b.x[0]:.4f}, {b.x[1]:.4f}, {b.x[2]:.4f}) m, "
+                f"d = ({b.d[0]:.0f}, {b.d[1]:.0f}, {b.d[2]:.0f}), Θ = {b.score:.3f}",
+                highlight=False,
+            )
+        else:
+            console.print(_top_table(where, sc))
+    written = [str(p) for p in (png, out) if p is not None]
+    if written:  # the last line on stdout is the file written (--out when given)
+        typer.echo(written[-1])
 
 
 @handle_errors
 def evaluate(
-    model: Path = typer.Option(..., "--model", help="Grasp model run folder (from `graspnerf transfer`)."),
+    model: str | None = MODEL_OPTION,  # type: ignore[assignment]
     data: str = typer.Option(..., "--data", help="Labelled test dataset REF (with ground-truth top faces)."),
     views: int | None = typer.Option(None, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i) (default)."),
     method: MethodChoice | None = typer.Option(
@@ -168,7 +193,7 @@ def evaluate(
         nms_mm=nms_mm, polish_mm=polish_mm, precision=precision.value if precision else None,
     )  # fmt: skip
     result = run_evaluate(
-        model, data, out, cfg, preset=_base_preset(preset.value), scenes=_scenes(scenes), force=force, device=device,
+        resolve_grasp_model(model, _log(json_out)), data, out, cfg, preset=_base_preset(preset.value), scenes=_scenes(scenes), force=force, device=device,
         log=_log(json_out), progress=not json_out,
     )  # fmt: skip
     if not result.main_process:

@@ -27,14 +27,18 @@ def optimize_grasps(
     device: str = "auto",
     store: Path | None = None,
     log: Callable[[str], None] = print,
+    png: Path | None = None,
 ) -> tuple[GraspsOutput, str]:
-    """Returns (output, 'skip' | 'fresh'); writes ``out`` (JSON, or HDF5 for *.h5) if given."""
+    """Returns (output, 'skip' | 'fresh'); writes ``out`` (JSON, or HDF5 for *.h5) if given, and with
+    ``png`` the top five of an observation (or of one dataset scene) drawn on its images."""
     from ..common.torch_utils import pick_device
     from ..data import open_dataset
     from ..inference.load import load_grasp_model
 
     if (data_ref is None) == (not observation):
         raise UsageError("give either --data or --observation", hint="see `graspnerf optimize --help`")
+    if png is not None and data_ref is not None and (scenes is None or len(scenes) != 1):
+        raise UsageError("--png draws one scene", hint="give --observation, or --data with --scenes N")
     lineage = read_lineage(model_dir)
     model_link = {"path": lineage.path, "fingerprint": lineage.fingerprint}
     if observation:
@@ -67,7 +71,9 @@ def optimize_grasps(
         fp = fingerprint({"model": lineage.fingerprint, "source": key, "config": cfg.model_dump(mode="json")})
         if out is not None and not force and existing_fingerprint(out) == fp:
             log(f"optimize: {out} is up to date (same model, input and config); skipped (--force redoes it)")
-            return _read(out), "skip"
+            output = _read(out)
+            _overlay(png, obs, ds, chosen if ds is not None else None, output)
+            return output, "skip"
         model, _ = load_grasp_model(Path(model_dir), pick_device(device))
         results = []
         if obs is not None:
@@ -83,13 +89,29 @@ def optimize_grasps(
                 )
                 results.append(scene_grasps(i, res, cfg))
                 log(f"optimize: scene {n}/{len(chosen)} (#{i}) best x = {results[-1].best.x}")
+        output = GraspsOutput(fingerprint=fp, model=model_link, source=source, config=cfg, scenes=results)
+        _overlay(png, obs, ds, chosen if ds is not None else None, output)
     finally:
         if ds is not None:
             ds.close()
-    output = GraspsOutput(fingerprint=fp, model=model_link, source=source, config=cfg, scenes=results)
     if out is not None:
         write_output(out, output)
     return output, "fresh"
+
+
+def _overlay(png: Path | None, obs, ds, chosen: list[int] | None, output: GraspsOutput) -> None:
+    """``--png``: the last record's top grasps drawn on the images they were found from."""
+    if png is None:
+        return
+    from .overlay import write_grasp_overlay
+
+    sc = output.scenes[0]
+    top = sc.records[max(sc.records, key=int)]
+    if obs is not None:
+        write_grasp_overlay(png, obs.rgb, obs.intrinsics, obs.extrinsics, top)
+    else:
+        scene = ds[chosen[0]]
+        write_grasp_overlay(png, scene.rgb, scene.intrinsics, scene.extrinsics, top)
 
 
 def _model_image_size(model_dir: Path) -> tuple[int, int] | None:

@@ -154,6 +154,9 @@ def read_lineage(run_dir: Path) -> ModelLineage:
             f"grasp model run {run.path} does not exist", hint="pass a folder written by `graspnerf transfer`"
         )
     kind = run.read_manifest_json().get("kind")
+    shipped = _shipped_lineage(run) if kind == "grasp_model" else None
+    if shipped is not None:
+        return shipped
     if kind == "grasp_ensemble":
         return _ensemble_lineage(run)
     if kind == "pick_model":
@@ -194,6 +197,25 @@ def read_lineage(run_dir: Path) -> ModelLineage:
         backbone_datasets=bds,
         **grasp,
     )
+
+
+SHIPPED_CARD = "card.json"  # beside a shipped model's manifest (graspnerf_cli/models/)
+
+
+def _shipped_lineage(run: RunDir) -> ModelLineage | None:
+    """A model shipped in the package carries its lineage in its card (read where its datasets and
+    backbone run still existed), since neither travels with it; its files' hashes are checked on
+    load (`models.resolve_model`)."""
+    import json
+
+    card = run.path / SHIPPED_CARD
+    if not card.is_file():
+        return None
+    try:
+        lineage = json.loads(card.read_text(encoding="utf-8")).get("lineage")
+        return ModelLineage.model_validate({**lineage, "path": str(run.path)}) if lineage else None
+    except (ValueError, TypeError, AttributeError) as exc:
+        raise ValidationError(f"{card} holds no valid lineage: {exc}", hint="reinstall graspnerf") from exc
 
 
 def _ensemble_lineage(run: RunDir) -> ModelLineage:

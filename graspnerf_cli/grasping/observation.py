@@ -216,14 +216,84 @@ def _order_images(images: list[Path], names: object, path: Path) -> list[Path]:
     return [by_name[Path(n).name] for n in names]
 
 
+OBSERVATION_FOLDER_FILES = ("cameras.json", "cameras.npz")
+
+
+def expand_observation(files: list[Path]) -> list[Path]:
+    """``--observation DIR`` -> the camera file in DIR (cameras.json or cameras.npz) and the images its
+    ``images`` field names, in that order; files are returned unchanged."""
+    files = [Path(f) for f in files]
+    if not any(f.is_dir() for f in files):
+        return files
+    if len(files) != 1:
+        raise UsageError("--observation takes one folder, or image and camera files, not both")
+    folder = files[0]
+    cams = [folder / n for n in OBSERVATION_FOLDER_FILES if (folder / n).is_file()]
+    if len(cams) != 1:
+        raise UsageError(
+            f"observation folder {folder} must hold exactly one of {', '.join(OBSERVATION_FOLDER_FILES)}",
+            hint="see docs/OBSERVATION.md (graspnerf datasets export-observation writes such a folder)",
+        )
+    data = _read_cameras(cams[0])
+    if cams[0].suffix == ".npz" and "rgb" in data and "images" not in data:
+        return cams
+    names = data.get("images")
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise ValidationError(
+            f"{cams[0]}: field 'images' must list the image files of the folder, one per camera, in camera order",
+            hint='add e.g. "images": ["front.png", "left.png", "right.png"]',
+        )
+    return [folder / Path(n).name for n in names] + cams
+
+
+def write_observation(
+    folder: Path, rgb: np.ndarray, K: np.ndarray, E: np.ndarray, workspace, names: tuple[str, ...]
+) -> Path:
+    """An observation folder `load_observation` reads back: one PNG per view and cameras.json
+    (world-to-camera poses, intrinsics, the images' names, the workspace). Written beside and renamed
+    into place, so an interrupted export leaves no half folder."""
+    import os
+    import shutil
+    import tempfile
+
+    import cv2
+
+    folder = Path(folder)
+    if folder.exists():
+        raise UsageError(f"--out {folder} already exists", hint="choose a new folder")
+    images = [f"{n}.png" for n in names]
+    doc = {
+        "extrinsics": "world_to_camera",
+        "images": images,
+        "intrinsics": np.asarray(K, np.float64).tolist(),
+        "poses": np.asarray(E, np.float64).tolist(),
+        "workspace": {"low": [float(v) for v in workspace[0]], "high": [float(v) for v in workspace[1]]},
+    }
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    try:
+        for name, img in zip(images, rgb, strict=True):
+            ok, buf = cv2.imencode(".png", cv2.cvtColor(np.asarray(img), cv2.COLOR_RGB2BGR))
+            (tmp / name).write_bytes(buf.tobytes())
+        (tmp / "cameras.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp's folder is private; the observation is not
+        os.rename(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return folder
+
+
 def load_observation(
     files: list[Path], *, image_size: tuple[int, int] | None = None, log: Callable[[str], None] | None = None
 ) -> Observation:
     """Images + one camera file (or one .npz with rgb) -> Observation; bad input is a one-line error.
 
     ``image_size`` (H, W): the model's; images of another size are resized to it (K scaled), and
-    ``log`` says so in one line."""
-    files = [Path(f) for f in files]
+    ``log`` says so in one line. ``files`` may be one observation folder (`expand_observation`)."""
+    files = expand_observation(files)
     for f in files:
         if not f.is_file():
             raise UsageError(f"observation file {f} does not exist")
