@@ -7,8 +7,10 @@ does not wait: it fails at once with a UsageError (exit 2) naming the holder's p
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
+import stat
 import time
 from pathlib import Path
 
@@ -33,9 +35,16 @@ class FolderLock:
         if self.fd is not None:
             return self
         try:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            # O_NOFOLLOW: a symbolic link planted as .lock must not make us truncate whatever it points at
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW, 0o644)
         except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise _not_a_lock_file(self.path, "a symbolic link") from exc
             raise UsageError(f"cannot create lock file in {self.folder}: {exc.strerror}") from exc
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:
+            os.close(fd)
+            raise _not_a_lock_file(self.path, "not a regular file" if not stat.S_ISREG(st.st_mode) else "a hard link")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -64,6 +73,13 @@ class FolderLock:
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+def _not_a_lock_file(path: Path, what: str) -> UsageError:
+    return UsageError(
+        f"lock file {path} is {what}; refusing to write through it",
+        hint="delete it (graspnerf creates its own), or choose another output",
+    )
 
 
 def _wait_for_pid(fd: int, tries: int = 20, pause_s: float = 0.01) -> int | None:

@@ -36,6 +36,9 @@ def runs_root() -> Path:
 
 
 RUN_MARKER = ".graspnerf-run.json"  # written when a stage starts a fresh run: {"kind": ..., "fingerprint": ...}
+# The temporary that atomic_path writes the marker to (tempfile.mkstemp's prefix and suffix): a kill between
+# writing and renaming it leaves one behind, in a folder that held nothing else (it was just cleared).
+_MARKER_TMP = re.compile(r"\." + re.escape(RUN_MARKER) + r"\.[A-Za-z0-9_]+\.tmp")
 WEIGHTS = "weights.safetensors"
 METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
@@ -198,8 +201,8 @@ class RunDir:
         if not self.path.is_dir():
             raise UsageError(f"--out {self.path} is a file, not a run folder", hint="choose a folder for --out")
         names = {c.name for c in self.path.iterdir()} - {LOCK_NAME}
-        if not names:
-            return
+        if not {n for n in names if not self._is_marker_tmp(n)}:
+            return  # empty, or only a marker temporary left by a kill just after the folder was cleared
         if MANIFEST in names:
             try:
                 found = json.loads(self.manifest_path.read_text(encoding="utf-8")).get("kind")
@@ -231,12 +234,27 @@ class RunDir:
         except (OSError, UnicodeDecodeError, ValueError):
             return None
 
+    def _is_marker_tmp(self, name: str) -> bool:
+        """A leftover temporary of the run marker: its name, and a small regular file (not a link or folder)."""
+        if not _MARKER_TMP.fullmatch(name):
+            return False
+        child = self.path / name
+        return child.is_file() and not child.is_symlink() and child.stat().st_size <= 4096
+
     def _legacy_unfinished(self, names: set[str]) -> bool:
-        """An unfinished run written before run markers existed: only run files, and checkpoints."""
+        """An unfinished run written before run markers existed: only run files, and a latest checkpoint
+        that graspnerf wrote (a weights-only dict recording a fingerprint), never recognised by names alone."""
         known = {WEIGHTS, METRICS, CHECKPOINTS, "results.jsonl"}
-        return self.latest_checkpoint_path() is not None and all(
-            n in known or (n.startswith(".") and n.endswith(".tmp")) for n in names
-        )
+        if not all(n in known or (n.startswith(".") and n.endswith(".tmp")) for n in names):
+            return False
+        path = self.latest_checkpoint_path()
+        if path is None or path.is_symlink() or not path.is_file():
+            return False
+        try:
+            ckpt = self.load_checkpoint(path)
+        except ValidationError:
+            return False
+        return isinstance(ckpt, dict) and isinstance(ckpt.get("fingerprint"), str)
 
     # -- checkpoints ---------------------------------------------------------------------------
     def checkpoint_paths(self) -> list[Path]:

@@ -1,0 +1,98 @@
+"""Files graspnerf writes never land on files it does not own: lock files that are links, leftovers of a
+kill, outputs (--out, --png) aimed at the store or a run folder, and schema export's folder."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+import torch
+from grasp_fixtures import invoke
+
+from graspnerf_cli.common.errors import UsageError
+from graspnerf_cli.common.locks import FolderLock
+from graspnerf_cli.common.runs import RUN_MARKER, RunDir
+
+GEN = ["gen-scenes", "--set", "single", "--episodes", "1", "--image-size", "64x80"]
+
+
+def _victim(tmp_path: Path) -> Path:
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious\n")
+    return victim
+
+
+@pytest.mark.parametrize("link", ["symlink", "hardlink"])
+def test_a_lock_file_that_is_a_link_is_refused_and_its_target_kept(tmp_path, link):
+    victim = _victim(tmp_path)
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (os.symlink if link == "symlink" else os.link)(victim, folder / ".lock")
+    with pytest.raises(UsageError, match="lock file .* is a (symbolic|hard) link"):
+        FolderLock(folder).acquire()
+    with pytest.raises(UsageError, match="refusing to write through it"):
+        RunDir(folder).prepare("fp", kind="backbone", force=True, resume=False)
+    assert victim.read_text() == "precious\n"
+
+
+def test_gen_scenes_refuses_a_symlinked_lock_in_the_dataset_folder(tmp_path):
+    victim = _victim(tmp_path)
+    store = tmp_path / "store"
+    (store / "single-train").mkdir(parents=True)
+    (store / "single-train" / ".lock").symlink_to(victim)
+    res = invoke(*GEN, "--out", store)
+    assert res.exit_code == 2, res.output
+    assert "is a symbolic link" in res.stderr and "Traceback" not in res.output
+    assert victim.read_text() == "precious\n"
+    assert sorted(p.name for p in (store / "single-train").iterdir()) == [".lock"]
+
+
+def test_a_marker_temporary_left_by_a_kill_is_cleaned_and_the_run_proceeds(tmp_path):
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / ".lock").write_text("")
+    # what a SIGKILL between writing the marker's temporary and renaming it leaves behind
+    (folder / f".{RUN_MARKER}.k2x_9abc.tmp").write_text('{"kind": "eval"')
+    run = RunDir(folder)
+    assert run.prepare("fp", kind="eval", force=False, resume=False) == "fresh"
+    run.release()
+    assert sorted(p.name for p in folder.iterdir()) == sorted([".lock", RUN_MARKER])
+    assert json.loads((folder / RUN_MARKER).read_text())["kind"] == "eval"
+
+
+def test_a_folder_named_like_a_marker_temporary_is_not_deleted(tmp_path):
+    folder = tmp_path / "run"
+    keep = folder / f".{RUN_MARKER}.abcdefgh.tmp"
+    keep.mkdir(parents=True)
+    (keep / "notes.txt").write_text("x")
+    with pytest.raises(UsageError, match="not empty"):
+        RunDir(folder).prepare("fp", kind="backbone", force=True, resume=False)
+    assert (keep / "notes.txt").read_text() == "x"
+
+
+@pytest.mark.parametrize("checkpoint", ["not a checkpoint", "tensors without a fingerprint"])
+def test_force_keeps_a_user_folder_that_only_looks_like_an_old_unfinished_run(tmp_path, checkpoint):
+    folder = tmp_path / "mine"
+    (folder / "checkpoints").mkdir(parents=True)
+    (folder / "metrics.jsonl").write_text('{"step": 1}\n')
+    ckpt = folder / "checkpoints" / "ckpt-1.pt"
+    if checkpoint == "not a checkpoint":
+        ckpt.write_bytes(b"my own data")
+    else:
+        torch.save({"w": torch.zeros(2)}, ckpt)
+    before = ckpt.read_bytes()
+    with pytest.raises(UsageError, match="refusing to delete"):
+        RunDir(folder).prepare("fp", kind="backbone", force=True, resume=False)
+    assert ckpt.read_bytes() == before and (folder / "metrics.jsonl").is_file()
+
+
+def test_an_old_unfinished_run_is_recognised_by_its_checkpoint(tmp_path):
+    folder = tmp_path / "old"
+    (folder / "checkpoints").mkdir(parents=True)
+    (folder / "metrics.jsonl").write_text('{"step": 1}\n')
+    torch.save({"step": 1, "fingerprint": "fp", "model": {}}, folder / "checkpoints" / "ckpt-00000001.pt")
+    run = RunDir(folder)
+    assert run.prepare("fp", kind="backbone", force=False, resume=True) == "resume"
+    run.release()
