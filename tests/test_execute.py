@@ -126,7 +126,7 @@ def test_execute_is_deterministic_and_cli_json_matches(multi_dataset, dataset_st
     doc = json.loads(res.stdout)
     assert doc["success"] is True and doc["object_name"] == CATALOG[pl.shape].name
     assert doc["contact_point"] == pytest.approx(a["contact_point"])
-    miss = invoke("execute", "--data", multi_dataset.path, "--scene", 0, "--grasp", 0.3, 0.2, 0.2)
+    miss = invoke("execute", "--data", multi_dataset.path, "--scene", 0, "--grasp", 0.3, 0.2, 0.12)
     assert miss.exit_code == 0 and "no contact" in miss.stdout
 
 

@@ -96,3 +96,34 @@ def test_an_old_unfinished_run_is_recognised_by_its_checkpoint(tmp_path):
     run = RunDir(folder)
     assert run.prepare("fp", kind="backbone", force=False, resume=True) == "resume"
     run.release()
+
+
+def _no_file_writes() -> None:
+    """In the child: every file write fails with EFBIG, exactly where a read-only or full store fails."""
+    import resource
+    import signal
+
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (0, 0))
+
+
+def test_a_store_that_cannot_be_written_is_verified_without_the_cache(tmp_path, multi_dataset):
+    import shutil
+    import subprocess
+    import sys
+
+    store = tmp_path / "store"
+    shutil.copytree(multi_dataset.path, store / "multi-B-train" / "v1")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1]), "OMP_NUM_THREADS": "1"}
+    args = ["execute", "--data", "multi-B-train", "--scene", "0", "--grasp", "0.5", "0.0", "0.05"]
+    env["GRASPNERF_DATASETS"] = str(store)
+    for _ in range(2):  # nothing is remembered: the second open hashes and warns again
+        res = subprocess.run(
+            [sys.executable, "-m", "graspnerf_cli", *args], env=env, capture_output=True, text=True,
+            preexec_fn=_no_file_writes, timeout=300,
+        )  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        warnings = [ln for ln in res.stderr.splitlines() if "verification cache" in ln]
+        assert len(warnings) == 1 and warnings[0].startswith("warning: cannot write"), res.stderr
+        assert "Traceback" not in res.stderr
+    assert not (store / ".verified-shards.json").exists()

@@ -15,6 +15,7 @@ from grasp_fixtures import invoke, json_out
 from graspnerf_cli.baselines.heightmap import Grid, scene_heightmap
 from graspnerf_cli.baselines.pick_config import resolve_pick_config
 from graspnerf_cli.baselines.transporter import label_cell, peaks, se2_augment
+from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.grasping.eval_manifest import EvalManifest
 from graspnerf_cli.grasping.evaluate import read_results
@@ -134,6 +135,12 @@ def test_bad_input_exits_2(single_dataset, smoke_grasp_model, tmp_path):
     for shard in nodepth.glob("shard-*.h5"):
         with h5py.File(shard, "r+") as f:
             f["depth"][...] = 0
+    manifest = json.loads((nodepth / "manifest.json").read_text())  # hashes match: only the depth is missing
+    for entry in manifest["shards"]:
+        shard = nodepth / entry["file"]
+        entry.update(sha256=sha256_file(shard), bytes=shard.stat().st_size)
+    manifest["totals"]["bytes"] = sum(e["bytes"] for e in manifest["shards"])
+    (nodepth / "manifest.json").write_text(json.dumps(manifest))
     res = invoke(*base, "--data", nodepth, "--out", tmp_path / "a")
     assert res.exit_code == 2 and "no depth" in res.stderr and res.stderr.startswith("error:")
     res = invoke(*base, "--data", single_dataset.path, "--set", "pixel_mm=13", "--out", tmp_path / "b")

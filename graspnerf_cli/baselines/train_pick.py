@@ -78,7 +78,7 @@ def train_pick(req: PickRequest) -> StageResult:
 
     cfg = req.config
     dev = pick_device(req.device)
-    with open_dataset(req.data, store=req.store) as ds:
+    with open_dataset(req.data, store=req.store, verify_bytes=True) as ds:
         check_has_depth(ds)
         n = len(ds) if req.demos is None else req.demos
         if not 1 <= n <= len(ds):

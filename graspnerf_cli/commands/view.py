@@ -74,7 +74,7 @@ def view(
     else:
         from ..data.reader import open_dataset
 
-        with open_dataset(data, out if out is not None else default_store()) as ds:
+        with open_dataset(data, out if out is not None else default_store(), verify_bytes=True) as ds:
             sc, ev = view3d.scene_content(ds, scene), None
             stem = f"view-{ds.ref.replace('@', '-')}-scene{scene}"
     if save is None and not spawn:

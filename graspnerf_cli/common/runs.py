@@ -20,7 +20,15 @@ from pydantic import BaseModel
 from pydantic import ValidationError as PydanticValidationError
 
 from .atomic import atomic_path, ensure_writable_dir, write_bytes_atomic, write_json_atomic, write_text_atomic
-from .errors import CheckpointError, StorageError, UsageError, ValidationError, one_line, storage_failure
+from .errors import (
+    CheckpointError,
+    DataCorruptionError,
+    StorageError,
+    UsageError,
+    ValidationError,
+    one_line,
+    storage_failure,
+)
 from .locks import LOCK_NAME, FolderLock
 from .run_manifest import RunManifest, schema_version_problem
 
@@ -414,8 +422,23 @@ def load_safetensors(path: Path) -> dict[str, Any]:
     from safetensors.torch import load_file
 
     try:
-        return load_file(str(path))
+        tensors = load_file(str(path))
     except FileNotFoundError as exc:
         raise UsageError(f"weights file {path} does not exist") from exc
     except (SafetensorError, OSError) as exc:
         raise ValidationError(f"weights file {path} is corrupt: {exc}") from exc
+    check_finite(tensors, f"weights file {path}")
+    return tensors
+
+
+def check_finite(tensors: dict[str, Any], where: str) -> None:
+    """DataCorruptionError (exit 3) naming the first floating-point tensor that holds NaN or an infinity:
+    a model with such weights gives NaN scores (or crashes in grid_sample) instead of failing."""
+    import torch
+
+    for name, t in tensors.items():
+        if torch.is_tensor(t) and t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise DataCorruptionError(
+                f"{where}: tensor {name!r} holds NaN or infinite values",
+                hint="the file was damaged or written by a diverged run; re-run the stage that wrote it",
+            )

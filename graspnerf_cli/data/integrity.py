@@ -5,7 +5,8 @@ Hashing is done once per shard file: a successful check is recorded in ``<store>
 under the shard's absolute path with its (size, mtime_ns, ctime_ns, inode) and the sha256 it matched. A later open
 whose stat and manifest hash are the same skips the hash; any change to the file (a rewrite, a copy, a
 touch) changes the stat and the shard is hashed again. The cache is an optimisation only: when it cannot
-be read or written (a read-only store) every open hashes, and nothing fails because of it.
+be read or written (a read-only store) every open hashes, with a one-line warning, and nothing fails
+because of it.
 Cost: docs/RELIABILITY.md.
 """
 
@@ -13,11 +14,12 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
 from ..common.atomic import sha256_file, write_json_atomic
-from ..common.errors import DataCorruptionError
+from ..common.errors import DataCorruptionError, StorageError
 from .manifest import DatasetManifest
 from .store import DatasetRef, shard_path
 
@@ -87,5 +89,10 @@ def _write_cache(path: Path, cache: dict[str, Any]) -> None:
     kept = {k: v for k, v in cache.items() if os.path.exists(k)}
     try:
         write_json_atomic(path, {"version": _CACHE_VERSION, "shards": dict(sorted(kept.items()))})
-    except OSError:
-        pass  # a read-only store: the check was done; it is simply not remembered
+    except (OSError, StorageError) as exc:  # a read-only or full store: the check was done, not remembered
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc).rsplit(": ", 1)[-1]
+        warnings.warn(
+            f"cannot write the verification cache {path} ({reason}): the shards were checked, and will be "
+            "hashed again on every open",
+            stacklevel=2,
+        )

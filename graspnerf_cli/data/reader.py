@@ -169,6 +169,12 @@ class Dataset:
                 f"{self.path / name}: cannot read scene {local}: {exc}",
                 hint=f"run `graspnerf datasets verify {self.ref}`",
             ) from exc
+        for f in FIELDS:  # the metadata was checked when the shard was opened; images as they are read
+            if f.image and f.dtype.kind == "f" and not np.isfinite(values[f.name]).all():
+                raise DataCorruptionError(
+                    f"{self.path / name}: scene {local}: {f.name} holds NaN or infinite values",
+                    hint=f"run `graspnerf datasets verify {self.ref}`, then regenerate {self._ref.name}",
+                )
         return Scene(**values)
 
 

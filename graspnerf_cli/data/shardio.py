@@ -124,12 +124,34 @@ def _quiet_storage_failures(path: Path) -> Iterator[None]:
 H5_READ_ERRORS = (OSError, RuntimeError, KeyError, ValueError)
 
 
-def structure_problems(h5: h5py.File, *, scenes: int, image_size: tuple[int, int]) -> list[str]:
-    """Everything wrong with an open shard's layout (empty list: fine). Reads metadata only."""
+def structure_problems(h5: h5py.File, *, scenes: int, image_size: tuple[int, int], images: bool = False) -> list[str]:
+    """Everything wrong with an open shard (empty list: fine): its layout, then NaN or infinite values in
+    its per-scene metadata (cameras, objects, grasp labels: a few hundred bytes a scene) and, with
+    ``images``, in its depth images (those are read whole: `datasets verify`, gen-scenes' resume; a
+    reader checks each scene's depth as it reads it instead)."""
     try:
-        return _structure_problems(h5, scenes, image_size)
+        problems = _structure_problems(h5, scenes, image_size)
+        return problems or non_finite_problems(h5, images=images)
     except H5_READ_ERRORS as exc:
         return [f"HDF5 metadata is unreadable ({exc})"]
+
+
+def non_finite_problems(h5: h5py.File, *, images: bool) -> list[str]:
+    """One line per float dataset holding NaN or an infinity, naming the first scene that does."""
+    problems = []
+    for f in FIELDS:
+        if f.disk_dtype.kind != "f" or (f.image and not images):
+            continue
+        ds = h5[f.name]
+        first = None
+        if f.image:
+            first = next((i for i in range(ds.shape[0]) if not np.isfinite(ds[i]).all()), None)
+        else:
+            bad = ~np.isfinite(ds[()]).reshape(ds.shape[0], -1).all(axis=1)
+            first = int(np.argmax(bad)) if bad.any() else None
+        if first is not None:
+            problems.append(f"dataset {f.name!r} holds NaN or infinite values (scene {first} of the shard)")
+    return problems
 
 
 def _structure_problems(h5: h5py.File, scenes: int, image_size: tuple[int, int]) -> list[str]:

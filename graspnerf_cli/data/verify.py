@@ -70,7 +70,7 @@ def check_shard(folder: Path, entry: ShardEntry, image_size: tuple[int, int]) ->
         with h5py.File(path, "r") as h5:
             schema = h5.attrs.get(ATTR_SCHEMA)
             wrong_schema = schema is not None and int(schema) != SHARD_SCHEMA_VERSION
-            problems.extend(structure_problems(h5, scenes=entry.scenes, image_size=image_size))
+            problems.extend(structure_problems(h5, scenes=entry.scenes, image_size=image_size, images=True))
     except H5_READ_ERRORS as exc:
         problems.append(f"not a readable HDF5 file ({exc})")
     if wrong_schema:  # name the schema first: it says what to do

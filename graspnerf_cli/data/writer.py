@@ -202,7 +202,7 @@ def _shard_is_done(path: Path, cfg: GenerationConfig, index: int) -> bool:
         with h5py.File(path, "r") as h5:
             if h5.attrs.get(ATTR_FINGERPRINT) != cfg.fingerprint():
                 return False
-            return not structure_problems(h5, scenes=end - start, image_size=tuple(cfg.sim.image_size))
+            return not structure_problems(h5, scenes=end - start, image_size=tuple(cfg.sim.image_size), images=True)
     except H5_READ_ERRORS:
         return False
 

@@ -8,7 +8,23 @@ from typing import Any
 import numpy as np
 
 from ..common.errors import UsageError
+from ..sim.config import WorkspaceArrays
 from ..sim.execute import GraspOutcome, GripperConfig, check_direction, execute_grasp
+
+WORKSPACE_TOLERANCE = 1e-3
+"""m: how far a --grasp may lie outside the dataset's workspace (rounding of a printed position)."""
+
+
+def check_in_workspace(x: np.ndarray, workspace: WorkspaceArrays, ref: str) -> None:
+    """UsageError unless ``x`` lies in the workspace box (where the optimiser searches, and the scene is)."""
+    low, high = workspace
+    if np.all(x >= low - WORKSPACE_TOLERANCE) and np.all(x <= high + WORKSPACE_TOLERANCE):
+        return
+    box = " .. ".join("(" + ", ".join(f"{v:.3f}" for v in corner) + ")" for corner in (low, high))
+    raise UsageError(
+        f"--grasp {', '.join(f'{v:.4g}' for v in x)} lies outside the workspace of {ref}: {box} m",
+        hint="give a position inside the workspace (world frame, metres)",
+    )
 
 
 def execute_on_scene(
@@ -32,10 +48,11 @@ def execute_on_scene(
     if x.shape != (3,) or not np.all(np.isfinite(x)):
         raise UsageError(f"--grasp must be three finite numbers X Y Z, got {x.tolist()}")
     d = check_direction(d)
-    with open_dataset(data_ref, store=store) as ds:
+    with open_dataset(data_ref, store=store, verify_bytes=True) as ds:
         n = len(ds)
         if not 0 <= scene_index < n:
             raise UsageError(f"--scene {scene_index} is outside the dataset's 0..{n - 1}", hint=f"{ds.ref}")
+        check_in_workspace(x, ds.workspace, ds.ref)
         scene = ds[scene_index]
         ref, sim_cfg = str(ds.ref), ds.manifest.config.sim
     placements = scene_placements(scene)

@@ -366,7 +366,7 @@ def render_heatmap(
             f"{model_run} is a Transporter pick model: heatmap draws Θ of a NeRF grasp model",
             hint="pass a `graspnerf transfer` run",
         )
-    with open_dataset(data) as ds:
+    with open_dataset(data, verify_bytes=True) as ds:
         if len(ds) == 0:
             raise UsageError(f"dataset {ds.ref} is empty", hint="generate scenes with `graspnerf gen-scenes`")
         if not 0 <= scene_index < len(ds):
