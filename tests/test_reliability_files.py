@@ -127,3 +127,97 @@ def test_a_store_that_cannot_be_written_is_verified_without_the_cache(tmp_path, 
         assert len(warnings) == 1 and warnings[0].startswith("warning: cannot write"), res.stderr
         assert "Traceback" not in res.stderr
     assert not (store / ".verified-shards.json").exists()
+
+
+@pytest.fixture
+def owned(tmp_path, multi_dataset, smoke_grasp_model):
+    """A copy of a dataset store and of a grasp-model run: every file in them belongs to graspnerf."""
+    import shutil
+
+    store = tmp_path / "store"
+    shutil.copytree(multi_dataset.path, store / "multi-B-train" / "v1")
+    run = tmp_path / "model"
+    shutil.copytree(smoke_grasp_model, run)
+    files = sorted(p for p in [*store.rglob("*"), *run.rglob("*")] if p.is_file())
+    return store, run, {p: p.read_bytes() for p in files}
+
+
+def _target(owned, which: str) -> Path:
+    store, run, _ = owned
+    version = store / "multi-B-train" / "v1"
+    return {
+        "dataset manifest": version / "manifest.json",
+        "shard": version / "shard-00000.h5",
+        "new file in a version": version / "grasps.json",
+        "new file in a dataset folder": store / "multi-B-train" / "notes.png",
+        "run manifest": run / "manifest.json",
+        "weights": run / "weights.safetensors",
+        "new file in a run": run / "heatmap.png",
+    }[which]
+
+
+TARGETS = ["dataset manifest", "shard", "new file in a version", "new file in a dataset folder", "run manifest",
+           "weights", "new file in a run"]  # fmt: skip
+
+
+@pytest.mark.parametrize("which", TARGETS)
+def test_no_output_file_lands_in_the_store_or_a_run(owned, single_dataset, which):
+    store, run, before = owned
+    target = _target(owned, which)
+    data = single_dataset.path
+    commands = [
+        ["optimize", "--model", run, "--data", data, "--preset", "smoke", "--scenes", "0", "--out", target],
+        ["heatmap", "--model", run, "--data", data, "--scene", "0", "--png", target],
+        ["datasets", "show", "multi-B-train", "--out", store, "--scene", "0", "--png", target.with_suffix(".png")],
+    ]
+    for args in commands:
+        res = invoke(*args)
+        assert res.exit_code == 2, (args, res.output)
+        assert "refusing to write into it" in res.stderr and "Traceback" not in res.output
+    after = {p: p.read_bytes() for p in sorted(p for p in [*store.rglob("*"), *run.rglob("*")] if p.is_file())}
+    assert after == before
+
+
+def test_report_out_and_figures_do_not_write_into_a_run(owned, tmp_path):
+    from test_report import make_eval_run
+
+    ev = make_eval_run(tmp_path / "evals", "r1", task="so", head="single-grasp", backbone="no-NeRF", errors=[9.0])
+    manifest = (ev / "manifest.json").read_bytes()
+    for args in (["--out", ev / "manifest.json"], ["--out", ev / "table.md"], ["--figures", ev / "figs"]):
+        res = invoke("report", ev, *args)
+        assert res.exit_code == 2 and "refusing to write into it" in res.stderr, res.output
+    assert (ev / "manifest.json").read_bytes() == manifest and not (ev / "figs").exists()
+    res = invoke("report", ev, "--out", tmp_path / "table.md", "--figures", tmp_path / "figs")
+    assert res.exit_code == 0, res.output  # outside graspnerf's folders it writes as before
+
+
+def test_render_png_cannot_overwrite_a_shard(owned, smoke_backbone, multi_dataset):
+    store, _, before = owned
+    shard = store / "multi-B-train" / "v1" / "shard-00000.h5"
+    res = invoke("render", "--model", smoke_backbone, "--data", multi_dataset.path, "--scene", "0", "--png", shard)
+    assert res.exit_code == 2 and "refusing to write into it" in res.stderr, res.output
+    assert shard.read_bytes() == before[shard]
+
+
+@pytest.mark.parametrize("name", [".graspnerf-run.json", ".lock", ".verified-shards.json"])
+def test_graspnerf_bookkeeping_files_are_never_an_output(tmp_path, name):
+    from graspnerf_cli.common.outputs import check_output_file
+
+    with pytest.raises(UsageError, match="keeps for itself"):
+        check_output_file(tmp_path / name, "--png")
+
+
+def test_schema_export_deletes_only_the_schemas_it_wrote(tmp_path):
+    from graspnerf_cli.commands.schema_export import INDEX
+
+    out = tmp_path / "schemas"
+    mine = out / "mine.schema.json"
+    out.mkdir()
+    mine.write_text('{"title": "my own"}')
+    assert invoke("schema", "export", "--out", out).exit_code == 0
+    index = json.loads((out / INDEX).read_text())
+    (out / "retired.schema.json").write_text("{}")  # a schema an earlier export wrote, no longer produced
+    (out / INDEX).write_text(json.dumps({**index, "files": [*index["files"], "retired.schema.json"]}))
+    assert invoke("schema", "export", "--out", out).exit_code == 0
+    assert mine.read_text() == '{"title": "my own"}'
+    assert not (out / "retired.schema.json").exists()

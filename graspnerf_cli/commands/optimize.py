@@ -32,11 +32,20 @@ def _scenes(text: str | None) -> list[int] | None:
     if text is None:
         return None
     try:
-        return [int(s) for s in text.split(",") if s.strip()]
+        chosen = [int(s) for s in text.split(",") if s.strip()]
     except ValueError as exc:
         raise UsageError(
             f"--scenes {text!r} is not a comma-separated list of indices", hint="e.g. --scenes 0,3,5"
         ) from exc
+    if not chosen:
+        raise UsageError(f"--scenes {text!r} names no scene", hint="e.g. --scenes 0,3,5, or leave it out for all")
+    twice = sorted({i for i in chosen if chosen.count(i) > 1})
+    if twice:
+        raise UsageError(
+            f"--scenes {text!r} names scene {', '.join(map(str, twice))} more than once",
+            hint="each scene once: a repeated scene would count twice in the mean",
+        )
+    return chosen
 
 
 OPT_PRESET_HELP = (

@@ -30,11 +30,15 @@ def report(
 ) -> None:
     """Print Table 1 (best-success and lowest-from-5, mean mm; best of each row in bold) from eval runs,
     and the GSR/DR table from declutter runs."""
-    from ..common.atomic import write_text_atomic
+    from ..common.outputs import check_output_file, check_output_folder, output_path
     from ..reporting import declutter as declutter_report
     from ..reporting.runs import load_eval_runs
     from ..reporting.table import build_tables, render, to_markdown
 
+    if out is not None:
+        check_output_file(out, "--out")  # before any work; checked again as it is written
+    if figures is not None:
+        check_output_folder(figures, "--figures")
     eval_paths, declutter_runs = declutter_report.split_runs(runs)
     loaded = load_eval_runs(eval_paths) if eval_paths or not declutter_runs else []
     tables = build_tables(loaded, step=step) if loaded else []
@@ -64,7 +68,8 @@ def report(
             text_parts = [to_markdown(tables)] if loaded else []
             if declutter_runs:
                 text_parts.append(declutter_report.to_markdown(declutter_runs))
-        write_text_atomic(out, "\n".join(text_parts))
+        with output_path(out, "--out") as tmp:
+            tmp.write_text("\n".join(text_parts), encoding="utf-8")
     if figures is not None and loaded:
         from ..reporting.figures import write_figures
 

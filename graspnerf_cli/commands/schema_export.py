@@ -10,7 +10,8 @@ from pathlib import Path
 
 from pydantic import BaseModel
 
-from ..common.atomic import write_text_atomic
+from ..common.atomic import ensure_writable_dir, write_json_atomic, write_text_atomic
+from ..common.outputs import check_output_folder
 
 
 def manifest_models() -> dict[str, type[BaseModel]]:
@@ -52,17 +53,35 @@ def render_schemas() -> dict[str, str]:
     }
 
 
+INDEX = "index.json"
+"""Written beside the schemas: the files this export wrote. The next export deletes a schema that is no
+longer produced only if this index lists it, so a user's own ``*.schema.json`` in the folder is kept."""
+
+
+def _indexed(out_dir: Path) -> set[str]:
+    try:
+        data = json.loads((out_dir / INDEX).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return set()
+    files = data.get("files") if isinstance(data, dict) else None
+    return {f for f in files if isinstance(f, str) and "/" not in f} if isinstance(files, list) else set()
+
+
 def export_schemas(out_dir: Path) -> list[Path]:
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = Path(out_dir)
+    check_output_folder(out_dir, "--out")
+    ensure_writable_dir(out_dir)
     written = []
     wanted = render_schemas()
-    for stale in out_dir.glob("*.schema.json"):
-        if stale.name not in wanted:
+    for name in sorted(_indexed(out_dir) - set(wanted)):
+        stale = out_dir / name
+        if name.endswith(".schema.json") and stale.is_file() and not stale.is_symlink():
             stale.unlink()
     for name, text in wanted.items():
         path = out_dir / name
         write_text_atomic(path, text)
         written.append(path)
+    write_json_atomic(out_dir / INDEX, {"written_by": "graspnerf schema export", "files": sorted(wanted)})
     return written
 
 

@@ -79,6 +79,12 @@ def read_config_file(path: Path, what: str) -> dict[str, Any]:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError as exc:
         raise UsageError(f"--config {path} does not exist") from exc
+    except UnicodeDecodeError as exc:
+        raise UsageError(
+            f"--config {path} is not UTF-8 text (byte {exc.start})", hint="pass a JSON or YAML file"
+        ) from exc
+    except OSError as exc:  # a folder, an unreadable file
+        raise UsageError(f"cannot read --config {path}: {exc.strerror}", hint="pass a JSON or YAML file") from exc
     if path.suffix.lower() in (".yaml", ".yml"):
         import yaml
 

@@ -88,14 +88,25 @@ class RunDir:
         return self.manifest_path.is_file()
 
     def read_manifest_json(self) -> dict[str, Any]:
+        """The manifest as a JSON object; a missing one is a UsageError, anything unreadable a ValidationError."""
         try:
-            return json.loads(self.manifest_path.read_text(encoding="utf-8"))
+            data = json.loads(self.manifest_path.read_text(encoding="utf-8"))
         except FileNotFoundError as exc:
             raise UsageError(
                 f"{self.path} is not a finished run (no {MANIFEST})", hint="pass the folder a run wrote"
             ) from exc
         except json.JSONDecodeError as exc:
             raise ValidationError(f"{self.manifest_path} is not valid JSON: {exc.msg} at line {exc.lineno}") from exc
+        except UnicodeDecodeError as exc:
+            raise ValidationError(f"{self.manifest_path} is not UTF-8 text (byte {exc.start})") from exc
+        except OSError as exc:  # a folder named manifest.json, an unreadable file
+            raise ValidationError(f"cannot read {self.manifest_path}: {exc.strerror}") from exc
+        if not isinstance(data, dict):
+            raise ValidationError(
+                f"{self.manifest_path} holds a JSON {type(data).__name__}, not an object",
+                hint="pass the folder a run wrote",
+            )
+        return data
 
     def load_manifest(self, model: type[BaseModel]) -> BaseModel:
         """The manifest as ``model``; a `RunManifest` of another schema version is refused first."""

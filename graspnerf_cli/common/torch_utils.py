@@ -4,20 +4,32 @@ from __future__ import annotations
 
 import os
 import random
+import re
 
 import numpy as np
 
+DEVICE_PATTERN = re.compile(r"cpu|cuda(:\d+)?")
+
 
 def pick_device(name: str = "auto"):
+    """The torch device of ``--device``: auto, cpu, cuda or cuda:N; anything else is a UsageError."""
     import torch
+
+    from .errors import UsageError
 
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if not isinstance(name, str) or not DEVICE_PATTERN.fullmatch(name):
+        raise UsageError(f"--device {str(name)[:40]!r} is not a device", hint="use auto, cpu, cuda or cuda:N")
     if name.startswith("cuda") and not torch.cuda.is_available():
-        from .errors import UsageError
-
         raise UsageError(f"device '{name}' was asked for but CUDA is not available", hint="use --device cpu")
-    return torch.device(name)
+    dev = torch.device(name)
+    if dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise UsageError(
+            f"--device {name}: this machine has {torch.cuda.device_count()} CUDA device(s)",
+            hint="use cuda:0 .. cuda:N-1, or cuda",
+        )
+    return dev
 
 
 def seed_everything(seed: int) -> None:

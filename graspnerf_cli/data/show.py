@@ -8,8 +8,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..common.atomic import write_bytes_atomic
 from ..common.errors import UsageError
+from ..common.outputs import output_path
 from ..sim.cameras import project_points
 from .reader import Dataset, Scene
 
@@ -211,7 +211,8 @@ def write_scene_png(ds: Dataset, index: int, out: Path) -> tuple[int, int]:
     if not ok:
         raise UsageError(f"could not encode {out} as PNG")
     try:
-        write_bytes_atomic(out, buf.tobytes())
+        with output_path(out, "--png") as tmp:
+            tmp.write_bytes(buf.tobytes())
     except OSError as exc:
         raise UsageError(f"cannot write {out}: {exc.strerror}", hint="choose another --png path") from exc
     return picture.shape[0], picture.shape[1]

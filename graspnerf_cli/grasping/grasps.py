@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..common.atomic import fingerprint
 from ..common.errors import UsageError
+from ..common.outputs import check_output_file
 from .config import OptimizeConfig
 from .lineage import read_lineage
 from .observation import load_observation
@@ -65,6 +66,8 @@ def optimize_grasps(
             key = {"dataset": ds.fingerprint, "scenes": chosen}
             check_views(cfg, ds[chosen[0]].rgb.shape[0], f"dataset {ds.ref}")
         fp = fingerprint({"model": lineage.fingerprint, "source": key, "config": cfg.model_dump(mode="json")})
+        if out is not None:
+            check_output_file(out, "--out")  # before any work; write_output checks again as it writes
         if out is not None and not force and existing_fingerprint(out) == fp:
             log(f"optimize: {out} is up to date (same model, input and config); skipped (--force redoes it)")
             return _read(out), "skip"

@@ -29,6 +29,8 @@ from ..common.errors import UsageError, ValidationError
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg"}
 CONVENTIONS = ("world_to_camera", "camera_to_world")
+OPENCV_DISTORTION_SIZES = (4, 5, 8, 12, 14)
+"""How many distortion coefficients cv2.undistort takes per camera."""
 MAX_WORKSPACE_M = 5.0  # a tabletop workspace: anything larger is a unit error (mm?) or a typo
 MIN_WORKSPACE_M = 0.01
 IMAGE_TOLERANCE = 0.02  # a projected workspace corner may lie this share of the image size outside it
@@ -274,7 +276,17 @@ def load_observation(
     if "distortion" in data:
         import cv2
 
-        D = np.asarray(data["distortion"], dtype=np.float64).reshape(v, -1)
+        try:
+            D = np.asarray(data["distortion"], dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValidationError(f"{cam_path}: field 'distortion' must be a list of numbers per camera") from exc
+        if D.ndim == 1 and D.size % v == 0:
+            D = D.reshape(v, -1)
+        if D.ndim != 2 or D.shape[0] != v or D.shape[1] not in OPENCV_DISTORTION_SIZES:
+            raise ValidationError(
+                f"{cam_path}: field 'distortion' has shape {list(D.shape)}, expected [{v}, N]",
+                hint="N = 4, 5, 8, 12 or 14 OpenCV coefficients per camera (k1 k2 p1 p2 [k3 ...])",
+            )
         if not np.all(np.isfinite(D)):
             raise ValidationError(f"{cam_path}: field 'distortion' holds NaN or infinite values")
         rgb = np.stack([cv2.undistort(rgb[i], K[i], D[i]) for i in range(v)])

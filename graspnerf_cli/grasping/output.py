@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..common.atomic import atomic_path, write_text_atomic
+from ..common.outputs import output_path
 from .config import OptimizeConfig
 from .result import OptimizationResult
 
@@ -81,7 +81,8 @@ def existing_fingerprint(path: Path) -> str | None:
 
 def write_output(path: Path, out: GraspsOutput) -> None:
     if not is_hdf5(path):
-        write_text_atomic(path, out.model_dump_json(indent=2) + "\n")
+        with output_path(path, "--out") as tmp:
+            tmp.write_text(out.model_dump_json(indent=2) + "\n", encoding="utf-8")
         return
     import h5py
 
@@ -89,7 +90,7 @@ def write_output(path: Path, out: GraspsOutput) -> None:
     pos = np.array([[[g.x for g in sc.records[s]] for s in steps] for sc in out.scenes], dtype=np.float64)
     score = np.array([[[g.score for g in sc.records[s]] for s in steps] for sc in out.scenes], dtype=np.float64)
     header = out.model_dump(mode="json", exclude={"scenes"})
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    with output_path(path, "--out") as tmp, h5py.File(tmp, "w") as f:
         f.attrs["header"] = json.dumps(header)
         f.create_dataset("positions", data=pos)
         f.create_dataset("scores", data=score)

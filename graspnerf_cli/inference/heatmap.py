@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..common.atomic import atomic_path
 from ..common.errors import UsageError
+from ..common.outputs import check_output_file, output_path
 from ..model.ensemble import GraspEnsemble
 from ..model.grasp_head import GraspSuccessModel
 from ..sim.cameras import project_points
@@ -103,7 +103,7 @@ def _save_png(fig, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    with atomic_path(Path(path)) as tmp:
+    with output_path(Path(path), "--png") as tmp:
         fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
 
@@ -359,6 +359,8 @@ def render_heatmap(
     from ..data import open_dataset
     from .load import encode_observations, load_grasp_model
 
+    if png is not None:
+        check_output_file(Path(png), "--png")  # before any work; checked again as it is written
     dev = pick_device(device)
     model, manifest = load_grasp_model(Path(model_run), dev)
     if not isinstance(model, GraspSuccessModel | GraspEnsemble):

@@ -145,7 +145,9 @@ def render_scene(run: Path, data_ref: str, scene_index: int, png: Path | None, d
     }
     if png is not None:
         png = Path(png)
-        with atomic_path(png) as tmp:
+        from ..common.outputs import check_output_file
+
+        with atomic_path(check_output_file(png, "--png")) as tmp:
             ok, buf = cv2.imencode(".png", cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
             tmp.write_bytes(buf.tobytes())
         out["png"] = str(png)

@@ -12,10 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..common.atomic import atomic_path
+from ..common.outputs import output_path
 from ..grasping.eval_manifest import SceneResult
-from ..grasping.evaluate import read_results
-from .runs import EvalRun
+from .runs import EvalRun, read_eval_results
 from .table import COLUMNS, PICK_COLUMNS, ROWS
 
 METRICS = (("best_success_mm", "best-success"), ("lowest_from_5_mm", "lowest-from-5"))
@@ -31,7 +30,7 @@ def _plt():
 
 
 def _save(fig, path: Path) -> Path:
-    with atomic_path(path) as tmp:
+    with output_path(path, "--figures") as tmp:
         fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
     _plt().close(fig)
     return path
@@ -87,7 +86,7 @@ def error_distribution_figure(task: str, method: str, runs: list[EvalRun], out: 
             all_steps = list(steps) if len(steps) > len(all_steps) else all_steps
             cmap = plt.get_cmap("viridis", max(len(all_steps), 1) + 1)
             for c, run in enumerate(members):
-                results = read_results(run.path)
+                results = read_eval_results(run.path)
                 for s_i, s in enumerate(run.manifest.config.record):
                     data.append([getattr(r.records[str(s)], key) for r in results])
                     positions.append(c * (len(steps) + 1) + s_i)
@@ -213,7 +212,7 @@ def write_figures(runs: list[EvalRun], out_dir: Path, *, scene: int | None = Non
         (r for r in runs if r.manifest.method == "gradient"), key=lambda r: (-r.manifest.views, _config_order(r))
     )
     for r in grads:
-        results = [x for x in read_results(r.path) if x.trajectory is not None]
+        results = [x for x in read_eval_results(r.path) if x.trajectory is not None]
         if scene is not None:
             results = [x for x in results if x.scene == scene]
         if results:

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..common.errors import UsageError
+from ..common.errors import DataCorruptionError, UsageError
 from ..common.runs import MANIFEST, RunDir
-from ..grasping.eval_manifest import EvalManifest
+from ..grasping.eval_manifest import RESULTS_FILE, EvalManifest, SceneResult
 
 
 @dataclass(frozen=True)
@@ -45,3 +45,29 @@ def load_eval_runs(paths: list[Path]) -> list[EvalRun]:
     if not runs:
         raise UsageError("no eval runs given", hint="pass eval run folders written by `graspnerf evaluate`")
     return runs
+
+
+def read_eval_results(run_dir: Path) -> list[SceneResult]:
+    """An eval run's results.jsonl; a line that is not a scene result is DataCorruptionError (exit 3)."""
+    from pydantic import ValidationError as PydanticValidationError
+
+    from ..grasping.evaluate import read_results
+
+    path = Path(run_dir) / RESULTS_FILE
+    try:
+        return read_results(run_dir)
+    except PydanticValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "(line)"
+        raise DataCorruptionError(
+            f"{path} holds a line that is not a scene result: {where}: {first['msg']}",
+            hint="re-run `graspnerf evaluate --force` into that run folder",
+        ) from exc
+    except UnicodeDecodeError as exc:
+        raise DataCorruptionError(
+            f"{path} is not UTF-8 text (byte {exc.start})", hint="re-run `graspnerf evaluate --force`"
+        ) from exc
+    except OSError as exc:
+        raise DataCorruptionError(
+            f"cannot read {path}: {exc.strerror}", hint="re-run `graspnerf evaluate --force`"
+        ) from exc

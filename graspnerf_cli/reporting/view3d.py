@@ -255,12 +255,12 @@ def eval_content(run_dir: Path, scene: int, *, theta: bool, device: str = "cpu")
     from ..common.runs import RunDir
     from ..data import open_dataset
     from ..grasping.eval_manifest import EvalManifest
-    from ..grasping.evaluate import read_results
     from ..grasping.search_space import Box, initial_candidates
+    from .runs import read_eval_results
 
     run = RunDir(Path(run_dir))
     manifest: EvalManifest = run.load_manifest(EvalManifest)  # type: ignore[assignment]
-    results = {r.scene: r for r in read_results(run.path)}
+    results = {r.scene: r for r in read_eval_results(run.path)}
     if scene not in results:
         shown = ", ".join(str(s) for s in sorted(results)[:10])
         raise UsageError(f"--scene {scene} was not evaluated in {run.path}", hint=f"it holds scenes {shown}")
@@ -445,6 +445,9 @@ def write_recording(
     if save is not None:
         if save.suffix != ".rrd":
             raise UsageError(f"--save {save} must end in .rrd")
+        from ..common.outputs import check_output_file
+
+        check_output_file(save, "--save")
         save.parent.mkdir(parents=True, exist_ok=True)
         tmp = save.with_name(save.name + ".tmp")
         rec.save(str(tmp))
@@ -470,7 +473,7 @@ def draw_matplotlib(sc: SceneContent, ev: EvalContent | None, out: Path) -> Path
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..common.atomic import atomic_path
+    from ..common.outputs import output_path
 
     fig = plt.figure(figsize=(16, 7.5))
     for i, zoom in enumerate((False, True)):
@@ -483,7 +486,7 @@ def draw_matplotlib(sc: SceneContent, ev: EvalContent | None, out: Path) -> Path
         sc.title + "\n(matplotlib drawing of what `graspnerf view` records; not a rerun screenshot)", fontsize=11
     )
     fig.subplots_adjust(left=0.02, right=0.98, wspace=0.05)
-    with atomic_path(Path(out)) as tmp:
+    with output_path(Path(out), "--png") as tmp:
         fig.savefig(tmp, format="png", dpi=100, bbox_inches="tight")
     plt.close(fig)
     return Path(out)

@@ -21,6 +21,13 @@ Vec3 = tuple[float, float, float]
 CAMERA_NAMES = ("front", "left", "right")
 
 
+MAX_IMAGE_SIDE = 2048
+"""px: the largest image height or width (the paper's scenes are 128x160)."""
+SCENE_BYTES_PER_PIXEL = 3 * (3 + 4 + 4 + 1 + 12)
+"""Memory a rendered scene takes per pixel: three cameras, each with rgb, depth, segmentation and mask,
+plus pybullet's RGBA, depth and segmentation buffers while it renders."""
+
+
 class Workspace(BaseModel):
     """Axis-aligned box in world coordinates (metres); objects lie fully inside its x-y extent."""
 
@@ -170,6 +177,12 @@ class SimConfig(OmitsAddedDefaults):
         h, w = v
         if h < 16 or w < 16 or h % 16 or w % 16:
             raise ValueError(f"image size {h}x{w} must be positive multiples of 16 (e.g. 128x160)")
+        if max(h, w) > MAX_IMAGE_SIDE:
+            need = h * w * SCENE_BYTES_PER_PIXEL / 2**30
+            raise ValueError(
+                f"image size {h}x{w} would need about {need:.3g} GiB of memory per scene "
+                f"({SCENE_BYTES_PER_PIXEL} bytes a pixel over the three cameras); at most {MAX_IMAGE_SIDE} a side"
+            )
         return v
 
     @field_validator("cameras")

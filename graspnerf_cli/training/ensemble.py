@@ -55,7 +55,14 @@ def read_ensemble(run_dir: Path) -> tuple[EnsembleManifest, list[Path]]:
                 f"grasp model {member.path} named by ensemble {run.manifest_path} is missing",
                 hint="restore it, or make the ensemble again with `graspnerf ensemble`",
             )
-        found = member.read_manifest_json().get("fingerprint")
+        doc = member.read_manifest_json()
+        if doc.get("kind") != "grasp_model":  # an ensemble naming itself or another ensemble would recurse
+            raise ValidationError(
+                f"member {member.path} of ensemble {run.manifest_path} is a '{doc.get('kind')}' run, "
+                "not a transfer run",
+                hint="an ensemble's members are `graspnerf transfer` runs; make it again with `graspnerf ensemble`",
+            )
+        found = doc.get("fingerprint")
         if found != link.fingerprint:
             raise ValidationError(
                 f"grasp model {member.path} changed since ensemble {run.path} was made "
