@@ -221,3 +221,16 @@ def test_schema_export_deletes_only_the_schemas_it_wrote(tmp_path):
     assert invoke("schema", "export", "--out", out).exit_code == 0
     assert mine.read_text() == '{"title": "my own"}'
     assert not (out / "retired.schema.json").exists()
+
+
+def test_gen_scenes_with_an_empty_name_or_through_a_linked_name_folder(tmp_path):
+    store = tmp_path / "store"
+    res = invoke(*GEN, "--name", "", "--out", store)
+    assert res.exit_code == 2 and "invalid dataset name ''" in res.stderr, res.output
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    store.mkdir(exist_ok=True)
+    (store / "single-train").symlink_to(elsewhere)
+    res = invoke(*GEN, "--out", store)
+    assert res.exit_code == 2 and "is a symbolic link" in res.stderr, res.output
+    assert list(elsewhere.iterdir()) == []

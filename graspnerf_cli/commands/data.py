@@ -127,7 +127,7 @@ def build_config(
     except pydantic.ValidationError as exc:
         raise UsageError(f"--set {object_set}: {_msg(exc)}") from exc
     return GenerationConfig(
-        name=check_name(name or default_name(object_set, split)),
+        name=check_name(default_name(object_set, split) if name is None else name),
         task=task,
         set=object_set,
         split=split,

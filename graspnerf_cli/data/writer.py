@@ -228,6 +228,11 @@ def generate_dataset(
 
     existing = find_identical(store, cfg)  # complete versions are immutable: reuse needs no lock
     if existing is None:
+        if (store / cfg.name).is_symlink():  # written through, the version would land outside the store
+            raise UsageError(
+                f"dataset folder {store / cfg.name} is a symbolic link; refusing to write through it",
+                hint="replace the link with a folder, or choose another --name",
+            )
         name_dir = ensure_writable_dir(store / cfg.name)
         # One writer per dataset name: the version number and the partial folder are chosen under it.
         with FolderLock(name_dir, "dataset"):
