@@ -20,7 +20,15 @@ from pydantic import BaseModel
 from pydantic import ValidationError as PydanticValidationError
 
 from .atomic import atomic_path, ensure_writable_dir, write_bytes_atomic, write_json_atomic, write_text_atomic
-from .errors import CheckpointError, StorageError, UsageError, ValidationError, one_line, storage_failure
+from .errors import (
+    CheckpointError,
+    DataCorruptionError,
+    StorageError,
+    UsageError,
+    ValidationError,
+    one_line,
+    storage_failure,
+)
 from .locks import LOCK_NAME, FolderLock
 from .run_manifest import RunManifest, schema_version_problem
 
@@ -36,6 +44,9 @@ def runs_root() -> Path:
 
 
 RUN_MARKER = ".graspnerf-run.json"  # written when a stage starts a fresh run: {"kind": ..., "fingerprint": ...}
+# The temporary that atomic_path writes the marker to (tempfile.mkstemp's prefix and suffix): a kill between
+# writing and renaming it leaves one behind, in a folder that held nothing else (it was just cleared).
+_MARKER_TMP = re.compile(r"\." + re.escape(RUN_MARKER) + r"\.[A-Za-z0-9_]+\.tmp")
 WEIGHTS = "weights.safetensors"
 METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
@@ -77,14 +88,25 @@ class RunDir:
         return self.manifest_path.is_file()
 
     def read_manifest_json(self) -> dict[str, Any]:
+        """The manifest as a JSON object; a missing one is a UsageError, anything unreadable a ValidationError."""
         try:
-            return json.loads(self.manifest_path.read_text(encoding="utf-8"))
+            data = json.loads(self.manifest_path.read_text(encoding="utf-8"))
         except FileNotFoundError as exc:
             raise UsageError(
                 f"{self.path} is not a finished run (no {MANIFEST})", hint="pass the folder a run wrote"
             ) from exc
         except json.JSONDecodeError as exc:
             raise ValidationError(f"{self.manifest_path} is not valid JSON: {exc.msg} at line {exc.lineno}") from exc
+        except UnicodeDecodeError as exc:
+            raise ValidationError(f"{self.manifest_path} is not UTF-8 text (byte {exc.start})") from exc
+        except OSError as exc:  # a folder named manifest.json, an unreadable file
+            raise ValidationError(f"cannot read {self.manifest_path}: {exc.strerror}") from exc
+        if not isinstance(data, dict):
+            raise ValidationError(
+                f"{self.manifest_path} holds a JSON {type(data).__name__}, not an object",
+                hint="pass the folder a run wrote",
+            )
+        return data
 
     def load_manifest(self, model: type[BaseModel]) -> BaseModel:
         """The manifest as ``model``; a `RunManifest` of another schema version is refused first."""
@@ -198,8 +220,8 @@ class RunDir:
         if not self.path.is_dir():
             raise UsageError(f"--out {self.path} is a file, not a run folder", hint="choose a folder for --out")
         names = {c.name for c in self.path.iterdir()} - {LOCK_NAME}
-        if not names:
-            return
+        if not {n for n in names if not self._is_marker_tmp(n)}:
+            return  # empty, or only a marker temporary left by a kill just after the folder was cleared
         if MANIFEST in names:
             try:
                 found = json.loads(self.manifest_path.read_text(encoding="utf-8")).get("kind")
@@ -231,12 +253,27 @@ class RunDir:
         except (OSError, UnicodeDecodeError, ValueError):
             return None
 
+    def _is_marker_tmp(self, name: str) -> bool:
+        """A leftover temporary of the run marker: its name, and a small regular file (not a link or folder)."""
+        if not _MARKER_TMP.fullmatch(name):
+            return False
+        child = self.path / name
+        return child.is_file() and not child.is_symlink() and child.stat().st_size <= 4096
+
     def _legacy_unfinished(self, names: set[str]) -> bool:
-        """An unfinished run written before run markers existed: only run files, and checkpoints."""
+        """An unfinished run written before run markers existed: only run files, and a latest checkpoint
+        that graspnerf wrote (a weights-only dict recording a fingerprint), never recognised by names alone."""
         known = {WEIGHTS, METRICS, CHECKPOINTS, "results.jsonl"}
-        return self.latest_checkpoint_path() is not None and all(
-            n in known or (n.startswith(".") and n.endswith(".tmp")) for n in names
-        )
+        if not all(n in known or (n.startswith(".") and n.endswith(".tmp")) for n in names):
+            return False
+        path = self.latest_checkpoint_path()
+        if path is None or path.is_symlink() or not path.is_file():
+            return False
+        try:
+            ckpt = self.load_checkpoint(path)
+        except ValidationError:
+            return False
+        return isinstance(ckpt, dict) and isinstance(ckpt.get("fingerprint"), str)
 
     # -- checkpoints ---------------------------------------------------------------------------
     def checkpoint_paths(self) -> list[Path]:
@@ -396,8 +433,23 @@ def load_safetensors(path: Path) -> dict[str, Any]:
     from safetensors.torch import load_file
 
     try:
-        return load_file(str(path))
+        tensors = load_file(str(path))
     except FileNotFoundError as exc:
         raise UsageError(f"weights file {path} does not exist") from exc
     except (SafetensorError, OSError) as exc:
         raise ValidationError(f"weights file {path} is corrupt: {exc}") from exc
+    check_finite(tensors, f"weights file {path}")
+    return tensors
+
+
+def check_finite(tensors: dict[str, Any], where: str) -> None:
+    """DataCorruptionError (exit 3) naming the first floating-point tensor that holds NaN or an infinity:
+    a model with such weights gives NaN scores (or crashes in grid_sample) instead of failing."""
+    import torch
+
+    for name, t in tensors.items():
+        if torch.is_tensor(t) and t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise DataCorruptionError(
+                f"{where}: tensor {name!r} holds NaN or infinite values",
+                hint="the file was damaged or written by a diverged run; re-run the stage that wrote it",
+            )
