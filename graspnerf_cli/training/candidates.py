@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..common.errors import ValidationError
+from ..common.faces import clearance, face_centre, face_outline
 
 DOWN = np.array([0.0, 0.0, -1.0])  # the paper's 3-DoF approach direction
 
@@ -41,6 +42,28 @@ def sample_on_faces(quads: np.ndarray, n: int, rng: np.random.Generator) -> np.n
     u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
     t = tris[which]
     return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+
+
+def sample_positive(
+    faces: np.ndarray, rng: np.random.Generator, margin: float = 0.0, tries: int = 4096, batch: int = 256
+) -> np.ndarray:
+    """One positive (1, 3) on the face ``faces`` (F, 4, 3) (one object's quads), uniform over the face
+    eroded by ``margin`` metres: the points where a disc of that radius (a suction cup) lies entirely on
+    the face, found exactly from the face's outline (``common.faces.clearance``).
+
+    ``margin=0`` is the paper's uniform positive, with the same draws as ``sample_on_faces(faces, 1, rng)``.
+    Otherwise uniform face points are drawn ``batch`` at a time and the first one whose clearance is at
+    least ``margin`` is taken (uniform over the eroded face); a face too small for the disc (no draw in
+    ``tries`` fits) gives its centre (``common.faces.face_centre``)."""
+    if margin <= 0:
+        return sample_on_faces(faces, 1, rng)
+    outline = face_outline(faces)
+    for _ in range(max(1, tries // batch)):
+        pts = sample_on_faces(faces, batch, rng)
+        fits = clearance(pts, faces, outline) >= margin
+        if fits.any():
+            return pts[int(np.argmax(fits))][None]
+    return face_centre(faces, outline)[None]
 
 
 def demonstrated_faces(top_faces: np.ndarray, top_face_count: np.ndarray, grasp_object: int) -> np.ndarray:
@@ -98,8 +121,13 @@ def sample_candidates(
     beside_negatives: int = 0,
     beside_distance: tuple[float, float] = (0.003, 0.03),
     beside_above: float = 0.0,
+    positive_margin: float = 0.0,
 ) -> np.ndarray:
     """(n_candidates, 3): index 0 one positive on ``faces`` (F, 4, 3), then negatives in the box.
+
+    The positive is uniform over the face eroded by ``positive_margin`` metres (`sample_positive`): with
+    the suction cup's radius, only points where the cup fits entirely on the face; 0 is the paper's
+    uniform positive and draws exactly what it drew.
 
     With ``near_negatives`` > 0 that many of the negatives (the last ones) lie ``near_distance``
     metres above or below a top face along d, to teach Θ where along d a face is, which uniform
@@ -116,7 +144,7 @@ def sample_candidates(
     ``beside_above`` metres raises the top of their height range above the face (the air over a
     ring's hole or a U's notch, where Θ's maximum otherwise ends above a face). Their draws come after
     all others, so ``beside_negatives=0`` changes nothing."""
-    pos = sample_on_faces(faces, 1, rng)
+    pos = sample_positive(faces, rng, positive_margin)
     neg = sample_uniform_box(low, high, n_candidates - 1, rng)
     k = min(near_negatives, n_candidates - 1)  # the near negatives: the last k
     if k > 0:

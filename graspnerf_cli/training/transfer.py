@@ -309,6 +309,7 @@ class TransferTrainer:
                     beside_negatives=beside,
                     beside_distance=self.cfg.beside_distance,
                     beside_above=self.cfg.beside_above,
+                    positive_margin=self.cfg.positive_margin,
                 )
                 for k, s in enumerate(scene)
             ]

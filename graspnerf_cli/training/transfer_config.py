@@ -24,6 +24,7 @@ FINGERPRINT_NEUTRAL = (
     "beside_negatives",
     "beside_distance",
     "beside_above",
+    "positive_margin",
     "lr_schedule",
     "mined_negatives",
     "mined_steps",
@@ -81,6 +82,14 @@ class TransferConfig(BaseModel):
         le=0.2,
         description="metres above its face that a beside negative's height may reach (the air over a hole or "
         "a notch); 0: from the floor to the face",
+    )
+    positive_margin: float = Field(
+        0.0,
+        ge=0,
+        le=0.05,
+        description="metres: the positive is uniform over the demonstrated top face eroded by this margin (where "
+        "a suction cup of this radius fits entirely on the face; a face too small keeps its centre); 0: the "
+        "paper's uniform positive; execute's cup radius (0.0075) labels where the cup seals",
     )
     mined_negatives: int = Field(
         0,
