@@ -17,7 +17,8 @@ from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.grasping.eval_manifest import EvalManifest
 from graspnerf_cli.grasping.evaluate import read_results
-from graspnerf_cli.grasping.metrics import MM, scene_quads, translation_error
+from graspnerf_cli.grasping.metrics import MM, scene_faces, scene_quads, seals, translation_error
+from graspnerf_cli.sim.execute import GripperConfig
 
 runner = CliRunner()
 FAST = ["--preset", "smoke", "--candidates", "64", "--steps", "4", "--record", "2,4", "--device", "cpu"]
@@ -59,9 +60,14 @@ def test_evaluate_writes_an_eval_run_and_skips_a_rerun(grasp_run, single_dataset
         rec = r.records["4"]
         np.testing.assert_allclose(rec.errors_mm, translation_error(np.array(rec.positions), quads) * MM, rtol=1e-9)
         assert rec.best_success_mm == rec.errors_mm[0] and rec.lowest_from_5_mm == min(rec.errors_mm)
+        g = GripperConfig()  # and the seals are the seal metric with execute's cup
+        faces = scene_faces(single_dataset[r.scene])
+        assert rec.seals == seals(np.array(rec.positions), faces, g.cup_radius, (g.overshoot, g.pregrasp)).tolist()
         assert np.array(r.trajectory).shape == (5, 5, 3)
     mean = np.mean([r.records["4"].best_success_mm for r in results])
     assert m.summary.steps[1].best_success.mean_mm == pytest.approx(mean)
+    assert m.summary.steps[1].seal_rate == np.mean([r.records["4"].seals[0] for r in results])
+    assert m.summary.seal_radius_mm == pytest.approx(g.cup_radius * 1000)
     again = _evaluate(grasp_run, single_dataset.path, out)
     assert again.exit_code == 0 and "skipped" in again.output
     forced = _evaluate(grasp_run, single_dataset.path, out, "--force")

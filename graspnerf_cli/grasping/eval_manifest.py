@@ -37,6 +37,12 @@ class StepSummary(BaseModel):
         None, description="mean signed height of the top-1 over its nearest top face (+ above, - below)"
     )
     best_height_abs_mm: float | None = Field(None, description="mean |height| of the top-1 over its nearest top face")
+    seal_rate: float | None = Field(
+        None, ge=0, le=1, description="share of scenes whose top-1 seals: the cup's disc lies on one top face"
+    )
+    seal_rate_of_5: float | None = Field(
+        None, ge=0, le=1, description="share of scenes where at least one of the top-k (k = 5) seals"
+    )
 
 
 class EvalSummary(BaseModel):
@@ -46,6 +52,7 @@ class EvalSummary(BaseModel):
     random_candidate: ErrorStats = Field(description="mean error of a uniformly random candidate, per scene")
     theta_evaluations_per_scene: int
     seconds_per_scene: float
+    seal_radius_mm: float | None = Field(None, description="the cup radius the seal rates were computed with")
 
 
 class EvalManifest(RunManifest):
@@ -87,6 +94,11 @@ class RecordResult(BaseModel):
     best_success_mm: float
     lowest_from_5_mm: float
     best_height_mm: float | None = Field(None, description="top-1's signed height over its nearest top face")
+    seals: list[bool] | None = Field(
+        None,
+        description="for each of the top-k: a suction cup sent straight down through x seals, its disc entirely "
+        "on one top face that the guarded move reaches (grasping.metrics.seals)",
+    )
 
 
 class SceneResult(BaseModel):

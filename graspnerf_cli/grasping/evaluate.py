@@ -25,6 +25,7 @@ from ..common.progress import TrainingProgress
 from ..common.runs import run_path, runs_root
 from ..common.stage import StageResult, StageRun, manifest_doc, run_stage
 from ..data.store import check_name
+from ..sim.execute import GripperConfig
 from .config import OptimizeConfig
 from .eval_manifest import (
     EVAL_SCHEMA,
@@ -38,7 +39,7 @@ from .eval_manifest import (
     StepSummary,
 )
 from .lineage import DatasetInfo, read_lineage
-from .metrics import MM, best_and_lowest, scene_quads, signed_height, translation_error
+from .metrics import MM, best_and_lowest, scene_faces, scene_quads, seals, signed_height, translation_error
 from .predict import check_views, optimize_observation
 from .result import OptimizationResult
 
@@ -57,7 +58,12 @@ def error_stats(errors_mm: Sequence[float]) -> ErrorStats:
 
 
 def scene_result(index: int, scene, quads: np.ndarray, res: OptimizationResult) -> SceneResult:
-    """Translation errors of one scene's records, through the same metric code for every method."""
+    """Translation errors and seals of one scene's records, through the same metric code for every method.
+
+    The seal assumes `execute`'s gripper (`GripperConfig`'s defaults): its cup radius, and how far above
+    and below x its guarded move reaches."""
+    g = GripperConfig()
+    faces = scene_faces(scene)
     records = {}
     for step, rec in sorted(res.records.items()):
         err = translation_error(rec.positions, quads) * MM
@@ -69,6 +75,7 @@ def scene_result(index: int, scene, quads: np.ndarray, res: OptimizationResult) 
             best_success_mm=best,
             lowest_from_5_mm=low,
             best_height_mm=float(signed_height(rec.positions[:1], quads)[0] * MM),
+            seals=seals(rec.positions, faces, g.cup_radius, reach=(g.overshoot, g.pregrasp)).tolist(),
         )
     uniform = float(translation_error(res.initial, quads).mean() * MM) if res.initial is not None else float("nan")
     return SceneResult(
@@ -94,7 +101,15 @@ def _abs(v: float | None) -> float | None:
     return None if v is None else abs(v)
 
 
+def _share(flags: Sequence[bool | None]) -> float | None:
+    known = [bool(f) for f in flags if f is not None]
+    return float(np.mean(known)) if known else None
+
+
 def summarise(results: list[SceneResult], cfg: OptimizeConfig, seconds: Sequence[float]) -> EvalSummary:
+    def seal_flags(s: int, pick) -> list[bool | None]:
+        return [None if not r.records[str(s)].seals else pick(r.records[str(s)].seals) for r in results]
+
     steps = [
         StepSummary(
             step=s,
@@ -102,6 +117,8 @@ def summarise(results: list[SceneResult], cfg: OptimizeConfig, seconds: Sequence
             lowest_from_5=error_stats([r.records[str(s)].lowest_from_5_mm for r in results]),
             best_height_mean_mm=_mean([r.records[str(s)].best_height_mm for r in results]),
             best_height_abs_mm=_mean([_abs(r.records[str(s)].best_height_mm) for r in results]),
+            seal_rate=_share(seal_flags(s, lambda f: f[0])),
+            seal_rate_of_5=_share(seal_flags(s, any)),
         )
         for s in cfg.record
     ]
@@ -110,6 +127,7 @@ def summarise(results: list[SceneResult], cfg: OptimizeConfig, seconds: Sequence
         random_candidate=error_stats([r.random_candidate_mm for r in results]),
         theta_evaluations_per_scene=max((r.evaluations for r in results), default=0),
         seconds_per_scene=float(np.mean(seconds)) if len(seconds) else 0.0,
+        seal_radius_mm=GripperConfig().cup_radius * MM if steps and steps[-1].seal_rate is not None else None,
     )
 
 
@@ -347,6 +365,7 @@ def summary_lines(m: EvalManifest) -> list[str]:
             f"(median {s.best_success.median_mm:.2f}, <5mm {s.best_success.under_5mm:.0%}) | "
             f"lowest-from-5 mean {s.lowest_from_5.mean_mm:7.2f} mm"
             + ("" if s.best_height_mean_mm is None else f" | top-1 height {s.best_height_mean_mm:+.2f} mm")
+            + ("" if s.seal_rate is None else f" | seal rate {s.seal_rate:.0%} (of 5: {s.seal_rate_of_5:.0%})")
         )
     lines.append(f"  uniformly random candidate: mean {m.summary.random_candidate.mean_mm:.2f} mm")
     return lines

@@ -1,4 +1,5 @@
-"""Translation error: the distance from a grasp position to the nearest valid grasp position.
+"""Translation error: the distance from a grasp position to the nearest valid grasp position; and the
+seal: whether a suction cup sent straight down through it would sit entirely on one top face.
 
 Valid positions are the union of the scene's top faces, stored exactly as convex planar quads
 (`Scene.top_faces`, padded, with `top_face_count` per object). The distance to a convex planar
@@ -8,18 +9,20 @@ otherwise the nearest point lies on the polygon's boundary, i.e. on one of its e
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from ..common.errors import ValidationError
+from ..common.faces import clearance
 
 MM = 1000.0
 """Metres to millimetres: errors are computed in metres and reported in mm."""
 
 
-def scene_quads(scene: Any) -> np.ndarray:
-    """The top-face quads of the objects present in a scene: (Q, 4, 3) float64, world frame.
+def scene_faces(scene: Any) -> list[np.ndarray]:
+    """The top face of every object present in a scene, one (F, 4, 3) float64 array of quads each.
 
     Present objects are the slots with ``obj_shape >= 0`` (removed objects keep their slot, marked
     -1); each uses ``top_face_count[slot]`` of its padded ``top_faces[slot]`` (MAX_FACES, 4, 3).
@@ -32,7 +35,12 @@ def scene_quads(scene: Any) -> np.ndarray:
         raise ValidationError(
             f"scene has no ground-truth top faces ({exc})", hint="evaluate needs a labelled test dataset"
         ) from exc
-    quads = [faces[j, :c] for j, (c, p) in enumerate(zip(counts, present, strict=True)) if p and c > 0]
+    return [faces[j, :c] for j, (c, p) in enumerate(zip(counts, present, strict=True)) if p and c > 0]
+
+
+def scene_quads(scene: Any) -> np.ndarray:
+    """The top-face quads of the objects present in a scene (`scene_faces`, all together): (Q, 4, 3)."""
+    quads = scene_faces(scene)
     if not quads:
         return np.zeros((0, 4, 3))
     return np.concatenate(quads, axis=0)
@@ -94,3 +102,30 @@ def best_and_lowest(errors_top: np.ndarray) -> tuple[float, float]:
     """errors of the top-k candidates, best first -> (best-success, lowest-from-k), same units."""
     errors_top = np.asarray(errors_top, dtype=np.float64)
     return float(errors_top[0]), float(errors_top.min())
+
+
+def seals(
+    points: np.ndarray, faces: Sequence[np.ndarray], radius: float, reach: tuple[float, float] = (0.02, 0.10)
+) -> np.ndarray:
+    """Whether a suction cup of ``radius`` sent straight down (d = (0, 0, -1)) through each of points
+    (N, 3) seals on a top face: for one object's face of ``faces`` (one (F, 4, 3) array per object)
+
+    - the cup's disc, centred on x in x-y, lies entirely on the face (its clearance, `common.faces`, is
+      at least ``radius``; a face is the union of its quads, so the seam between two quads is inside);
+    - the guarded move meets the face: its height lies between ``reach[0]`` below x and ``reach[1]``
+      above it (`GripperConfig.overshoot` and `.pregrasp`: the move runs from x - pregrasp d to
+      x + overshoot d);
+    - no higher face of another object reaches under the disc (the cup would meet that one first).
+
+    -> (N,) bool. Geometry only, no simulation."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if not faces:
+        return np.zeros(len(pts), dtype=bool)
+    heights = np.array([float(np.asarray(f)[..., 2].mean()) for f in faces])
+    clear = np.stack([clearance(pts, f) for f in faces], axis=1)  # (N, O)
+    reached = (heights[None] >= pts[:, 2:3] - reach[0]) & (heights[None] <= pts[:, 2:3] + reach[1])
+    under = clear > -radius  # the face reaches under the disc
+    on = (clear >= radius) & reached
+    higher = heights[None, :] > heights[:, None]  # (O, O'): face o' is higher than face o
+    blocked = (under[:, None, :] & higher[None]).any(axis=2)  # (N, O)
+    return (on & ~blocked).any(axis=1)
