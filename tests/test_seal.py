@@ -1,15 +1,18 @@
 """The seal metric: a suction cup sent straight down seals when its disc lies entirely on one top face.
 Checked against shapely, against `execute` in pybullet on an analytic scene, and through evaluate's
-records and its summary."""
+records, its summary and the report's seal-rate column."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
+from graspnerf_cli.cli import app
 from graspnerf_cli.common.faces import clearance, face_centre
 from graspnerf_cli.grasping.evaluate import scene_result, summarise
 from graspnerf_cli.grasping.metrics import scene_faces, scene_quads, seals
@@ -152,3 +155,44 @@ def test_evaluate_records_the_seals_of_the_top_five_and_summarises_them():
     again = type(results[0]).model_validate(old)
     assert again.records["16"].seals is None
     assert summarise([again], cfg, [1.0]).steps[0].seal_rate is None
+
+
+def test_report_shows_a_seal_rate_column(tmp_path: Path):
+    from test_report import make_eval_run
+
+    from graspnerf_cli.common.runs import RunDir
+    from graspnerf_cli.grasping.eval_manifest import RESULTS_FILE, EvalManifest, SceneResult
+
+    old = make_eval_run(tmp_path, "old", task="so", head="single-grasp", backbone="no-NeRF", errors=[3.0, 5.0])
+    new = make_eval_run(tmp_path, "new", task="mo-B", head="multi-grasp", backbone="no-NeRF", errors=[2.0, 4.0])
+    # give the second run seals: the first scene's top-1 seals, the second's fourth candidate only
+    run = RunDir(new)
+    results = [SceneResult.model_validate_json(line) for line in (new / RESULTS_FILE).read_text().splitlines()]
+    for r, flags in zip(results, ([True] * 5, [False, False, False, True, False]), strict=True):
+        for rec in r.records.values():
+            rec.seals = flags
+    (new / RESULTS_FILE).write_text("".join(r.model_dump_json() + "\n" for r in results))
+    m = run.load_manifest(EvalManifest)
+    summary = summarise(results, m.config, [0.5, 0.5])
+    (new / "manifest.json").write_text(m.model_copy(update={"summary": summary}).model_dump_json(indent=2))
+
+    runner = CliRunner()
+    md = runner.invoke(app, ["report", str(tmp_path), "--format", "markdown"])
+    assert md.exit_code == 0, md.output
+    lines = md.stdout.splitlines()
+    header = next(line for line in lines if "seal rate" in line and line.startswith("| task"))
+    assert [c.strip() for c in header.strip("|").split("|")][-2:] == ["seal rate", "seal rate of 5"]
+    row = [
+        c.strip() for c in next(line for line in lines if line.startswith("| mo-B | multi-grasp")).strip("|").split("|")
+    ]
+    assert row == ["mo-B", "multi-grasp / no-NeRF", "gradient", "3", "16", "3.00", "50.0 %", "100.0 %"]
+    assert not any(line.startswith("| so | single-grasp") for line in lines)  # the old run has no seal rates
+    js = json.loads(runner.invoke(app, ["report", str(tmp_path), "--format", "json"]).stdout)
+    cell = js[0]["blocks"]["best-success"]["mo-B"]["multi-grasp/no-NeRF"]
+    assert (cell["seal_rate"], cell["seal_rate_of_5"]) == (0.5, 1.0)
+    assert js[0]["blocks"]["best-success"]["so"]["single-grasp/no-NeRF"]["seal_rate"] is None
+    table = runner.invoke(app, ["report", str(tmp_path)])
+    assert table.exit_code == 0 and "seal rate" in table.stdout and "50.0 %" in table.stdout
+    # only runs without seal rates: the report is what it was
+    alone = runner.invoke(app, ["report", str(old), "--format", "markdown"])
+    assert alone.exit_code == 0 and "seal rate" not in alone.stdout

@@ -28,10 +28,11 @@ def report(
     scene: int | None = typer.Option(None, "--scene", help="Scene for the trajectory figure (default: the first)."),
     episode: int = typer.Option(0, "--episode", min=0, help="Declutter episode for the episode-strip figure."),
 ) -> None:
-    """Print Table 1 (best-success and lowest-from-5, mean mm; best of each row in bold) from eval runs,
-    and the GSR/DR table from declutter runs."""
+    """Print Table 1 (best-success and lowest-from-5, mean mm; best of each row in bold) and the seal rates
+    from eval runs, and the GSR/DR table from declutter runs."""
     from ..common.atomic import write_text_atomic
     from ..reporting import declutter as declutter_report
+    from ..reporting import seal as seal_report
     from ..reporting.runs import load_eval_runs
     from ..reporting.table import build_tables, render, to_markdown
 
@@ -39,6 +40,7 @@ def report(
     loaded = load_eval_runs(eval_paths) if eval_paths or not declutter_runs else []
     tables = build_tables(loaded, step=step) if loaded else []
     rendered = render(tables, fmt.value) if loaded else None
+    seals = seal_report.render(tables, fmt.value)
     extra = declutter_report.render(declutter_runs, fmt.value) if declutter_runs else None
     if fmt is FormatChoice.json and loaded and declutter_runs:
         import json
@@ -49,7 +51,7 @@ def report(
 
     wide = Console(width=max(console.width, 132))  # eight columns of numbers: never truncate the labels
     text_parts = []
-    for part in (rendered, extra):
+    for part in (rendered, seals, extra):
         if part is None:
             continue
         if isinstance(part, str):
@@ -62,6 +64,8 @@ def report(
     if out is not None:
         if fmt is FormatChoice.table:
             text_parts = [to_markdown(tables)] if loaded else []
+            if seals is not None:
+                text_parts.append(seal_report.to_markdown(tables))
             if declutter_runs:
                 text_parts.append(declutter_report.to_markdown(declutter_runs))
         write_text_atomic(out, "\n".join(text_parts))

@@ -3,8 +3,6 @@ the grasp success rate (GSR) and declutter rate (DR), printed next to Table 1.""
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +13,7 @@ import pydantic
 from ..common.errors import GraspNerfError, ValidationError
 from ..common.runs import MANIFEST, RunDir
 from ..grasping.declutter_manifest import AttemptRecord, DeclutterManifest
+from . import listing
 from .table import ROWS
 
 METHOD_ORDER = {"gradient": 0, "cem": 1, "random": 2, "oracle": 3}
@@ -136,19 +135,11 @@ TITLE = "Clutter removal: grasp success rate (GSR) and declutter rate (DR), exec
 
 
 def to_markdown(runs: list[DeclutterRun]) -> str:
-    lines = [f"### {TITLE}\n", "| " + " | ".join(HEADER) + " |", "|---|---|---|" + "---:|" * (len(HEADER) - 3)]
-    for r in rows(runs):
-        lines.append("| " + " | ".join(_cell(k, r[k]) for k in HEADER) + " |")
-    return "\n".join(lines) + "\n"
+    return listing.to_markdown(TITLE, HEADER, rows(runs), _cell)
 
 
 def to_csv(runs: list[DeclutterRun]) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(HEADER)
-    for r in rows(runs):
-        w.writerow(["" if r[k] is None else r[k] for k in HEADER])
-    return buf.getvalue()
+    return listing.to_csv(HEADER, rows(runs))
 
 
 def to_json(runs: list[DeclutterRun]) -> list[dict]:
@@ -156,14 +147,7 @@ def to_json(runs: list[DeclutterRun]) -> list[dict]:
 
 
 def to_rich(runs: list[DeclutterRun]):
-    from rich.table import Table
-
-    t = Table(title=TITLE, title_justify="left")
-    for i, h in enumerate(HEADER):
-        t.add_column(h, justify="left" if i < 3 else "right")
-    for r in rows(runs):
-        t.add_row(*(_cell(k, r[k]) for k in HEADER))
-    return t
+    return listing.to_rich(TITLE, HEADER, rows(runs), _cell)
 
 
 def render(runs: list[DeclutterRun], fmt: str):

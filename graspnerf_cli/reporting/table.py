@@ -5,6 +5,7 @@ split into no-NeRF, single-NeRF and multi-NeRF, then the Transporter (RGB-D) bas
 by the task it was trained on (single-grasp, multi-grasp data); a best-success block and a lowest-from-5 block; the
 best (lowest) of each row is bold; cells without a run are blank. Labels come from the manifests.
 One table is built per (method, objective, `--nms-mm`, `--polish-mm`); the cells are at the last recorded step.
+Each cell also keeps its run's seal rates, which `reporting.seal` lists run by run.
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ class Table1:
     sources: dict[tuple[str, tuple[str, str]], str] = field(default_factory=dict)
     uniform: dict[str, float] = field(default_factory=dict)
     columns: tuple[tuple[str, str], ...] = COLUMNS
+    # (row, column) -> (seal rate of the top-1, share of scenes with a seal among the top five); runs
+    # evaluated before the seal metric existed have none
+    seal: dict[tuple[str, tuple[str, str]], tuple[float, float | None]] = field(default_factory=dict)
 
     @property
     def title(self) -> str:
@@ -92,6 +96,8 @@ def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
                 t.cells[(block, row, col)] = stats.mean_mm
                 t.stats[(block, row, col)] = stats.model_dump()
             t.sources[(row, col)] = str(r.path)
+            if s.seal_rate is not None:
+                t.seal[(row, col)] = (s.seal_rate, s.seal_rate_of_5)
             uniform.setdefault(row, []).append(m.summary.random_candidate.mean_mm)
         t.uniform = {row: sum(v) / len(v) for row, v in uniform.items()}
         tables.append(t)
@@ -160,6 +166,8 @@ def to_json(tables: list[Table1]) -> str:
                         "best": (h, b) == t.best_column(block, row),
                         "stats": t.stats.get((block, row, (h, b))),
                         "run": t.sources.get((row, (h, b))),
+                        "seal_rate": t.seal.get((row, (h, b)), (None, None))[0],
+                        "seal_rate_of_5": t.seal.get((row, (h, b)), (None, None))[1],
                     }
                     for h, b in t.columns
                 }
