@@ -124,9 +124,11 @@ def test_seal_agrees_with_execute_on_an_analytic_scene(sim):
         out = execute_grasp(PhysicsScene(sim, PLACEMENTS), x)
         assert out.success, (x, out)
         assert clearance(x[None], faces[out.object_slot])[0] >= R  # it lifted the face the disc is on
-    # and a candidate 1 mm inside an edge does not seal (execute's own check only asks for the centre)
+    # a candidate 1 mm inside an edge does not seal; execute's own suction check, which only asks that
+    # the cup's centre line meet the face, still lifts it: the seal metric is the stricter of the two
     edge = np.array([[SQUARE.x + 0.024, SQUARE.y, CATALOG[1].height]])
     assert not seals(edge, faces, R, REACH)[0]
+    assert execute_grasp(PhysicsScene(sim, PLACEMENTS), edge[0]).success
 
 
 def test_evaluate_records_the_seals_of_the_top_five_and_summarises_them():
