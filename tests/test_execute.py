@@ -218,8 +218,12 @@ def test_declutter_with_a_model(smoke_grasp_model, tmp_path):
     bad = invoke("declutter", "--model", smoke_grasp_model, "--set", "single", "--episodes", 1, "--out", tmp_path / "x")
     assert bad.exit_code == 2 and "64x80" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()  # refused before the run folder was made
-    no_model = invoke("declutter", "--set", "single", "--episodes", 1, "--out", tmp_path / "y")
-    assert no_model.exit_code == 2 and "--model" in no_model.stderr
+    # Without --model the shipped general model runs, and one log line says so.
+    no_model = invoke("declutter", "--set", "single", "--episodes", 1, "--preset", "smoke", "--out", tmp_path / "y")
+    assert no_model.exit_code == 0, no_model.output
+    assert "shipped 'general' model" in no_model.stderr
+    doc = json.loads((tmp_path / "y" / "manifest.json").read_text())
+    assert doc["model"]["path"].endswith("models/general")
     out = tmp_path / "random"
     res = invoke(
         "declutter", "--model", smoke_grasp_model, "--set", "single", "--episodes", 2, "--method", "random",

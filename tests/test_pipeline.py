@@ -30,8 +30,12 @@ def test_quickstart_smoke_then_rerun_skips(tmp_path: Path) -> None:
     _run(tmp_path)
     report = (tmp_path / "report.md").read_text()
     assert report.startswith("### Table 1") and "**best-success**" in report and "**lowest-from-5**" in report
-    so = [line for line in report.splitlines() if line.startswith("| so |")]
+    from graspnerf_cli.reporting.seal import TITLE as SEAL_TITLE
+
+    table1, _, seals = report.partition(SEAL_TITLE)
+    so = [line for line in table1.splitlines() if line.startswith("| so |")]
     assert len(so) == 4  # gradient and random tables x two blocks
+    assert seals and "seal rate" in seals  # the seal rates of the same eval runs follow Table 1
     cells = [c.strip().strip("*") for c in so[0].strip("|").split("|")]
     # single-grasp no-NeRF and single-NeRF, and the fused multi-grasp no-NeRF model, are filled
     assert len(cells) == 8 and all(float(cells[k]) > 0 for k in (1, 2, 4))

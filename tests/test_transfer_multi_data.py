@@ -90,7 +90,7 @@ def test_mismatched_or_repeated_datasets_exit_2(
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
-def test_the_cpu_fused_preset_on_a_nerf_backbone_exits_2_naming_backbone_none(smoke_backbone, multi_dataset, tmp_path):
+def test_the_cpu_fused_preset_on_a_vit_backbone_exits_2_naming_the_mismatch(smoke_backbone, multi_dataset, tmp_path):
     res = invoke(
         "transfer",
         "--backbone",
@@ -103,5 +103,5 @@ def test_the_cpu_fused_preset_on_a_nerf_backbone_exits_2_naming_backbone_none(sm
         tmp_path / "x",
     )
     assert res.exit_code == 2, res.output
-    assert "joint_model only applies to --backbone none" in res.output and "cpu-fused" in res.output
+    assert "does not match backbone" in res.output and "cpu-fused" in res.output
     assert not (tmp_path / "x").exists()
