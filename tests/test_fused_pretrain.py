@@ -128,6 +128,11 @@ def test_transfer_from_a_fused_backbone(fused_backbone, multi_dataset, tmp_path,
     model, manifest = load_grasp_model(run)
     assert manifest.weights_contents == contents and manifest.backbone is not None
     assert manifest.model.fused
+    from graspnerf_cli.grasping.lineage import read_lineage
+    from graspnerf_cli.reporting.table import FUSED_COLUMNS
+
+    lineage = read_lineage(run)
+    assert lineage.backbone == "fused multi-NeRF" and (lineage.head, lineage.backbone) in FUSED_COLUMNS
     nerf, _ = load_backbone(out)
     before = nerf.state_dict()
     after = model.nerf.state_dict()

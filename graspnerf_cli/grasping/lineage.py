@@ -49,7 +49,10 @@ class ModelLineage(BaseModel):
 
     path: str
     fingerprint: str
-    backbone: str = Field(description="no-NeRF, single-NeRF, multi-NeRF (mixed-NeRF: both kinds of data)")
+    backbone: str = Field(
+        description="no-NeRF, single-NeRF, multi-NeRF (mixed-NeRF: both kinds of data); 'fused multi-NeRF' etc. "
+        "for a backbone conditioned on all views at once"
+    )
     head: str = Field(
         description="single-grasp or multi-grasp: the task the head was transferred on (mixed-grasp: both)"
     )
@@ -110,13 +113,12 @@ def _linked(link: DatasetLink, manifest_dir: Path) -> DatasetInfo:
     return dataset_info(where, expected_fingerprint=link.fingerprint, ref=link.ref)
 
 
-def _nerf_label(datasets: list[DatasetInfo]) -> str:
+def _nerf_label(datasets: list[DatasetInfo], fused: bool = False) -> str:
+    """single-, multi- or mixed-NeRF by the backbone's pretraining data; 'fused ' before it for a
+    backbone conditioned on all views at once (its own Table 1 column)."""
     tasks = {d.task for d in datasets}
-    if tasks == {"single"}:
-        return "single-NeRF"
-    if tasks == {"multi"}:
-        return "multi-NeRF"
-    return "mixed-NeRF"
+    label = "single-NeRF" if tasks == {"single"} else "multi-NeRF" if tasks == {"multi"} else "mixed-NeRF"
+    return f"fused {label}" if fused else label
 
 
 def _head_label(datasets: list[DatasetInfo]) -> str:
@@ -191,7 +193,7 @@ def read_lineage(run_dir: Path) -> ModelLineage:
     return ModelLineage(
         path=str(run.path),
         fingerprint=m.fingerprint,
-        backbone=_nerf_label(bds),
+        backbone=_nerf_label(bds, fused=bm.config.model.fused),
         head=head,
         backbone_run={"path": str(bb.path), "fingerprint": link.fingerprint},
         backbone_datasets=bds,

@@ -1,7 +1,8 @@
 """The paper's Table 1 from eval runs: mean translation error (mm) per task × (grasp head × backbone).
 
 Rows are the tasks so, mo-A, mo-B, mo-C; the column groups are single-grasp and multi-grasp, each
-split into no-NeRF, single-NeRF and multi-NeRF, then the Transporter (RGB-D) baseline's group, split
+split into no-NeRF, single-NeRF and multi-NeRF, then the columns of a fused NeRF backbone where a run
+fills them (e.g. multi-grasp × fused multi-NeRF), then the Transporter (RGB-D) baseline's group, split
 by the task it was trained on (single-grasp, multi-grasp data); a best-success block and a lowest-from-5 block; the
 best (lowest) of each row is bold; cells without a run are blank. Labels come from the manifests.
 One table is built per (method, objective, `--nms-mm`, `--polish-mm`); the cells are at the last recorded step.
@@ -22,6 +23,8 @@ ROWS = ("so", "mo-A", "mo-B", "mo-C")
 HEADS = ("single-grasp", "multi-grasp")
 BACKBONES = ("no-NeRF", "single-NeRF", "multi-NeRF")
 COLUMNS = tuple((h, b) for h in HEADS for b in BACKBONES)
+FUSED_COLUMNS = tuple((h, f"fused {b}") for h in HEADS for b in BACKBONES[1:])
+"""Θ transferred from a fused NeRF (conditioned on all views at once); shown only when some eval run fills it."""
 PICK_HEAD = "Transporter (RGB-D)"  # grasping/lineage.py: the baseline that sees depth, by training task
 PICK_COLUMNS = tuple((PICK_HEAD, h) for h in HEADS)
 """The Transporter baseline's column group; shown only when some eval run fills it."""
@@ -67,7 +70,7 @@ def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
         c = r.manifest.config
         groups.setdefault((r.manifest.method, r.manifest.views, c.nms_mm, c.polish_mm), []).append(r)
     order = {"gradient": 0, "cem": 1, "random": 2}
-    columns = COLUMNS + tuple(c for c in PICK_COLUMNS if any(r.column == c for r in runs))
+    columns = COLUMNS + tuple(c for c in FUSED_COLUMNS + PICK_COLUMNS if any(r.column == c for r in runs))
     tables = []
     ranked = sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), -kv[0][1], kv[0][3], kv[0][2]))
     for (method, views, nms_mm, polish_mm), members in ranked:
