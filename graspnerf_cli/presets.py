@@ -102,7 +102,7 @@ _CPU_FUSED: dict[str, Any] = {
     "head": {"width": 64},
     "candidates": 1024,
     "near_negatives": 256,
-    # chosen over three seeds on two validation sets: docs/RESULTS.md, session 7
+    # chosen over three seeds on two validation sets: docs/RESULTS.md
     "mined_negatives": 128,
     "lr": 1e-3,
 }
@@ -174,7 +174,7 @@ PRESETS: dict[str, dict[str, Preset]] = {
             "--split train --seed 2, default and --colors rgb-grey); pipelines/general.sh trains five seeds "
             "and four more with --override epochs=20 on each and averages all 18 (graspnerf ensemble)",
             "cpu",
-            # measured over 18 seeds and their ensembles on three scene sets: docs/RESULTS.md, sessions 8-13
+            # measured over 18 seeds and their ensembles on three scene sets: docs/RESULTS.md
             {**_CPU_FUSED, "epochs": 10, "eval_every_epochs": 10},
         ),
         "quick-nonerf": Preset(

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The general model (#10): Θ trained on procedurally randomised objects (set R), not on the test sets'
+# The general model: Θ trained on procedurally randomised objects (set R), not on the test sets'
 # catalogue, as an average of many seeds; then evaluated on all four test tasks.
 #
 #   JOBS=2 bash pipelines/general.sh           # the measured recipe (18 members), 2 at a time on 2 cores
@@ -10,7 +10,7 @@
 #   EVAL_SCENES=0,10,20,30,40 bash pipelines/general.sh         # a subset of every test set's 50 scenes
 #   METHODS="gradient random" bash pipelines/general.sh         # also the best-random-candidate baseline
 #   EVAL_ARGS="--nms-mm 10" bash pipelines/general.sh           # extra flags for every evaluate
-#   EVAL_ARGS="--polish-mm 0" bash pipelines/general.sh        # the search without the cpu preset's polish (session 13)
+#   EVAL_ARGS="--polish-mm 0" bash pipelines/general.sh        # the search without the cpu preset's polish (before the polish)
 #   PRESET=smoke TRAIN_EPISODES=2 SHORT_SEEDS=0 LONG_SEEDS= CANDIDATES=256 EVAL_SCENES=0 \
 #     bash pipelines/general.sh                # the wiring only, in minutes (no useful model)
 #
@@ -19,7 +19,7 @@
 # cpu-fused Θ, 10 epochs) at each seed in SHORT_SEEDS (default 0-4) and for 20 epochs at each seed in
 # LONG_SEEDS (default 0-3), on every training set; `graspnerf ensemble` averages all of them into
 # runs/general. On one fp32 core a 10-epoch member took 8-11 min and a 20-epoch member 15-23 min
-# (sessions 8-12: about 4 core-hours for all 18); evaluation takes 12-13 min per 50 scenes at 2048
+# (about 4 core-hours for all 18); evaluation takes 12-13 min per 50 scenes at 2048
 # candidates and twice that at 4096. Every stage skips identical finished work and an interrupted
 # training continues from its last checkpoint, so the script resumes where it stopped; FORCE=1 redoes
 # training and evaluation.

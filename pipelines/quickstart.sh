@@ -34,7 +34,7 @@ case "$PRESET" in
     # The `quick` presets are in graspnerf_cli/presets.py (`graspnerf pretrain --help` lists them):
     # pretrain 1500 steps with held-out PSNR only at the end; the frozen head 40 epochs; no-NeRF is the
     # ViT-free CNN Θ with near-surface negatives (`quick-nonerf`, the better of the two measured at
-    # this scale: docs/RESULTS.md, session 3); the multi-grasp model is `cpu-fused` as it is (3000
+    # this scale: docs/RESULTS.md); the multi-grasp model is `cpu-fused` as it is (3000
     # steps at most; 2700 on these 90 training scenes); evaluation: the cpu preset with 4096 candidates.
     PRETRAIN=(--preset quick)
     TRANSFER_FROZEN=(--preset quick)

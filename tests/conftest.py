@@ -1,4 +1,4 @@
-"""Shared fixtures: small real datasets, generated once per test session with the real simulator.
+"""Shared fixtures: small real datasets, generated once per test run with the real simulator.
 
 Use them in any test that needs scenes::
 
@@ -47,7 +47,7 @@ def small_generation_config(
 
 @pytest.fixture(scope="session")
 def dataset_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A session-wide dataset store folder holding `single-train@v1` and `multi-B-train@v1`."""
+    """A dataset store shared by the whole test run, folder holding `single-train@v1` and `multi-B-train@v1`."""
     return tmp_path_factory.mktemp("dataset_store")
 
 
@@ -79,7 +79,7 @@ def make_generation_config():
 
 
 # The smoke runs shared by the transfer, heatmap, evaluate and reliability tests, made with the real
-# CLI on the session's fixture datasets. Both sit at fixed paths under the session's base temp folder.
+# CLI on the shared fixture datasets. Both sit at fixed paths under the test run's base temp folder.
 
 
 @pytest.fixture(scope="session")

@@ -306,7 +306,7 @@ def test_beside_negatives_lie_beside_the_faces_below_them_and_outside_every_face
     gap = np.linalg.norm(np.maximum(np.abs(pts[:, None, :2] - centres[None]) - half[None], 0), axis=-1).min(-1)
     assert (gap <= 0.03 + 1e-9).all() and (gap[~inside] >= 0.003 - 1e-9).mean() > 0.5
     notch = (pts[:, 0] > 0.44) & (pts[:, 0] < 0.48) & (pts[:, 1] > 0.07) & (pts[:, 1] < 0.09)
-    assert notch.any()  # some land inside the U's notch, where Θ's maximum fell in session 6
+    assert notch.any()  # some land inside the U's notch, where a trained Θ's maximum once fell
     again = beside_faces(every, 50, (0.003, 0.03), low, high, np.random.default_rng(1))
     np.testing.assert_array_equal(again, beside_faces(every, 50, (0.003, 0.03), low, high, np.random.default_rng(1)))
 

@@ -1,4 +1,4 @@
-"""Issue #15, cases 2, 3, 4 and minor data items: names and shards confined, bytes checked on open."""
+"""Reliability: names and shards confined, bytes checked on open."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue #15, case 7 (and the markup minor item): each of these used to end in a traceback; now one line
+"""Reliability: each of these used to end in a traceback; now one line
 on stderr and the documented exit code."""
 
 from __future__ import annotations

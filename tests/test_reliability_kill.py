@@ -1,4 +1,4 @@
-"""Issue #15, cases 5 and 6 and the kill tests: SIGKILL during gen-scenes, pretrain and transfer (smoke
+"""Reliability: SIGKILL during gen-scenes, pretrain and transfer (smoke
 size), then resume and compare with an uninterrupted run; concurrent gen-scenes; orphaned workers."""
 
 from __future__ import annotations

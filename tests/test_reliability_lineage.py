@@ -1,4 +1,4 @@
-"""Issue #15, case 9: lineage paths do not depend on the working directory. Writers record absolute
+"""Reliability: lineage paths do not depend on the working directory. Writers record absolute
 paths; readers resolve a relative one against the folder of the manifest that records it."""
 
 from __future__ import annotations

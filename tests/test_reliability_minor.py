@@ -1,4 +1,4 @@
-"""Issue #15, case 10 (minor items not covered next to their cases): weight files are byte-reproducible."""
+"""Reliability: weight files are byte-reproducible."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue #15, case 8: numbers are checked at the config boundary (finite, within bounds), so a bad value
+"""Reliability: numbers are checked at the config boundary (finite, within bounds), so a bad value
 is exit 2 before any work instead of a silent result or a failure after training started."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Issue #15, case 1 and 5 (run folders): `--out` deletes only a run of its own kind; one stage per folder."""
+"""Reliability (run folders): `--out` deletes only a run of its own kind; one stage per folder."""
 
 from __future__ import annotations
 

@@ -299,7 +299,7 @@ def test_rgb_grey_colours_add_whites_and_blacks_and_keep_the_rgb_cube():
 def test_default_colours_keep_every_set_r_fingerprint():
     from graspnerf_cli.commands.data import build_config
 
-    # The config fingerprint of session 8's set R (gen-scenes --set R --episodes 60 --split train --seed 2),
+    # The config fingerprint of the general model's set R (gen-scenes --set R --episodes 60 --split train --seed 2),
     # made before --colors existed: the default must not change it, hsv must. (A deliberate SIM_VERSION or
     # shard-schema bump changes every fingerprint; only then does this value change.)
     args = ("R", 60, "train", 2, "grasp-R-train", 50, "128x160", "tiny")

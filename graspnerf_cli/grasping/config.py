@@ -137,9 +137,9 @@ def make_config(**kwargs: object) -> OptimizeConfig:
 
 # Evaluation presets. `paper`: the paper's numbers. `cpu`: 2^11 candidates with successive halving
 # after steps 2, 4, 6 and 8: a third of the Θ evaluations of 2^11 without it, at the same errors
-# (measured in docs/RESULTS.md, session 3), then the polish: a ±4 mm line search along d through
+# (measured in docs/RESULTS.md), then the polish: a ±4 mm line search along d through
 # the best five (1.5 % more evaluations; lower summed error on both validation sets and on the test
-# scenes for the general and the set-B models, session 14). Halving and polish apply to gradient
+# scenes for the general and the set-B models). Halving and polish apply to gradient
 # ascent only; the other methods take the rest of the preset. `smoke` proves the wiring quickly.
 # Flags override any of them.
 PRESETS: dict[str, dict[str, object]] = {

@@ -123,8 +123,7 @@ def polish(
     them) to Θ's maximum on its line along d.
 
     Adam's last steps are still about a millimetre long (0.05 m × 0.8^15 = 1.8 mm), so the search
-    stops within a step of Θ's maximum, and the error is almost all height (docs/RESULTS.md, session
-    13). A grid of offsets -R..R along d (offset 0 included, so no candidate's score falls) finds the
+    stops within a step of Θ's maximum, and the error is almost all height (docs/RESULTS.md). A grid of offsets -R..R along d (offset 0 included, so no candidate's score falls) finds the
     maximum to the grid's spacing; the polished candidates are then ranked with the rest.
     """
     idx = select(x, scores, min(cfg.polish_top, int(torch.isfinite(scores).sum())), radius)

@@ -1,7 +1,7 @@
 """An ensemble Θ: the mean of several grasp-success models' scores, Θ̄(g, o) = (1/M) Σ_m Θ_m(g, o).
 
 Models trained with the same config but different seeds place Θ's maximum with independent errors
-of a few millimetres (docs/RESULTS.md, session 5: up to 1.8 mm apart in mean best-success); the
+of a few millimetres (docs/RESULTS.md: up to 1.8 mm apart in mean best-success); the
 mean of their scores has its maximum where they agree. It is a drop-in for `GraspSuccessModel` in
 the later stages: ``encode`` concatenates the members' Ω features along the channel axis (so the
 per-view indexing of grasping/objective.py is unchanged) and ``objective`` hands each member its

@@ -38,7 +38,7 @@ REASON_TEXT = {
 
 
 class GripperConfig(BaseModel):
-    """The suction gripper and the execution protocol; the defaults are issue #11's numbers.
+    """The suction gripper and the execution protocol; the defaults are docs/EXECUTION.md's numbers.
 
     Every value is finite and bounded: a gripper larger than the workspace, or a lift or hold that
     simulates for minutes, is a mistake, not a protocol."""
