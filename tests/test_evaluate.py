@@ -121,7 +121,7 @@ def test_optimize_on_an_observation_from_files(grasp_run, single_dataset, tmp_pa
     low, high = single_dataset.workspace
     cam = tmp_path / "cameras.json"
     cam.write_text(json.dumps({"intrinsics": scene.intrinsics.tolist(), "extrinsics": "world_to_camera",
-                               "poses": scene.extrinsics.tolist(),
+                               "poses": scene.extrinsics.tolist(), "images": [p.name for p in images],
                                "workspace": {"low": low.tolist(), "high": high.tolist()}}))  # fmt: skip
     obs = [a for p in [*images, cam] for a in ("--observation", str(p))]
     base = ["optimize", "--model", str(grasp_run), *obs, *FAST, "--seed", "0"]

@@ -30,7 +30,13 @@ def _write_images(tmp_path: Path, rgb: np.ndarray, names=("front.png", "left.png
     return paths
 
 
+NAMES = ("front.png", "left.png", "right.png")
+
+
 def _cam(tmp_path: Path, **fields) -> Path:
+    """cameras.json of ``fields``, naming the three images unless ``images`` is given (None: left out)."""
+    fields.setdefault("images", list(NAMES))
+    fields = {k: v for k, v in fields.items() if v is not None}
     p = tmp_path / "cameras.json"
     p.write_text(json.dumps({k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in fields.items()}))
     return p
@@ -67,7 +73,7 @@ def test_the_wrong_convention_or_order_is_caught_by_the_geometry(tmp_path, real)
     imgs = _write_images(tmp_path, rgb)
     # camera-to-world matrices (what ROS tf gives) declared as world-to-camera: exit 2, not a wrong grasp
     cam = _cam(tmp_path, intrinsics=K, extrinsics="world_to_camera", poses=_inverse(E), workspace=ws)
-    with pytest.raises(ValidationError, match="camera 1 does not see the workspace: wrong extrinsics convention"):
+    with pytest.raises(ValidationError, match='camera 1 does not see the workspace: .* "camera_to_world" every camera'):
         load_observation([*imgs, cam])
     # a workspace elsewhere (another frame): also not seen
     far = {"low": [2.0, 2.0, 0.0], "high": [2.4, 2.4, 0.12]}
@@ -114,7 +120,7 @@ def test_bad_intrinsics_rotations_and_workspaces(tmp_path, real) -> None:
     nan[0, 0, 3] = np.nan
     cam = tmp_path / "nan.json"
     cam.write_text(json.dumps({"intrinsics": K.tolist(), "extrinsics": "world_to_camera", "poses": nan.tolist(),
-                               "workspace": ws}).replace("NaN", "NaN"))  # fmt: skip
+                               "workspace": ws, "images": list(NAMES)}))  # fmt: skip
     with pytest.raises(ValidationError, match="NaN or infinite"):
         load_observation([*imgs, cam])
     mm = {"low": [300.0, -200.0, 0.0], "high": [700.0, 200.0, 120.0]}  # millimetres by mistake
@@ -135,7 +141,8 @@ def test_other_resolutions_are_resized_and_k_scaled(tmp_path, real) -> None:
     obs = load_observation([*imgs, cam], image_size=(h, w), log=logs.append)
     assert obs.rgb.shape == rgb.shape
     np.testing.assert_allclose(obs.intrinsics, K, atol=1e-9)
-    assert len(logs) == 1 and f"to the model's {w}x{h} px" in logs[0]
+    resized = [m for m in logs if "resized" in m]
+    assert len(resized) == 1 and f"to the model's {w}x{h} px" in resized[0]
 
 
 def test_distortion_coefficients_undistort_the_images(tmp_path, real) -> None:
@@ -174,8 +181,10 @@ def test_bad_files(tmp_path, real) -> None:
     broken = tmp_path / "broken.png"
     broken.write_bytes(b"not a png")
     with pytest.raises(UsageError, match="cannot read image"):
-        load_observation([broken, cam])
-    cam = _cam(tmp_path, intrinsics=K[0], extrinsics="world_to_camera", poses=E[0],
+        load_observation(
+            [broken, _cam(tmp_path, intrinsics=K[0], extrinsics="world_to_camera", poses=E[0], images=None)]
+        )
+    cam = _cam(tmp_path, intrinsics=K[0], extrinsics="world_to_camera", poses=E[0], images=None,
                workspace={"low": [0, 0, 0], "high": [0, 1, 1]})  # fmt: skip
     with pytest.raises(ValidationError, match="low < high"):
         load_observation([imgs[0], cam])

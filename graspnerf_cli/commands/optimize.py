@@ -105,6 +105,14 @@ def optimize(
         help="An observation folder (images + cameras.json), or image files (PNG/JPG) plus one camera file "
         "(.json/.npz with K, extrinsics); docs/OBSERVATION.md.",
     ),
+    assume_order: bool = typer.Option(
+        False,
+        "--assume-order",
+        help="Take the observation's image files in the order given when the camera file names none.",
+    ),
+    rescale_k: bool = typer.Option(
+        False, "--rescale-k", help="Scale K to the observation's images when they are another size than K's."
+    ),
     views: int | None = typer.Option(None, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i) (default)."),
     method: MethodChoice | None = typer.Option(None, "--method", help="gradient (default), random or cem."),
     candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
@@ -139,6 +147,7 @@ def optimize(
     output, status = optimize_grasps(
         resolve_grasp_model(model, _log(json_out)), cfg, data_ref=data, scenes=_scenes(scenes),
         observation=observation or None, out=out, force=force, device=device, log=_log(json_out), png=png,
+        assume_order=assume_order, rescale_k=rescale_k,
     )  # fmt: skip
     if json_out:
         print_json(output.model_dump(mode="json"))

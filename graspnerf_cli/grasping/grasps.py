@@ -29,9 +29,12 @@ def optimize_grasps(
     store: Path | None = None,
     log: Callable[[str], None] = print,
     png: Path | None = None,
+    assume_order: bool = False,
+    rescale_k: bool = False,
 ) -> tuple[GraspsOutput, str]:
     """Returns (output, 'skip' | 'fresh'); writes ``out`` (JSON, or HDF5 for *.h5) if given, and with
-    ``png`` the top five of an observation (or of one dataset scene) drawn on its images."""
+    ``png`` the top five of an observation (or of one dataset scene) drawn on its images.
+    ``assume_order`` and ``rescale_k``: as `load_observation` takes them."""
     from ..common.torch_utils import pick_device
     from ..data import open_dataset
     from ..inference.load import load_grasp_model
@@ -43,7 +46,10 @@ def optimize_grasps(
     lineage = read_lineage(model_dir)
     model_link = {"path": lineage.path, "fingerprint": lineage.fingerprint}
     if observation:
-        obs = load_observation(list(observation), image_size=_model_image_size(Path(model_dir)), log=log)
+        obs = load_observation(
+            list(observation), image_size=_model_image_size(Path(model_dir)), log=log,
+            assume_order=assume_order, rescale_k=rescale_k,
+        )  # fmt: skip
         check_views(cfg, obs.views, "--observation")
         if obs.workspace is None:
             raise UsageError(

@@ -1,18 +1,19 @@
 """An observation that is not in a dataset: what a user with a real robot runs `optimize` on.
 
 Given as files (``--observation`` repeated); the whole path is documented in docs/OBSERVATION.md:
-- image files (.png/.jpg/.jpeg, read with OpenCV, any number of views, in camera order, or in the
-  order the camera file's ``images`` names them) plus one camera file, .json or .npz, with
+- image files (.png/.jpg/.jpeg, read with OpenCV, any number of views, in the order the camera
+  file's ``images`` names them, or as given with ``assume_order``) plus one camera file, .json or .npz, with
   ``extrinsics``: "world_to_camera" or "camera_to_world" (required: the convention of ``poses``),
   ``poses`` (V, 4, 4), the intrinsics as ``intrinsics`` (V, 3, 3) or ROS CameraInfo's flat ``K``
   (V, 9) or ``P`` (V, 12), optionally ``distortion`` (V, N) OpenCV coefficients (the images are then
   undistorted with cv2.undistort), and ``workspace`` ({"low": [x, y, z], "high": [x, y, z]} in JSON;
-  ``workspace_low``/``workspace_high`` in npz);
+  ``workspace_low``/``workspace_high`` in npz), optionally ``width``/``height`` (the image size K is for);
 - or one .npz holding ``rgb`` (V, H, W, 3) uint8 as well.
 
-Before anything is optimised the geometry is checked: K upper-triangular with positive focal lengths,
-R orthonormal with det +1, a finite workspace of sane size, and every corner of the workspace box in
-front of every camera and inside its image. Images of another size than the model's are resized, K
+Before anything is optimised the geometry is checked: K upper-triangular with positive focal lengths
+and fitting the images' size (`observation_checks`), R orthonormal with det +1, a finite workspace of
+sane size, every corner of the workspace box in front of every camera and inside its image, and the
+views agreeing on what they see. Then images of another size than the model's are resized to it, K
 scaled to match.
 """
 
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..common.errors import UsageError, ValidationError
+from .observation_checks import check_k_for_images, check_sees_workspace, check_views_agree, scale_k
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg"}
 CONVENTIONS = ("world_to_camera", "camera_to_world")
@@ -33,7 +35,6 @@ OPENCV_DISTORTION_SIZES = (4, 5, 8, 12, 14)
 """How many distortion coefficients cv2.undistort takes per camera."""
 MAX_WORKSPACE_M = 5.0  # a tabletop workspace: anything larger is a unit error (mm?) or a typo
 MIN_WORKSPACE_M = 0.01
-IMAGE_TOLERANCE = 0.02  # a projected workspace corner may lie this share of the image size outside it
 CAMERA_SUFFIXES = {".json", ".npz"}
 
 
@@ -88,7 +89,7 @@ def _read_cameras(path: Path) -> dict[str, np.ndarray]:
                 data[k] = np.asarray(raw[k], dtype=np.float64)
             except (TypeError, ValueError) as exc:
                 raise ValidationError(f"{path}: field '{k}' is not an array of numbers") from exc
-    for k in ("extrinsics", "images"):
+    for k in ("extrinsics", "images", "width", "height"):
         if k in raw:
             data[k] = raw[k]
     ws = raw.get("workspace")
@@ -166,42 +167,14 @@ def _world_to_camera(poses: np.ndarray, convention: object, path: Path) -> np.nd
     return out
 
 
-def check_sees_workspace(K: np.ndarray, E: np.ndarray, image_size: tuple[int, int], workspace) -> None:
-    """Every corner of the workspace box must lie in front of every camera and inside its image
-    (within a 2 % tolerance); otherwise the calibration does not describe these images."""
-    low, high = (np.asarray(a, dtype=np.float64) for a in workspace)
-    corners = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
-    h, w = image_size
-    for i in range(len(K)):
-        cam = corners @ E[i, :3, :3].T + E[i, :3, 3]
-        ok = bool((cam[:, 2] > 1e-6).all())
-        if ok:
-            uv = cam @ K[i].T
-            uv = uv[:, :2] / uv[:, 2:]
-            tol = IMAGE_TOLERANCE * np.array([w, h])
-            ok = bool(((uv >= -0.5 - tol) & (uv <= np.array([w, h]) - 0.5 + tol)).all())
-        if not ok:
-            raise ValidationError(
-                f"camera {i + 1} does not see the workspace: wrong extrinsics convention or order?",
-                hint="every corner of the workspace box must project inside every image (docs/OBSERVATION.md)",
-            )
-
-
 def _resize(rgb: np.ndarray, K: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """Images to (h, w) and K scaled to match (OpenCV pixel centres: c' = (c + 0.5) s - 0.5)."""
     import cv2
 
     h, w = size
     H, W = rgb.shape[1:3]
-    sx, sy = w / W, h / H
     out = np.stack([cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA) for img in rgb])
-    K = K.copy()
-    K[:, 0, 0] *= sx
-    K[:, 0, 1] *= sx
-    K[:, 1, 1] *= sy
-    K[:, 0, 2] = (K[:, 0, 2] + 0.5) * sx - 0.5
-    K[:, 1, 2] = (K[:, 1, 2] + 0.5) * sy - 0.5
-    return out, K
+    return out, np.stack([scale_k(k, w / W, h / H) for k in K])
 
 
 def _order_images(images: list[Path], names: object, path: Path) -> list[Path]:
@@ -289,12 +262,20 @@ def write_observation(
 
 
 def load_observation(
-    files: list[Path], *, image_size: tuple[int, int] | None = None, log: Callable[[str], None] | None = None
+    files: list[Path],
+    *,
+    image_size: tuple[int, int] | None = None,
+    log: Callable[[str], None] | None = None,
+    assume_order: bool = False,
+    rescale_k: bool = False,
 ) -> Observation:
     """Images + one camera file (or one .npz with rgb) -> Observation; bad input is a one-line error.
 
     ``image_size`` (H, W): the model's; images of another size are resized to it (K scaled), and
-    ``log`` says so in one line. ``files`` may be one observation folder (`expand_observation`)."""
+    ``log`` says so in one line. ``files`` may be one observation folder (`expand_observation`).
+    Several image files need the camera file's ``images`` names unless ``assume_order`` (the order
+    given is the cameras'); images of another size than K's are refused unless ``rescale_k`` (K is
+    scaled to them). Then the checks of `observation_checks` run on the images as given."""
     files = expand_observation(files)
     for f in files:
         if not f.is_file():
@@ -315,6 +296,12 @@ def load_observation(
     data = _read_cameras(cam_path)
     if images and "images" in data:
         images = _order_images(images, data["images"], cam_path)
+    elif len(images) > 1 and not assume_order:
+        raise ValidationError(
+            f"{cam_path}: field 'images' is missing, so the order of the {len(images)} images is a guess",
+            hint='name them in the order of \'poses\', e.g. "images": ["front.png", "left.png", "right.png"], '
+            "or pass --assume-order to take them in the order given",
+        )
     if images:
         rgbs = [_read_image(f) for f in images]
         if len({r.shape for r in rgbs}) != 1:
@@ -342,6 +329,9 @@ def load_observation(
             raise ValidationError(f"{cam_path}: field '{key}' is missing", hint=hint)
     K = _intrinsics(data, v, cam_path)
     _check_intrinsics(K, cam_path)
+    K = check_k_for_images(
+        K, rgb.shape[1:3], str(cam_path), k_sizes=_k_sizes(data, v, cam_path), rescale_k=rescale_k, log=log
+    )
     E = _world_to_camera(_check_shape("poses", data["poses"], (v, 4, 4), cam_path), data["extrinsics"], cam_path)
     if "distortion" in data:
         import cv2
@@ -375,6 +365,10 @@ def load_observation(
                 hint="the workspace is in metres, in the world frame",
             )
         ws = (w[0], w[1])
+    if ws is not None:
+        check_sees_workspace(K, E, rgb.shape[1:3], ws, convention=data["extrinsics"])
+        names = [f.name for f in images] or [f"view {i + 1}" for i in range(v)]
+        check_views_agree(rgb, K, E, ws, names, log=log)
     if image_size is not None and tuple(rgb.shape[1:3]) != tuple(image_size):
         H, W = rgb.shape[1:3]
         rgb, K = _resize(rgb, K, image_size)
@@ -382,7 +376,23 @@ def load_observation(
             log(
                 f"observation: resized {v} image(s) from {W}x{H} to the model's {image_size[1]}x{image_size[0]} px, K scaled to match"
             )
-    if ws is not None:
-        check_sees_workspace(K, E, rgb.shape[1:3], ws)
     sources = tuple(str(f) for f in images) or (str(cam_path),)
     return Observation(rgb=rgb, intrinsics=K, extrinsics=E, workspace=ws, sources=sources)
+
+
+def _k_sizes(data: dict, v: int, path: Path) -> list[tuple[int, int]] | None:
+    """The image size (H, W) each camera's K is for, from the camera file's ``width`` and ``height``
+    (one number, or one per camera, as ROS CameraInfo gives them); None when it gives neither."""
+    if "width" not in data and "height" not in data:
+        return None
+    out = []
+    for key in ("height", "width"):
+        val = data.get(key)
+        vals = val if isinstance(val, list) else [val] * v
+        if len(vals) != v or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in vals):
+            raise ValidationError(
+                f"{path}: fields 'width' and 'height' must both be positive integers, one or one per camera",
+                hint="the image size in pixels that K is for (ROS CameraInfo width, height), or leave both out",
+            )
+        out.append(vals)
+    return list(zip(out[0], out[1], strict=True))
