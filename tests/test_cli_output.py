@@ -67,6 +67,10 @@ def _fake_runs(root: Path) -> None:
     write("eval/e", {"kind": "eval", "model": {"path": "/r/grasp/g", "head": "single-grasp", "backbone": "no-NeRF"},
                      "dataset": {"ref": "single-test@v1"}, "method": "gradient", "views": 3,
                      "summary": {"steps": [{"best_success": {"mean_mm": 9.5}}]}})  # fmt: skip
+    write("ensemble/x2", {"kind": "grasp_ensemble", "members": [{"path": "/r/grasp/g"}, {"path": "/r/grasp/h"}]})
+    write("declutter/d", {"kind": "declutter", "model": {"path": "/r/grasp/g"}, "object_set": "B",
+                          "method": "gradient", "views": 3, "episodes": 2,
+                          "summary": {"grasp_success_rate": 0.8}})  # fmt: skip
     write("eval/e/checkpoints/x", {"kind": "eval"})  # not a run
     (root / "other").mkdir()
     (root / "other" / "manifest.json").write_text("{not json")
@@ -81,13 +85,34 @@ def test_runs_list_json_and_the_env_var(tmp_path, monkeypatch) -> None:
     assert [(r["kind"], r["name"]) for r in rows] == [
         ("nerf", "nerf/a-very-long-backbone-run-name-that-would-wrap-at-eighty-columns"),
         ("grasp", "grasp/g"),
+        ("ensemble", "ensemble/x2"),
         ("eval", "eval/e"),
+        ("declutter", "declutter/d"),
     ]
-    assert [r["metric"]["value"] for r in rows] == [24.5, 0.25, 9.5]
-    assert "single-test@v1" in rows[2]["lineage"] and rows[0]["age_s"] >= 0
+    assert [r["metric"]["value"] for r in rows] == [24.5, 0.25, 2, 9.5, 0.8]
+    assert "single-test@v1" in rows[3]["lineage"] and rows[0]["age_s"] >= 0
+    assert "g, h" in rows[2]["lineage"] and "set B" in rows[4]["lineage"]
     monkeypatch.setenv("GRASPNERF_RUNS", str(tmp_path / "missing"))
     res = runner.invoke(app, ["runs", "list"])
     assert res.exit_code == 2 and "GRASPNERF_RUNS" in res.stderr
+
+
+def test_runs_list_finds_the_pipelines_runs(tmp_path, monkeypatch) -> None:
+    monkeypatch.delenv("GRASPNERF_RUNS", raising=False)
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(app, ["runs", "list"])
+    assert res.exit_code == 2, res.output
+    assert "looked in runs, quickstart-out/runs, general-out/runs" in res.stderr
+    _fake_runs(tmp_path / "quickstart-out" / "runs")
+    _fake_runs(tmp_path / "general-out" / "runs")
+    res = runner.invoke(app, ["runs", "list", "--json"])
+    assert res.exit_code == 0, res.output
+    assert "listing quickstart-out/runs and general-out/runs" in res.stderr
+    paths = [r["path"] for r in json.loads(res.stdout)]
+    assert len(paths) == 10 and sum(p.startswith("general-out") for p in paths) == 5
+    (tmp_path / "runs").mkdir()  # ./runs, when it exists, is the default
+    res = runner.invoke(app, ["runs", "list", "--json"])
+    assert res.exit_code == 0 and json.loads(res.stdout) == []
 
 
 def test_piped_tables_do_not_wrap(tmp_path) -> None:

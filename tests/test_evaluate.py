@@ -70,6 +70,9 @@ def test_evaluate_writes_an_eval_run_and_skips_a_rerun(grasp_run, single_dataset
     assert m.summary.seal_radius_mm == pytest.approx(g.cup_radius * 1000)
     again = _evaluate(grasp_run, single_dataset.path, out)
     assert again.exit_code == 0 and "skipped" in again.output
+    assert again.stdout.strip().splitlines()[-1] == str(out)
+    doc = json.loads(_evaluate(grasp_run, single_dataset.path, out, "--json").stdout)
+    assert doc["run"] == str(out) and doc["status"] == "skipped"
     forced = _evaluate(grasp_run, single_dataset.path, out, "--force")
     assert forced.exit_code == 0 and "skipped" not in forced.output
     other = _evaluate(grasp_run, single_dataset.path, out, "--views", "1")

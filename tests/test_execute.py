@@ -166,6 +166,7 @@ def test_oracle_clears_a_smoke_episode(tmp_path, make_generation_config):
         "--json",
     )
     assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["run"] == str(out)  # --json carries the run folder
     m = DeclutterManifest.model_validate_json((out / "manifest.json").read_text())
     s = m.summary
     assert s.grasp_success_rate == 1.0 and s.declutter_rate == 1.0
@@ -185,6 +186,7 @@ def test_oracle_clears_a_smoke_episode(tmp_path, make_generation_config):
         "declutter", "--method", "oracle", "--set", "B", "--episodes", 1, "--image-size", "64x80", "--out", out
     )
     assert again.exit_code == 0 and "skipped" in again.stdout
+    assert again.stdout.strip().splitlines()[-1] == str(out)  # the last line on stdout is the run folder
 
 
 def _test_seed(seed: int, episode: int) -> int:

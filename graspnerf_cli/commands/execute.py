@@ -127,6 +127,7 @@ def declutter(
         console.print("[yellow]skipped[/]: identical declutter run exists (pass --force to redo it)")
     for line in summary_lines(result.manifest):
         console.print(line, highlight=False, soft_wrap=True)
+    typer.echo(str(result.run))  # the last line on stdout is the declutter run folder
 
 
 def register(app: typer.Typer) -> None:

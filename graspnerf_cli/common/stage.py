@@ -87,8 +87,9 @@ class StageRun:
 
 
 def manifest_doc(status: str, run: Path, manifest: BaseModel) -> dict[str, Any]:
-    """The ``--json`` document of a stage that prints its manifest (evaluate, declutter): the status, then the manifest."""
-    return {"status": status, **manifest.model_dump(mode="json")}
+    """The ``--json`` document of a stage that prints its manifest (evaluate, declutter): the status, the
+    run folder, then the manifest."""
+    return {"status": status, "run": str(run), **manifest.model_dump(mode="json")}
 
 
 def run_stage(
