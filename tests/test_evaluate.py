@@ -70,6 +70,9 @@ def test_evaluate_writes_an_eval_run_and_skips_a_rerun(grasp_run, single_dataset
     assert m.summary.seal_radius_mm == pytest.approx(g.cup_radius * 1000)
     again = _evaluate(grasp_run, single_dataset.path, out)
     assert again.exit_code == 0 and "skipped" in again.output
+    assert again.stdout.strip().splitlines()[-1] == str(out)
+    doc = json.loads(_evaluate(grasp_run, single_dataset.path, out, "--json").stdout)
+    assert doc["run"] == str(out) and doc["status"] == "skipped"
     forced = _evaluate(grasp_run, single_dataset.path, out, "--force")
     assert forced.exit_code == 0 and "skipped" not in forced.output
     other = _evaluate(grasp_run, single_dataset.path, out, "--views", "1")
@@ -121,7 +124,7 @@ def test_optimize_on_an_observation_from_files(grasp_run, single_dataset, tmp_pa
     low, high = single_dataset.workspace
     cam = tmp_path / "cameras.json"
     cam.write_text(json.dumps({"intrinsics": scene.intrinsics.tolist(), "extrinsics": "world_to_camera",
-                               "poses": scene.extrinsics.tolist(),
+                               "poses": scene.extrinsics.tolist(), "images": [p.name for p in images],
                                "workspace": {"low": low.tolist(), "high": high.tolist()}}))  # fmt: skip
     obs = [a for p in [*images, cam] for a in ("--observation", str(p))]
     base = ["optimize", "--model", str(grasp_run), *obs, *FAST, "--seed", "0"]
