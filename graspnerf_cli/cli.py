@@ -68,7 +68,7 @@ for module in (
     module.register(app)
 
 
-EXAMPLES = {
+EXAMPLES: dict[str, str | tuple[str, ...]] = {
     "gen-scenes": "graspnerf gen-scenes --set B --episodes 20 --split train   # prints multi-B-train@v1",
     "pretrain": "graspnerf pretrain --data multi-A-train --preset cpu   # prints the run folder",
     "render": "graspnerf render --model runs/nerf/multi-A-train--cpu --data multi-A-test --scene 0 --png fig2.png",
@@ -81,7 +81,11 @@ EXAMPLES = {
     "execute": "graspnerf execute --data multi-B-test --scene 0 --grasp 0.596 0.027 0.02 --json",
     "declutter": "graspnerf declutter --model runs/grasp/M --set B --episodes 10   # GSR and DR",
     "report": "graspnerf report runs/eval --format markdown --figures figures/",
-    "view": "graspnerf view --data multi-B-test --scene 0 --save scene.rrd && rerun scene.rrd",
+    "view": (
+        "graspnerf view --data single-test --scene 0 --save scene0.rrd && rerun scene0.rrd",
+        "graspnerf view --eval runs/eval/M--single-test--gradient-3v --scene 0 --spawn",
+        "graspnerf view --declutter runs/declutter/M--B--gradient-3v --episode 2 --save ep2.rrd",
+    ),
     "datasets list": "graspnerf datasets list --json",
     "datasets show": "graspnerf datasets show multi-B-train --scene 0 --png scene.png",
     "datasets verify": "graspnerf datasets verify multi-B-train@v1",
@@ -94,12 +98,15 @@ EXAMPLES = {
 
 
 def _add_examples(typer_app: typer.Typer, prefix: str = "") -> None:
-    """Every command's help ends with an example (Typer's epilog)."""
+    """Every command's help ends with its examples (Typer's epilog), one line each.
+
+    tests/test_help_examples.py checks every example that a --help shows."""
     for info in typer_app.registered_commands:
         name = info.name or (info.callback.__name__ if info.callback else "")
-        example = EXAMPLES.get(f"{prefix}{name}")
-        if example and not info.epilog:
-            info.epilog = f"Example: {example}"
+        examples = EXAMPLES.get(f"{prefix}{name}")
+        if examples and not info.epilog:
+            examples = (examples,) if isinstance(examples, str) else examples
+            info.epilog = "\n\n".join(f"Example: {e}" for e in examples)
     for group in typer_app.registered_groups:
         _add_examples(group.typer_instance, f"{prefix}{group.name} ")
 

@@ -16,9 +16,7 @@ TASKS = ("single-test", "multi-A-test", "multi-B-test", "multi-C-test")
 def list_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the models' cards as JSON on stdout."),
 ) -> None:
-    """The shipped models, with the test numbers they were shipped with; `--model NAME` uses one.
-
-    Example: graspnerf models list"""
+    """The shipped models, with the test numbers they were shipped with; `--model NAME` uses one."""
     from rich.table import Table
 
     from ..models import DEFAULT_MODEL, shipped_models

@@ -123,8 +123,6 @@ def list_cmd(
 
     Without --dir and $GRASPNERF_RUNS, and no ./runs, the pipelines' quickstart-out/runs and
     general-out/runs are listed (one line on stderr says where it looked).
-
-    [bold]Example[/]: GRASPNERF_RUNS=quickstart-out/runs graspnerf runs list --json
     """
     roots = _roots(root)
     rows = [r for d in roots for r in list_runs(d)]

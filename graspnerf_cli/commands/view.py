@@ -43,16 +43,9 @@ def view(
     (coloured by Θ) and the top five's trajectories on a `step` timeline you can scrub; with
     --declutter, one episode's executed grasps on an `attempt` timeline.
 
-    Needs the optional extra: pip install -e '.[viz]'. Without --save or --spawn the recording is
-    saved as view-<ref>-scene<N>.rrd. The last line on stdout is the .rrd path.
-
-    [bold]Examples[/]
-
-      graspnerf view --data single-test --scene 0 --save scene0.rrd && rerun scene0.rrd
-
-      graspnerf view --eval runs/eval/M--single-test--gradient-3v --scene 0 --spawn
-
-      graspnerf view --declutter runs/declutter/M--B--gradient-3v --episode 2 --save ep2.rrd
+    Needs the optional extra: pip install -e '.\\[viz]'.
+    Without --save or --spawn the recording is saved as view-<ref>-scene<N>.rrd.
+    The last line on stdout is the .rrd path.
     """
     from ..data.store import default_store
     from ..reporting import view3d
