@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import click
 import pytest
 import typer
 from typer.testing import CliRunner
@@ -20,8 +19,9 @@ def _command_paths() -> list[list[str]]:
     root = typer.main.get_command(app)
     paths: list[list[str]] = [[]]
 
-    def walk(cmd: click.Command, prefix: list[str]) -> None:
-        if isinstance(cmd, click.Group):
+    def walk(cmd, prefix: list[str]) -> None:
+        # typer ships its own copy of click, whose groups are no instances of the installed one's
+        if getattr(cmd, "commands", None) is not None:
             for name, sub in cmd.commands.items():
                 paths.append(prefix + [name])
                 walk(sub, prefix + [name])
