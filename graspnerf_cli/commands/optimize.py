@@ -193,11 +193,16 @@ def evaluate(
     out: Path | None = typer.Option(
         None, "--out", help="Eval run folder. Default: runs/eval/<model>--<data>--<method>-<views>v."
     ),
-    force: bool = typer.Option(False, "--force", help="Redo even if an identical eval run exists."),
+    force: bool = typer.Option(
+        False, "--force", help="Redo even if an identical eval run exists; start an interrupted one over."
+    ),
     device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
     json_out: bool = typer.Option(False, "--json", help="Print the eval manifest as JSON on stdout."),
 ) -> None:
     """Optimise on every scene of a test dataset; record best-success and lowest-from-5 errors (mm).
+
+    Every finished scene is kept in the run folder: after an interruption, the same command continues
+    at the first missing scene (one process; under torchrun a re-run starts again).
 
     Under `torchrun --nproc-per-node N -m graspnerf_cli evaluate ...` the scenes are split over the N
     processes and rank 0 writes the one eval run. The last line on stdout is the run folder.

@@ -50,6 +50,8 @@ _MARKER_TMP = re.compile(r"\." + re.escape(RUN_MARKER) + r"\.[A-Za-z0-9_]+\.tmp"
 WEIGHTS = "weights.safetensors"
 METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
+# The finished items of a stage that continues where it stopped (evaluate: one line per scene; common/journal.py).
+JOURNAL = "results.partial.jsonl"
 
 _STAGE = {
     "backbone": "pretrain",
@@ -83,6 +85,10 @@ class RunDir:
     @property
     def checkpoint_dir(self) -> Path:
         return self.path / CHECKPOINTS
+
+    @property
+    def journal_path(self) -> Path:
+        return self.path / JOURNAL
 
     def is_complete(self) -> bool:
         return self.manifest_path.is_file()
@@ -158,7 +164,10 @@ class RunDir:
         Only a folder that is a run of ``kind`` (its manifest, its run marker, or the checkpoints of an
         unfinished run) is ever cleared; a missing or empty folder is used as is; anything else is a
         UsageError naming it. A finished run with the same fingerprint is reused unless ``force``; one
-        with another fingerprint is never overwritten silently. The lock is held until ``release()``
+        with another fingerprint is never overwritten silently. An unfinished run with a checkpoint is
+        'resume' only with ``resume`` (training stages: ``--resume``); one whose journal (``JOURNAL``,
+        common/journal.py) holds finished items is 'resume' when its fingerprint is this one, on a plain
+        re-run, and a UsageError otherwise (``force`` starts over). The lock is held until ``release()``
         (or the process ends): a second stage on the same folder fails at once with exit 2.
         """
         self._check_ours(kind)  # before creating anything: a refused folder is left untouched
@@ -196,9 +205,28 @@ class RunDir:
                 f"{self.path} holds an unfinished run",
                 hint="pass --resume to continue it, or --force to start over",
             )
+        elif not force and (kept := self._journal_entries(kind)) is not None:
+            found, n = kept
+            if found == fingerprint:
+                return "resume"  # a stage with a journal continues on a plain re-run (its items are independent)
+            raise UsageError(
+                f"{self.path} holds an unfinished {_STAGE.get(kind, kind)} run of another config or inputs "
+                f"({n} finished item(s) in {JOURNAL})",
+                hint="re-run with the options that started it to continue it, choose another --out, "
+                "or pass --force to start over",
+            )
         self._clear()
         write_json_atomic(self.path / RUN_MARKER, {"kind": kind, "fingerprint": fingerprint})
         return "fresh"
+
+    def _journal_entries(self, kind: str) -> tuple[str | None, int] | None:
+        """(fingerprint, entries) of the folder's journal when it holds at least one finished item, else None."""
+        from .journal import read_journal
+
+        state = read_journal(self.journal_path, kind)
+        if state is None or not state.entries:
+            return None
+        return state.fingerprint, len(state.entries)
 
     def _clear(self) -> None:
         """Empty the folder (a run of this stage's kind, checked by _check_ours), keeping the lock file."""

@@ -35,7 +35,8 @@ class StageResult:
     """What every stage returns.
 
     ``status``: "skipped" (an identical finished run was reused), "trained" or "resumed" (a training
-    stage), "evaluated" (evaluate), "done" (declutter). ``manifest`` is the run's manifest (the one
+    stage), "evaluated" or "resumed" (evaluate; "resumed" when it continued from the scenes its journal
+    kept), "done" (declutter). ``manifest`` is the run's manifest (the one
     written, or for a skip the one found). ``doc`` is what the stage's ``--json`` prints.
     ``main_process`` is False on DDP ranks > 0, which print nothing.
     """

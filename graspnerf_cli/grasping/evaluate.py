@@ -3,6 +3,14 @@
 For every scene and recorded step: best-success (error of the top-1 by Θ) and lowest-from-5 (the
 lowest error of the top five), in mm, plus the mean error of a uniformly random candidate. The eval
 run folder holds manifest.json (EvalManifest, written last) and results.jsonl (SceneResult lines).
+
+While it runs, a single process appends every finished scene to the run's journal,
+results.partial.jsonl (common/journal.py: one line per scene, flushed and fsynced; a line torn by a
+kill is recognised and dropped). A re-run with the same fingerprint continues at the first missing
+scene, and since scene i's seed is ``seed + i`` whatever came before, results.jsonl is the
+uninterrupted run's, byte for byte: the kept scenes' lines are copied from the journal verbatim. A
+journal of another fingerprint is refused (RunDir.prepare) and never read. Under torchrun nothing is
+journaled and every scene is evaluated.
 """
 
 from __future__ import annotations
@@ -10,7 +18,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -19,7 +27,8 @@ import numpy as np
 
 from .. import __version__
 from ..common.atomic import fingerprint, write_text_atomic
-from ..common.errors import UsageError, ValidationError
+from ..common.errors import DataCorruptionError, UsageError, ValidationError
+from ..common.journal import Journal, read_journal
 from ..common.precision import resolve_precision
 from ..common.progress import TrainingProgress
 from ..common.runs import run_path, runs_root
@@ -140,6 +149,32 @@ def read_results(run_dir: Path) -> list[SceneResult]:
     return [SceneResult.model_validate_json(line) for line in lines if line.strip()]
 
 
+_RESULT_KEY = ', "result": '
+
+
+def journal_entry(r: SceneResult, seconds: float) -> str:
+    """One journal line of a finished scene: its index, its seconds and its results.jsonl line, verbatim."""
+    return f'{{"scene": {r.scene}, "seconds": {json.dumps(seconds)}{_RESULT_KEY}{r.model_dump_json()}}}'
+
+
+def parse_journal_entry(line: str, path: Path, number: int) -> tuple[SceneResult, str, float]:
+    """(result, its exact results.jsonl line, seconds) of a journal line that `journal_entry` wrote."""
+    try:
+        entry = json.loads(line)
+        scene, seconds = entry["scene"], float(entry["seconds"])
+        cut = line.index(_RESULT_KEY) + len(_RESULT_KEY)
+        raw = line[cut:-1]
+        result = SceneResult.model_validate_json(raw)
+        if not isinstance(scene, int) or result.scene != scene:
+            raise ValueError("the scene index and the result disagree")
+    except (KeyError, TypeError, ValueError) as exc:  # pydantic's ValidationError is a ValueError
+        raise DataCorruptionError(
+            f"{path} line {number} is not a finished scene of evaluate: {str(exc).splitlines()[0][:120]}",
+            hint="delete the file or pass --force to start over",
+        ) from exc
+    return result, raw, seconds
+
+
 def _select_scenes(n: int, scenes: Sequence[int] | None) -> list[int]:
     if scenes is None:
         return list(range(n))
@@ -247,6 +282,7 @@ class _EvalJob:
     preset: str
     log: Callable[[str], None]
     progress: bool
+    _state: Any = field(default=None, init=False)  # the journal a resumed run continues (`_kept`)
 
     def run(self, sr: StageRun) -> EvalManifest:
         import torch
@@ -272,55 +308,79 @@ class _EvalJob:
             log(f"evaluate: note: {info_ds.ref} is a '{info_ds.split}' split; the paper evaluates on test splits")
         model, _ = load_grasp_model(Path(self.model_dir), dev)
         check_views(cfg, ds[chosen[0]].rgb.shape[0], f"dataset {info_ds.ref}")
-        mine = chosen[info.rank :: info.world_size]
+        # One process keeps every finished scene in the journal and continues after the last one on a re-run;
+        # under torchrun every scene is evaluated again and nothing is journaled.
+        kept = self._kept(sr) if not info.enabled else {}
+        journal = Journal.open(sr.run.journal_path, "eval", sr.fingerprint, self._state) if not info.enabled else None
+        todo = [i for i in chosen if i not in kept]
+        mine = todo[info.rank :: info.world_size]
         if info.is_main:
             log(self.precision.log_line("evaluate"))
         if info.enabled:
+            if info.is_main and sr.resume:
+                log(f"evaluate: the scenes kept in {sr.run.journal_path} are not reused over several processes")
             log(f"evaluate: rank {info.rank}/{info.world_size}: {len(mine)} of {len(chosen)} scenes")
             if not mine:
                 log(f"evaluate: rank {info.rank} is idle: {len(chosen)} scenes for {info.world_size} ranks")
         t0 = time.perf_counter()
         results: list[tuple[SceneResult, float]] = []
         last = cfg.record[-1]
-        with TrainingProgress(len(mine), "evaluate", plain=not self.progress or None) as bar:
-            say = log if bar.plain else bar.log
-            for n, i in enumerate(mine, 1):
-                scene = ds[i]
-                t = time.perf_counter()
-                res = optimize_observation(
-                    model,
-                    scene.rgb,
-                    scene.intrinsics,
-                    scene.extrinsics,
-                    ds.workspace,
-                    cfg,
-                    seed=cfg.seed + i,
-                    depth=scene.depth,
-                )
-                if dev.type == "cuda":
-                    torch.cuda.synchronize()
-                r = scene_result(i, scene, quads[i], res)
-                seconds = time.perf_counter() - t
-                results.append((r, seconds))
-                rec = r.records[str(last)]
-                say(
-                    f"evaluate: scene {n}/{len(mine)} (#{i}): step {last} best-success {rec.best_success_mm:.1f} mm, "
-                    f"lowest-from-5 {rec.lowest_from_5_mm:.1f} mm ({seconds:.1f} s)"
-                )
-                if not bar.plain:
-                    bar.update(n, best_mm=round(rec.best_success_mm, 2))
+        done = len(kept)
+        try:
+            with TrainingProgress(len(mine), "evaluate", plain=not self.progress or None) as bar:
+                say = log if bar.plain else bar.log
+                for n, i in enumerate(mine, 1):
+                    scene = ds[i]
+                    t = time.perf_counter()
+                    res = optimize_observation(
+                        model,
+                        scene.rgb,
+                        scene.intrinsics,
+                        scene.extrinsics,
+                        ds.workspace,
+                        cfg,
+                        seed=cfg.seed + i,  # a function of the scene index alone: a resumed run draws the same
+                        depth=scene.depth,
+                    )
+                    if dev.type == "cuda":
+                        torch.cuda.synchronize()
+                    r = scene_result(i, scene, quads[i], res)
+                    seconds = time.perf_counter() - t
+                    if journal is not None:
+                        journal.append_line(journal_entry(r, seconds))
+                    results.append((r, seconds))
+                    rec = r.records[str(last)]
+                    say(
+                        f"evaluate: scene {done + n}/{done + len(mine)} (#{i}): step {last} best-success "
+                        f"{rec.best_success_mm:.1f} mm, lowest-from-5 {rec.lowest_from_5_mm:.1f} mm ({seconds:.1f} s)"
+                    )
+                    if not bar.plain:
+                        bar.update(n, best_mm=round(rec.best_success_mm, 2))
+        except KeyboardInterrupt:
+            if journal is not None:
+                journal.close()
+                state = read_journal(journal.path, "eval")  # what is on disk, whenever the signal came
+                kept_now = len(state.entries) if state else 0
+                log(f"evaluate: interrupted; {kept_now} of {len(chosen)} scenes kept in {journal.path}")
+            raise
+        finally:
+            if journal is not None:
+                journal.close()
         gathered = ddp.gather_objects(results, info)
         if not info.is_main:
             ddp.barrier(info)
             return sr.run.load_manifest(EvalManifest)  # type: ignore[return-value]
         order = {s: k for k, s in enumerate(chosen)}
-        merged = sorted((item for part in gathered for item in part), key=lambda item: order[item[0].scene])
-        scene_results = [r for r, _ in merged]
-        seconds = [sec for _, sec in merged]
+        lines = {r.scene: (r.model_dump_json(), sec) for part in gathered for r, sec in part}
+        lines.update({i: (raw, sec) for i, (_, raw, sec) in kept.items()})  # kept scenes: the journal's bytes
+        scene_results = {r.scene: r for part in gathered for r, _ in part} | {i: r for i, (r, _, _) in kept.items()}
+        ordered = sorted(lines, key=order.__getitem__)
+        seconds = [lines[i][1] for i in ordered]
         write_text_atomic(
-            out / TIMINGS_FILE, "".join(json.dumps({"scene": r.scene, "seconds": sec}) + "\n" for r, sec in merged)
+            out / TIMINGS_FILE, "".join(json.dumps({"scene": i, "seconds": lines[i][1]}) + "\n" for i in ordered)
         )
-        write_text_atomic(out / RESULTS_FILE, "".join(r.model_dump_json() + "\n" for r in scene_results))
+        write_text_atomic(out / RESULTS_FILE, "".join(lines[i][0] + "\n" for i in ordered))
+        ordered_results = [scene_results[i] for i in ordered]
         manifest = EvalManifest(
             graspnerf_version=__version__,
             fingerprint=sr.fingerprint,
@@ -333,15 +393,49 @@ class _EvalJob:
             preset=self.preset,
             config=cfg,
             scenes=chosen,
-            summary=summarise(scene_results, cfg, seconds),
+            summary=summarise(ordered_results, cfg, seconds),
             device=str(dev),
             precision_reason=self.precision.reason,
             world_size=info.world_size,
             wall_time_s=time.perf_counter() - t0,
         )
         sr.finish(manifest)
+        sr.run.journal_path.unlink(missing_ok=True)  # the run is complete: results.jsonl holds every scene
         ddp.barrier(info)
         return manifest
+
+    def _kept(self, sr: StageRun) -> dict[int, tuple[SceneResult, str, float]]:
+        """The scenes a resumed run keeps from its journal, by index: (result, its exact line, seconds).
+        Also remembers the journal's state for `Journal.open`; a fresh run starts a new journal."""
+        self._state = None
+        if not sr.resume:
+            return {}
+        state = read_journal(sr.run.journal_path, "eval")
+        if state is None or state.fingerprint != sr.fingerprint:  # prepare checked this under the lock
+            raise ValidationError(f"{sr.run.journal_path} changed while {sr.run.path} was locked")
+        kept: dict[int, tuple[SceneResult, str, float]] = {}
+        for number, line in enumerate(state.entries, 2):
+            result, raw, seconds = parse_journal_entry(line, sr.run.journal_path, number)
+            scene = result.scene
+            if scene not in self.chosen or scene in kept:
+                raise DataCorruptionError(
+                    f"{sr.run.journal_path} line {number}: scene {scene} is not one of this run's or is repeated",
+                    hint="delete the file or pass --force to start over",
+                )
+            kept[scene] = (result, raw, seconds)
+        self._state = state
+        first = next((k for k, i in enumerate(self.chosen) if i not in kept), len(self.chosen))
+        torn = "; discarded a torn last line (a scene cut off mid-write is evaluated again)" if state.torn_tail else ""
+        where = (
+            f"starting at scene {first + 1}/{len(self.chosen)} (#{self.chosen[first]})"
+            if first < len(self.chosen)
+            else "none left to evaluate"
+        )
+        self.log(
+            f"evaluate: continuing {sr.run.path}: {len(kept)} of {len(self.chosen)} scenes kept in "
+            f"{sr.run.journal_path.name}, {where}{torn}"
+        )
+        return kept
 
 
 def default_eval_dir(model_dir: Path, info: DatasetInfo, cfg: OptimizeConfig) -> Path:
