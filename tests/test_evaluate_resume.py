@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from graspnerf_cli.common.cli_support import interrupt_message
 from graspnerf_cli.common.journal import Journal, read_journal
 from graspnerf_cli.common.runs import JOURNAL
 
@@ -79,6 +80,16 @@ def _copy(run: Path, to: Path) -> Path:
     shutil.copytree(run, to)
     (to / ".lock").unlink(missing_ok=True)
     return to
+
+
+def test_the_interrupt_message_names_the_command_that_continues(interrupted) -> None:
+    run, err = interrupted
+    k = len(_entries(run))
+    assert 2 <= k < SCENES
+    assert f"evaluate: interrupted; {k} of {SCENES} scenes kept in {run / JOURNAL}" in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("interrupted: the finished scenes are kept in the run folder; `graspnerf evaluate --model")
+    assert f"--out {run}`" in last and last.endswith("continues at the first missing scene")
 
 
 def test_a_rerun_continues_at_the_first_missing_scene_with_the_same_bytes(
@@ -158,6 +169,25 @@ def test_torchrun_reevaluates_every_scene_and_gives_the_same_bytes(
     assert "are not reused over several processes" in proc.stderr and "rank 1/2: 5 of 10 scenes" in proc.stderr
     assert (run / "results.jsonl").read_bytes() == (reference / "results.jsonl").read_bytes()
     assert not (run / JOURNAL).exists()
+
+
+def test_interrupt_messages_say_what_each_stage_keeps() -> None:
+    assert interrupt_message("evaluate", ["evaluate", "--data", "d", "--force"]) == (
+        "the finished scenes are kept in the run folder; `graspnerf evaluate --data d` continues at the first "
+        "missing scene"
+    )
+    assert "keeps no finished scenes, so re-running it starts again" in interrupt_message("evaluate", [], 4)
+    assert "`graspnerf transfer --data 'a b' --resume` continues from it" in interrupt_message(
+        "transfer", ["transfer", "--data", "a b", "--force"]
+    )
+    assert "`torchrun ... -m graspnerf_cli pretrain --resume`" in interrupt_message("pretrain", ["pretrain"], 2)
+    assert "`graspnerf gen-scenes --set B` continues with the missing shards" in interrupt_message(
+        "gen-scenes", ["gen-scenes", "--set", "B"]
+    )
+    assert "`graspnerf evaluate` with the same options (without --force)" in interrupt_message("evaluate", ["x"])
+    assert interrupt_message("declutter", ["declutter"]) == (
+        "nothing half-written was left; declutter keeps no partial work, so re-running it starts again"
+    )
 
 
 def test_journal_keeps_complete_lines_and_cuts_a_torn_tail(tmp_path) -> None:
