@@ -9,7 +9,9 @@
 # so a second run takes seconds. FORCE=1 redoes the training and evaluation stages.
 # Columns filled: single-grasp x {no-NeRF, single-NeRF}, and multi-grasp x no-NeRF with the best Θ
 # measured on a CPU (`cpu-fused`: all three views fused, trained on 20 episodes of set B); rows: so (and
-# mo-A at PRESET=quick); plus the random baseline (best initial candidate by Θ).
+# mo-A at PRESET=quick); plus the random baseline (best initial candidate by Θ). Last, the shipped general
+# model (no training) on fresh mo-A scenes from a seed that nothing here trains or tunes on
+# (`gen-scenes --set A --split test --seed 11`, 128x160), in its own table at the end of the report.
 set -euo pipefail
 # On a shared CPU, OpenMP threads that spin while waiting make torch up to 10x slower whenever
 # another process is busy (measured in docs/EVALUATION.md); passive waiting costs nothing when idle.
@@ -25,12 +27,12 @@ FORCE_FLAG=()
 
 case "$PRESET" in
   smoke) # wiring only: tiny data, a few steps
-    TRAIN_EP=4; TRAIN_B=1; TEST_SO=2; TASKS=(single-test)
+    TRAIN_EP=4; TRAIN_B=1; TEST_SO=2; TASKS=(single-test); FRESH_EP=1; FRESH_SCENES=(--scenes 0)
     PRETRAIN=(--preset smoke); TRANSFER=(--preset smoke --override epochs=1); TRANSFER_FROZEN=("${TRANSFER[@]}")
     TRANSFER_FUSED=(--preset cpu-fused --override epochs=1 --override eval_every_epochs=1)
     EVAL=(--preset smoke --candidates 256) ;;
   quick) # real numbers in minutes on a CPU: the smoke-sized network, trained for longer
-    TRAIN_EP=20; TRAIN_B=20; TEST_SO=6; TASKS=(single-test multi-A-test)
+    TRAIN_EP=20; TRAIN_B=20; TEST_SO=6; TASKS=(single-test multi-A-test); FRESH_EP=4; FRESH_SCENES=()
     # The `quick` presets are in graspnerf_cli/presets.py (`graspnerf pretrain --help` lists them):
     # pretrain 1500 steps with held-out PSNR only at the end; the frozen head 40 epochs; no-NeRF is the
     # ViT-free CNN Θ with near-surface negatives (`quick-nonerf`, the better of the two measured at
@@ -109,7 +111,20 @@ else
 fi
 evaluate_model multi-none
 
+stage "the shipped general model on fresh mo-A scenes (no training)"
+"$G" gen-scenes --set A --episodes "$FRESH_EP" --split test --seed 11 --name fresh-multi-A-test --shard-size 50
+"$G" evaluate --model general --data fresh-multi-A-test --views 3 "${FRESH_SCENES[@]}" \
+  --out "$RUNS/eval-shipped/general--fresh-multi-A-test--gradient-3v" "${EVAL[@]}" "${FORCE_FLAG[@]}"
+
 stage "report"
-"$G" report "$RUNS/eval" --format markdown --out "$HOME_DIR/report.md" --figures "$HOME_DIR/figures"
+"$G" report "$RUNS/eval" --format markdown --out "$HOME_DIR/report-trained.md" --figures "$HOME_DIR/figures"
+"$G" report "$RUNS/eval-shipped" --format markdown --out "$HOME_DIR/report-shipped.md"
+{
+  cat "$HOME_DIR/report-trained.md"
+  echo
+  echo "## The shipped general model (graspnerf models list), not trained here, on fresh mo-A scenes (seed 11)"
+  echo
+  cat "$HOME_DIR/report-shipped.md"
+} > "$HOME_DIR/report.md"
 echo
 echo "report: $HOME_DIR/report.md, figures: $HOME_DIR/figures ($(( $(date +%s) - start )) s)"

@@ -88,6 +88,7 @@ def main() -> None:
     lineage = read_lineage(a.run).model_dump(mode="json")  # needs the run's datasets (and backbone) in place
     for d in [lineage["grasp_dataset"], *lineage["grasp_datasets"], *lineage["backbone_datasets"]]:
         d["path"] = d["ref"]
+    lineage["path"] = a.name  # where it is read from is decided on load
     if lineage.get("backbone_run"):
         lineage["backbone_run"]["path"] = Path(lineage["backbone_run"]["path"]).name
     dest = shipped_dir(a.name)
