@@ -10,6 +10,7 @@
 set -euo pipefail
 src="${1:?usage: export_results.sh SRC DST}"
 dst="${2:?usage: export_results.sh SRC DST}"
+src="${src%/}"
 [[ -d "$src" ]] || { echo "export_results: $src is not a folder" >&2; exit 2; }
 n=0
 while IFS= read -r -d '' manifest; do

@@ -52,13 +52,15 @@ def collect(root: Path, split: str) -> dict:
 
 def table(cells: dict) -> tuple[list[str], list[dict]]:
     rows = []
+    # the tasks evaluated for every configuration (all four on the test split; fewer on validation)
+    tasks = [t for t in TASKS.values() if all(t in ts for seeds in cells.values() for ts in seeds.values())]
     for (mode, eps), seeds in sorted(cells.items(), key=lambda kv: (kv[0][1] or 0, kv[0][0])):
-        complete = {s: t for s, t in seeds.items() if len(t) == len(TASKS)}
-        if not complete:
+        complete = {s: t for s, t in seeds.items() if all(k in t for k in tasks)}
+        if not complete or not tasks:
             continue
-        sums = [sum(v[0] for v in t.values()) for t in complete.values()]
+        sums = [sum(t[k][0] for k in tasks) for t in complete.values()]
         row = {"mode": MODE_LABEL.get(mode, mode), "episodes": eps, "seeds": sorted(complete)}
-        for task in TASKS.values():
+        for task in tasks:
             row[task] = (
                 statistics.mean(t[task][0] for t in complete.values()),
                 statistics.mean(t[task][1] for t in complete.values()),
@@ -68,11 +70,11 @@ def table(cells: dict) -> tuple[list[str], list[dict]]:
         row["sums"] = sums
         rows.append(row)
     lines = [
-        "| labelled episodes | Θ | seeds | " + " | ".join(TASKS.values()) + " | sum (mean) | spread (max-min) |",
-        "|---:|---|---|" + "---:|" * (len(TASKS) + 2),
+        "| labelled episodes | Θ | seeds | " + " | ".join(tasks) + " | sum (mean) | spread (max-min) |",
+        "|---:|---|---|" + "---:|" * (len(tasks) + 2),
     ]
     for r in rows:
-        cells_txt = " | ".join(f"{r[t][0]:.2f} / {r[t][1]:.2f}" for t in TASKS.values())
+        cells_txt = " | ".join(f"{r[t][0]:.2f} / {r[t][1]:.2f}" for t in tasks)
         seeds = ",".join(str(s) for s in r["seeds"])
         lines.append(f"| {r['episodes']} | {r['mode']} | {seeds} | {cells_txt} | {r['sum']:.2f} | {r['spread']:.2f} |")
     return lines, rows
