@@ -102,10 +102,11 @@ def test_cells_labels_bold_and_blanks(runs) -> None:
 def test_csv_and_json_are_well_formed(runs) -> None:
     tables = build_tables(load_eval_runs(runs))
     rows = list(csv.reader(io.StringIO(to_csv(tables))))
-    assert rows[0][:5] == ["method", "views", "step", "block", "task"] and len(rows[0]) == 14
-    assert rows[0][-2:] == ["nms_mm", "polish_mm"] and {(r[-2], r[-1]) for r in rows[1:]} == {("0", "0")}
+    assert rows[0][:5] == ["method", "views", "step", "block", "task"] and len(rows[0]) == 15
+    assert rows[0][-3:] == ["nms_mm", "polish_mm", "scenes"]
+    assert {(r[-3], r[-2], r[-1]) for r in rows[1:]} == {("0", "0", "test")}
     assert len(rows) == 1 + 2 * 2 * 4  # 2 tables x 2 blocks x 4 tasks
-    assert all(len(r) == 14 for r in rows)
+    assert all(len(r) == 15 for r in rows)
     mob = next(r for r in rows if r[:5] == ["gradient", "3", "16", "best-success", "mo-B"])
     assert mob[5:11] == ["", "", "", "", "40.00", "20.00"]
     doc = json.loads(to_json(tables))
@@ -221,3 +222,16 @@ def test_trajectory_figure_shares_the_heatmap_orientation(tmp_path, monkeypatch)
     assert top.yaxis_inverted()  # x grows downwards, as in `heatmap`
     assert side.get_xlabel() == "y (m)"
     assert "x-single-test@v1 scene 0" in fig._suptitle.get_text()
+
+
+def test_validation_and_test_runs_of_one_model_make_two_tables(tmp_path) -> None:
+    from graspnerf_cli.grasping.eval_manifest import EvalManifest
+
+    test_run = make_eval_run(tmp_path, "t", task="mo-B", head="multi-grasp", backbone="no-NeRF", errors=[2.0])
+    val_run = make_eval_run(tmp_path, "v", task="mo-B", head="multi-grasp", backbone="no-NeRF", errors=[6.0])
+    m = RunDir(val_run).load_manifest(EvalManifest)
+    RunDir(val_run).write_manifest(m.model_copy(update={"dataset": m.dataset.model_copy(update={"ref": "x-B-val@v1"})}))
+    tables = build_tables(load_eval_runs([test_run, val_run]))
+    assert [t.scenes for t in tables] == ["test", "val"]
+    assert [t.cells[("best-success", "mo-B", ("multi-grasp", "no-NeRF"))] for t in tables] == [2.0, 6.0]
+    assert tables[1].title.endswith("val scenes") and "scenes" not in tables[0].title

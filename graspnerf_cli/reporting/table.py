@@ -40,6 +40,7 @@ class Table1:
     step: int
     nms_mm: float = 0.0  # the top five's minimum spacing (`--nms-mm`); 0: the paper's top five
     polish_mm: float = 0.0  # the final line search's half-width along d (`--polish-mm`); 0: none, the paper
+    scenes: str = "test"  # which scene set of each task (`scene_set`): one table per set
     cells: dict[tuple[str, str, tuple[str, str]], float] = field(default_factory=dict)
     stats: dict[tuple[str, str, tuple[str, str]], dict] = field(default_factory=dict)
     sources: dict[tuple[str, tuple[str, str]], str] = field(default_factory=dict)
@@ -54,8 +55,10 @@ class Table1:
         view = "1-view" if self.views == 1 else "3-views"
         nms = f", top five at least {self.nms_mm:g} mm apart" if self.nms_mm else ""
         pol = f", polished ±{self.polish_mm:g} mm along d" if self.polish_mm else ""
+        on = "" if self.scenes == "test" else f", {self.scenes} scenes"
         return (
-            f"Table 1: mean translation error (mm), {self.method}, {view} objective, after step {self.step}{pol}{nms}"
+            f"Table 1: mean translation error (mm), {self.method}, {view} objective, after step {self.step}"
+            f"{pol}{nms}{on}"
         )
 
     def best_column(self, block: str, row: str) -> tuple[str, str] | None:
@@ -63,19 +66,33 @@ class Table1:
         return min(vals, key=vals.get) if vals else None
 
 
+def scene_set(dataset_ref: str) -> str:
+    """The scene set of a task's dataset: the last dash-separated part of its name ('multi-A-val' ->
+    'val', 'single-test' -> 'test', 'multi-B-val2' -> 'val2'), so validation and test runs of one
+    model make two tables instead of filling one cell twice."""
+    return dataset_ref.split("@")[0].rsplit("-", 1)[-1]
+
+
 def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
-    """Group runs by (method, views, NMS radius, polish); fill each table's cells; two runs for one cell is an error."""
-    groups: dict[tuple[str, int, float, float], list[EvalRun]] = {}
+    """Group runs by (method, views, NMS radius, polish, scene set); fill each table's cells; two runs for
+    one cell is an error."""
+    groups: dict[tuple[str, int, float, float, str], list[EvalRun]] = {}
     for r in runs:
         c = r.manifest.config
-        groups.setdefault((r.manifest.method, r.manifest.views, c.nms_mm, c.polish_mm), []).append(r)
+        key = (r.manifest.method, r.manifest.views, c.nms_mm, c.polish_mm, scene_set(r.manifest.dataset.ref))
+        groups.setdefault(key, []).append(r)
     order = {"gradient": 0, "cem": 1, "random": 2}
     columns = COLUMNS + tuple(c for c in FUSED_COLUMNS + PICK_COLUMNS if any(r.column == c for r in runs))
     tables = []
-    ranked = sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), -kv[0][1], kv[0][3], kv[0][2]))
-    for (method, views, nms_mm, polish_mm), members in ranked:
+    ranked = sorted(
+        groups.items(),
+        key=lambda kv: (kv[0][4] != "test", kv[0][4], order.get(kv[0][0], 9), -kv[0][1], kv[0][3], kv[0][2]),
+    )
+    for (method, views, nms_mm, polish_mm, scenes), members in ranked:
         at = step if step is not None else min(r.manifest.config.record[-1] for r in members)
-        t = Table1(method=method, views=views, step=at, nms_mm=nms_mm, polish_mm=polish_mm, columns=columns)
+        t = Table1(
+            method=method, views=views, step=at, nms_mm=nms_mm, polish_mm=polish_mm, scenes=scenes, columns=columns
+        )
         uniform: dict[str, list[float]] = {}
         for r in members:
             m = r.manifest
@@ -137,7 +154,7 @@ def to_csv(tables: list[Table1]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     columns = tables[0].columns if tables else COLUMNS  # build_tables gives every table the same columns
     head = ["method", "views", "step", "block", "task", *[f"{h}/{b}" for h, b in columns]]
-    w.writerow([*head, "random_candidate", "nms_mm", "polish_mm"])
+    w.writerow([*head, "random_candidate", "nms_mm", "polish_mm", "scenes"])
     for t in tables:
         for block in BLOCKS:
             for row, cells in _rows(t, block):
@@ -152,6 +169,7 @@ def to_csv(tables: list[Table1]) -> str:
                         _fmt(t.uniform.get(row)),
                         f"{t.nms_mm:g}",
                         f"{t.polish_mm:g}",
+                        t.scenes,
                     ]
                 )
     return buf.getvalue()
@@ -183,6 +201,7 @@ def to_json(tables: list[Table1]) -> str:
                 "step": t.step,
                 "nms_mm": t.nms_mm,
                 "polish_mm": t.polish_mm,
+                "scenes": t.scenes,
                 "blocks": blocks,
                 "random_candidate_mm": {row: t.uniform.get(row) for row in ROWS},
             }
