@@ -94,12 +94,16 @@ def test_unfinished_run_needs_resume_or_force(smoke_run, multi_dataset, tmp_path
     assert result.exit_code == 2 and "--resume" in result.output
 
 
-def test_corrupt_checkpoint_is_a_validation_error(smoke_run, multi_dataset, tmp_path):
+def test_corrupt_checkpoint_is_corrupt_data_or_a_validation_error(smoke_run, multi_dataset, tmp_path):
     out, _ = smoke_run
     part = tmp_path / "part"
     shutil.copytree(out, part)
     (part / "manifest.json").unlink()
-    RunDir(part).latest_checkpoint_path().write_bytes(b"not a checkpoint")
+    ckpt = RunDir(part).latest_checkpoint_path()
+    ckpt.write_bytes(b"not a checkpoint")
+    result = _pretrain(multi_dataset.path, part, "--resume")
+    assert result.exit_code == 3 and "does not match the sha256" in result.output  # its recorded hash
+    ckpt.with_name(ckpt.name + ".sha256").unlink()  # a checkpoint from before hashes: read, then refused
     result = _pretrain(multi_dataset.path, part, "--resume")
     assert result.exit_code == 2 and "corrupt" in result.output
 
@@ -141,6 +145,9 @@ def test_wrong_kind_manifest_and_shape_mismatch(smoke_run, multi_dataset, tmp_pa
     state = load_file(str(shaped / "weights.safetensors"))
     state["mlp.fc_in.weight"] = torch.zeros(3, 3)
     save_file(state, str(shaped / "weights.safetensors"))
+    from graspnerf_cli.common.runs import write_hash
+
+    write_hash(shaped / "weights.safetensors")  # weights written this way: only their shapes are wrong
     with pytest.raises(ValidationError, match="mlp.fc_in.weight"):
         load_backbone(shaped)
 

@@ -18,7 +18,7 @@ from safetensors.torch import save_file
 
 from graspnerf_cli.common.atomic import atomic_path
 from graspnerf_cli.common.errors import StorageError
-from graspnerf_cli.common.runs import RunDir
+from graspnerf_cli.common.runs import RunDir, write_hash
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
@@ -62,6 +62,7 @@ def test_transfer_resume_with_a_checkpoint_that_does_not_fit(
     else:
         del state[damage.removeprefix("no_")]
     torch.save(state, path)
+    write_hash(path)  # a checkpoint written this way (another version): its bytes are as recorded
     res = invoke(*_transfer_args(smoke_backbone, single_dataset.path), "--out", part, "--resume")
     _one_line_error(res, 2, "does not fit this run", str(path))
 
@@ -72,6 +73,7 @@ def test_pretrain_checkpoint_without_step(smoke_backbone, multi_dataset, tmp_pat
     state = torch.load(path, weights_only=True)
     del state["step"]
     torch.save(state, path)
+    write_hash(path)
     res = invoke("pretrain", "--preset", "smoke", "--data", multi_dataset.path, "--out", part, "--resume")
     _one_line_error(res, 2, "field 'step' is missing")
 

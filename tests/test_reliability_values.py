@@ -140,6 +140,9 @@ def test_weights_with_non_finite_values_are_refused_on_load(smoke_grasp_model, s
     with safe_open(str(run / "weights.safetensors"), "pt") as f:
         metadata = f.metadata()
     (run / "weights.safetensors").write_bytes(safetensors_bytes(tensors, metadata))
+    from graspnerf_cli.common.runs import write_hash
+
+    write_hash(run / "weights.safetensors")  # written so by a diverged run: the hash alone cannot tell
     res = invoke("optimize", "--model", run, "--data", single_dataset.path, "--preset", "smoke", "--scenes", "0")
     assert res.exit_code == 3, res.output
     assert "weights.safetensors" in res.stderr and "NaN or infinite" in res.stderr and "Traceback" not in res.output

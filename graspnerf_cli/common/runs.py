@@ -19,7 +19,14 @@ from typing import Any
 from pydantic import BaseModel
 from pydantic import ValidationError as PydanticValidationError
 
-from .atomic import atomic_path, ensure_writable_dir, write_bytes_atomic, write_json_atomic, write_text_atomic
+from .atomic import (
+    atomic_path,
+    ensure_writable_dir,
+    sha256_file,
+    write_bytes_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 from .errors import (
     CheckpointError,
     DataCorruptionError,
@@ -48,6 +55,7 @@ RUN_MARKER = ".graspnerf-run.json"  # written when a stage starts a fresh run: {
 # writing and renaming it leaves one behind, in a folder that held nothing else (it was just cleared).
 _MARKER_TMP = re.compile(r"\." + re.escape(RUN_MARKER) + r"\.[A-Za-z0-9_]+\.tmp")
 WEIGHTS = "weights.safetensors"
+HASH_SUFFIX = ".sha256"  # beside weights and each checkpoint: the sha256 of its bytes, checked on load
 METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
 # The finished items of a stage that continues where it stopped (evaluate: one line per scene; common/journal.py).
@@ -291,7 +299,7 @@ class RunDir:
     def _legacy_unfinished(self, names: set[str]) -> bool:
         """An unfinished run written before run markers existed: only run files, and a latest checkpoint
         that graspnerf wrote (a weights-only dict recording a fingerprint), never recognised by names alone."""
-        known = {WEIGHTS, METRICS, CHECKPOINTS, "results.jsonl"}
+        known = {WEIGHTS, WEIGHTS + HASH_SUFFIX, METRICS, CHECKPOINTS, "results.jsonl"}
         if not all(n in known or (n.startswith(".") and n.endswith(".tmp")) for n in names):
             return False
         path = self.latest_checkpoint_path()
@@ -326,8 +334,10 @@ class RunDir:
                     f"cannot write checkpoint {path}: {one_line(exc)[:160]}",
                     hint="free disk space or choose another --out; the previous checkpoint is kept",
                 ) from exc
+        write_hash(path)
         for old in self.checkpoint_paths()[:-keep]:
             old.unlink(missing_ok=True)
+            hash_path(old).unlink(missing_ok=True)
         return path
 
     def load_checkpoint(self, path: Path | None = None) -> dict[str, Any]:
@@ -338,6 +348,7 @@ class RunDir:
         path = path or self.latest_checkpoint_path()
         if path is None:
             raise UsageError(f"{self.path} has no checkpoint to resume from", hint="start without --resume")
+        check_hash(path, hint="delete it to fall back to the previous one, or start over with --force")
         try:
             return torch.load(path, map_location="cpu", weights_only=True)
         except (RuntimeError, EOFError, pickle.UnpicklingError, OSError, ValueError) as exc:
@@ -377,12 +388,39 @@ class RunDir:
     def write_weights(self, state_dict: dict[str, Any], metadata: dict[str, str] | None = None) -> None:
         tensors = {k: v.detach().contiguous().cpu() for k, v in state_dict.items()}
         write_bytes_atomic(self.weights_path, safetensors_bytes(tensors, metadata))
+        write_hash(self.weights_path)
 
     def load_weights(self) -> dict[str, Any]:
+        check_hash(self.weights_path, hint="the file was changed or damaged; re-run the stage with --force")
         return load_safetensors(self.weights_path)
 
     def write_manifest(self, manifest: BaseModel) -> None:
         write_text_atomic(self.manifest_path, manifest.model_dump_json(indent=2) + "\n")
+
+
+def hash_path(path: Path) -> Path:
+    return path.with_name(path.name + HASH_SUFFIX)
+
+
+def write_hash(path: Path) -> None:
+    """Record the sha256 of a weights or checkpoint file beside it (after the file itself is in place)."""
+    write_text_atomic(hash_path(path), sha256_file(path) + "\n")
+
+
+def check_hash(path: Path, hint: str) -> None:
+    """A file whose recorded sha256 (`write_hash`) differs from its bytes is corrupt data (exit 3). Files
+    written before hashes were recorded have none and are read as they are."""
+    recorded = hash_path(path)
+    if not recorded.is_file() or not path.is_file():
+        return
+    try:
+        want = recorded.read_text(encoding="utf-8").strip()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataCorruptionError(f"cannot read {recorded}: {exc}", hint=hint) from exc
+    if sha256_file(path) != want:
+        raise DataCorruptionError(
+            f"{path} does not match the sha256 recorded when it was written ({recorded.name})", hint=hint
+        )
 
 
 def resume_checkpoint(
