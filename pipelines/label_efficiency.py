@@ -53,7 +53,7 @@ def collect(root: Path, split: str) -> dict:
 def table(cells: dict) -> tuple[list[str], list[dict]]:
     rows = []
     # the tasks evaluated for every configuration (all four on the test split; fewer on validation)
-    tasks = [t for t in TASKS.values() if all(t in ts for seeds in cells.values() for ts in seeds.values())]
+    tasks = [t for t in TASKS.values() if all(any(t in ts for ts in seeds.values()) for seeds in cells.values())]
     for (mode, eps), seeds in sorted(cells.items(), key=lambda kv: (kv[0][1] or 0, kv[0][0])):
         complete = {s: t for s, t in seeds.items() if all(k in t for k in tasks)}
         if not complete or not tasks:
@@ -86,7 +86,9 @@ def plot(rows: list[dict], png: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    from matplotlib.ticker import NullLocator
+
+    fig, ax = plt.subplots(figsize=(7.6, 4.2))
     for mode, colour in (
         ("from scratch", "tab:grey"),
         ("NeRF, fine-tuned", "tab:blue"),
@@ -101,13 +103,15 @@ def plot(rows: list[dict], png: Path) -> None:
             ax.plot([r["episodes"]] * len(r["sums"]), r["sums"], "o", color=colour, alpha=0.6, ms=4)
     ax.set_xscale("log")
     xs = sorted({r["episodes"] for r in rows})
+    ax.xaxis.set_minor_locator(NullLocator())
     ax.set_xticks(xs, [str(v) for v in xs])
     ax.set_xlabel("labelled episodes of set B (5 scenes each)")
-    ax.set_ylabel("summed best-success, so + mo-A + mo-B + mo-C (mm)")
+    ax.set_ylabel("best-success, summed over 4 tasks (mm)")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
-    ax.set_title("fused Θ: NeRF-pretrained against from scratch (test scenes, 3 views)", fontsize=9)
+    ax.plot([], [], "o", color="black", alpha=0.6, ms=4, label="one seed")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
+    ax.set_title("fused Θ, NeRF-pretrained against from scratch (test scenes, 3 views)", fontsize=9)
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=120)
