@@ -85,7 +85,6 @@ def plot(rows: list[dict], png: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
     from matplotlib.ticker import NullLocator
 
     fig, ax = plt.subplots(figsize=(7.6, 4.2))
