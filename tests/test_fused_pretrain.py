@@ -178,11 +178,11 @@ def test_first_episodes_keeps_whole_episodes_in_order():
         first_episodes(episodes, 4)
 
 
-def test_train_episodes_trains_on_the_first_episodes_only(multi_dataset, tmp_path):
+def test_train_episodes_trains_on_the_first_episodes_only(multi_dataset, single_dataset, tmp_path):
     assert resolve_transfer_config("smoke", ["train_episodes=1"]).train_episodes == 1
     run = tmp_path / "g"
     res = _invoke(
-        "transfer", "--backbone", "none", "--data", multi_dataset.path, "--val-data", multi_dataset.path,
+        "transfer", "--backbone", "none", "--data", multi_dataset.path, "--val-data", single_dataset.path,
         "--preset", "quick-nonerf", "--override", "epochs=1", "--override", "eval_every_epochs=1",
         "--override", "train_episodes=1", "--out", run, "--json",
     )  # fmt: skip
@@ -194,3 +194,33 @@ def test_train_episodes_trains_on_the_first_episodes_only(multi_dataset, tmp_pat
         "--override", "train_episodes=3", "--out", tmp_path / "bad",
     )  # fmt: skip
     assert bad.exit_code == 2 and "train_episodes=3" in bad.output
+
+
+def test_val_data_that_is_the_training_data_is_refused(multi_dataset, tmp_path):
+    res = _invoke(
+        "transfer", "--backbone", "none", "--data", multi_dataset.path, "--val-data", multi_dataset.path,
+        "--preset", "smoke", "--out", tmp_path / "x",
+    )  # fmt: skip
+    assert res.exit_code == 2 and "is one of the training datasets" in res.output
+    assert not (tmp_path / "x").exists()
+
+
+def test_rays_per_step_has_an_upper_bound():
+    from graspnerf_cli.common.errors import UsageError
+
+    with pytest.raises(UsageError, match="rays_per_step"):
+        resolve_config("smoke", items=["rays_per_step=1000000000"])
+
+
+def test_render_checks_the_datasets_bytes(fused_backbone, multi_dataset, tmp_path):
+    import shutil as _shutil
+
+    out, _ = fused_backbone
+    data = tmp_path / "data"
+    _shutil.copytree(multi_dataset.path, data)
+    shard = sorted(data.glob("*.h5"))[0]
+    raw = bytearray(shard.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    shard.write_bytes(bytes(raw))
+    res = _invoke("render", "--model", out, "--data", data, "--scene", 0)
+    assert res.exit_code == 3 and shard.name in res.output

@@ -79,7 +79,7 @@ def render_scene(run: Path, data_ref: str, scene_index: int, png: Path | None, d
     from ..training.backbone_manifest import load_backbone
 
     model, manifest = load_backbone(Path(run), pick_device(device))
-    with open_dataset(data_ref) as ds:
+    with open_dataset(data_ref, verify_bytes=True) as ds:
         if not 0 <= scene_index < len(ds):
             raise UsageError(f"--scene {scene_index} is out of range", hint=f"{ds.ref} has scenes 0..{len(ds) - 1}")
         if tuple(ds.image_size) != tuple(model.cfg.image_size):

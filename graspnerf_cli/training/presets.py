@@ -22,7 +22,12 @@ class PretrainConfig(BaseModel):
     model: ModelConfig = Field(default_factory=ModelConfig)
     render: RenderConfig = Field(default_factory=RenderConfig)
     steps: int = Field(gt=0, description="Optimiser steps; each step is one scene per process.")
-    rays_per_step: int = Field(gt=0, description="Target-image rays per step (inside the workspace box).")
+    rays_per_step: int = Field(
+        gt=0,
+        le=1 << 16,
+        description="Target-image rays per step (inside the workspace box); at most 65536: the paper's 1024 "
+        "rays of 128 samples already hold a few GB of activations",
+    )
     object_ray_fraction: float = Field(
         0.0,
         ge=0.0,

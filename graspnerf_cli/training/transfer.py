@@ -223,6 +223,12 @@ class TransferTrainer:
         self.val_ds = open_dataset(req.val_data, verify_bytes=True) if req.val_data else None
         if self.val_ds is not None and len(self.val_ds) == 0:
             raise ValidationError(f"--val-data {self.val_ds.ref} is empty", hint="pass a dataset with scenes")
+        if self.val_ds is not None and any(d.fingerprint == self.val_ds.fingerprint for d in self.datasets):
+            raise UsageError(
+                f"--val-data {self.val_ds.ref} is one of the training datasets: its metric would measure the "
+                "training scenes",
+                hint="pass a dataset of other scenes (gen-scenes --split test --seed S), or leave --val-data out",
+            )
 
         self.backbone_manifest = None
         self.vit_init = None
