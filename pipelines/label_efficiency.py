@@ -18,16 +18,10 @@ import statistics
 from collections import defaultdict
 from pathlib import Path
 
-TASKS = {"single": "so", "multi-A": "mo-A", "multi-B": "mo-B", "multi-C": "mo-C"}
+from graspnerf_cli.reporting.table import ROWS as TASKS  # so, mo-A, mo-B, mo-C: the manifests' task labels
+from graspnerf_cli.reporting.table import scene_set
+
 MODE_LABEL = {"joint": "from scratch", "frozen": "NeRF, frozen", "finetuned": "NeRF, fine-tuned"}
-
-
-def _task(ref: str, split: str) -> str | None:
-    name = ref.split("@")[0]
-    for prefix, label in TASKS.items():
-        if name == f"{prefix}-{split}":
-            return label
-    return None
 
 
 def collect(root: Path, split: str) -> dict:
@@ -41,8 +35,8 @@ def collect(root: Path, split: str) -> dict:
         doc = json.loads(e.read_text())
         if doc.get("kind") != "eval" or doc["model"]["fingerprint"] not in models:
             continue
-        task = _task(doc["dataset"]["ref"], split)
-        if task is None:
+        task = doc["task_label"]
+        if task not in TASKS or scene_set(doc["dataset"]["ref"]) != split:
             continue
         mode, eps, seed = models[doc["model"]["fingerprint"]]
         last = doc["summary"]["steps"][-1]
@@ -53,7 +47,7 @@ def collect(root: Path, split: str) -> dict:
 def table(cells: dict) -> tuple[list[str], list[dict]]:
     rows = []
     # the tasks evaluated for every configuration (all four on the test split; fewer on validation)
-    tasks = [t for t in TASKS.values() if all(any(t in ts for ts in seeds.values()) for seeds in cells.values())]
+    tasks = [t for t in TASKS if all(any(t in ts for ts in seeds.values()) for seeds in cells.values())]
     for (mode, eps), seeds in sorted(cells.items(), key=lambda kv: (kv[0][1] or 0, kv[0][0])):
         complete = {s: t for s, t in seeds.items() if all(k in t for k in tasks)}
         if not complete or not tasks:

@@ -47,14 +47,7 @@ MODEL_HELP = (
 
 
 def model_option():
-    """``--model``, optional: without it a command uses the shipped general model (`resolve_grasp_model`)."""
+    """``--model``, optional: without it a command uses the shipped general model (`models.resolve_model`)."""
     import typer
 
     return typer.Option(None, "--model", help=MODEL_HELP)
-
-
-def resolve_grasp_model(value: str | None, log=None):
-    """The run folder a ``--model`` value names (None: the shipped general model, said in one log line)."""
-    from ..models import resolve_model
-
-    return resolve_model(value, log)

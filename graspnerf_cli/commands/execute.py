@@ -8,7 +8,8 @@ from pathlib import Path
 import typer
 
 from ..common.cli_support import console, err_console, handle_errors, print_json
-from .choices import MODEL_HELP, PRECISION_HELP, PrecisionChoice, resolve_grasp_model
+from ..models import resolve_model
+from .choices import MODEL_HELP, PRECISION_HELP, PrecisionChoice
 from .data import SetChoice, parse_image_size
 from .optimize import (
     CONFIG_OPTION,
@@ -110,7 +111,7 @@ def declutter(
     log = (lambda msg: None) if json_out else (lambda msg: err_console.print(msg, highlight=False))
     model_dir = Path(model) if model is not None else None
     if method is not DeclutterMethod.oracle:
-        model_dir = resolve_grasp_model(model, log)
+        model_dir = resolve_model(model, log)
     opt = "gradient" if method is DeclutterMethod.oracle else method.value
     cfg = _config(
         preset.value, config, override, views=_views(views), method=opt, candidates=candidates, steps=steps,

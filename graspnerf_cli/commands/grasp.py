@@ -9,6 +9,7 @@ import typer
 
 from ..common.cli_support import err_console, handle_errors, print_json
 from ..common.errors import UsageError
+from ..models import resolve_model
 from .choices import (
     PRECISION_HELP,
     PrecisionChoice,
@@ -16,7 +17,6 @@ from .choices import (
     model_option,
     preset_choice,
     preset_help,
-    resolve_grasp_model,
 )
 
 PresetChoice = preset_choice("transfer")
@@ -151,7 +151,7 @@ def heatmap(
         at = (x, y)
     log = None if json_out else (lambda msg: err_console.print(msg, highlight=False))
     summary = render_heatmap(
-        resolve_grasp_model(model, log), data, scene, views=views, png=png, resolution=resolution, z=z, z_levels=z_levels, section=section,
+        resolve_model(model, log), data, scene, views=views, png=png, resolution=resolution, z=z, z_levels=z_levels, section=section,
         section_at=at, device=device,
     )  # fmt: skip
     if json_out:

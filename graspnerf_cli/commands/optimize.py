@@ -9,7 +9,8 @@ import typer
 
 from ..common.cli_support import console, err_console, handle_errors, print_json
 from ..common.errors import UsageError
-from .choices import PRECISION_HELP, PrecisionChoice, config_options, model_option, preset_choice, resolve_grasp_model
+from ..models import resolve_model
+from .choices import PRECISION_HELP, PrecisionChoice, config_options, model_option, preset_choice
 
 
 class MethodChoice(str, Enum):
@@ -73,7 +74,7 @@ def _top_table(where: str, sc):
     """The last recorded top five as a table: rank, position, Θ, approach direction."""
     from rich.table import Table
 
-    top = sc.records[max(sc.records, key=int)]
+    top = sc.top
     table = Table(title=f"{where}: top grasps (world frame; 1 = the grasp to execute)")
     for col in ("rank", "x (m)", "y (m)", "z (m)", "Θ", "approach d"):
         table.add_column(col, justify="right")
@@ -145,7 +146,7 @@ def optimize(
         nms_mm=nms_mm, polish_mm=polish_mm, precision=precision.value if precision else None,
     )  # fmt: skip
     output, status = optimize_grasps(
-        resolve_grasp_model(model, _log(json_out)), cfg, data_ref=data, scenes=_scenes(scenes),
+        resolve_model(model, _log(json_out)), cfg, data_ref=data, scenes=_scenes(scenes),
         observation=observation or None, out=out, force=force, device=device, log=_log(json_out), png=png,
         assume_order=assume_order, rescale_k=rescale_k,
     )  # fmt: skip
@@ -216,7 +217,7 @@ def evaluate(
         nms_mm=nms_mm, polish_mm=polish_mm, precision=precision.value if precision else None,
     )  # fmt: skip
     result = run_evaluate(
-        resolve_grasp_model(model, _log(json_out)), data, out, cfg, preset=_base_preset(preset.value), scenes=_scenes(scenes), force=force, device=device,
+        resolve_model(model, _log(json_out)), data, out, cfg, preset=_base_preset(preset.value), scenes=_scenes(scenes), force=force, device=device,
         log=_log(json_out), progress=not json_out,
     )  # fmt: skip
     if not result.main_process:

@@ -114,8 +114,7 @@ def _overlay(png: Path | None, obs, ds, chosen: list[int] | None, output: Grasps
         return
     from .overlay import write_grasp_overlay
 
-    sc = output.scenes[0]
-    top = sc.records[max(sc.records, key=int)]
+    top = output.scenes[0].top
     if obs is not None:
         write_grasp_overlay(png, obs.rgb, obs.intrinsics, obs.extrinsics, top)
     else:

@@ -35,6 +35,11 @@ class SceneGrasps(BaseModel):
     records: dict[str, list[Grasp]] = Field(description="top-k after each recorded step, best first")
     best: Grasp = Field(description="the top-1 after the last recorded step: the grasp to execute")
 
+    @property
+    def top(self) -> list[Grasp]:
+        """The top-k after the last recorded step, best first (``best`` is its first)."""
+        return self.records[max(self.records, key=int)]
+
 
 class GraspsOutput(BaseModel):
     """What `graspnerf optimize --out FILE.json` writes."""

@@ -6,16 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..sim.cameras import project_points
 from .output import Grasp
 
 SCALE = 3  # the images are small (128x160): upscale so the numbers stay readable
-
-
-def project(K: np.ndarray, E: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Pixel (u, v) of world points x (N, 3) in a camera with intrinsics K and world-to-camera E."""
-    cam = x @ E[:3, :3].T + E[:3, 3]
-    uvw = cam @ K.T
-    return uvw[:, :2] / uvw[:, 2:3]
 
 
 def write_grasp_overlay(path: Path, rgb: np.ndarray, K: np.ndarray, E: np.ndarray, grasps: list[Grasp]) -> Path:
@@ -30,7 +24,7 @@ def write_grasp_overlay(path: Path, rgb: np.ndarray, K: np.ndarray, E: np.ndarra
     for v in range(rgb.shape[0]):
         img = cv2.resize(rgb[v], (rgb.shape[2] * SCALE, rgb.shape[1] * SCALE), interpolation=cv2.INTER_NEAREST)
         img = np.ascontiguousarray(img)
-        uv = (project(K[v], E[v], x) + 0.5) * SCALE - 0.5
+        uv = (project_points(x, K[v], E[v]) + 0.5) * SCALE - 0.5
         for rank in range(len(grasps) - 1, -1, -1):  # the best is drawn last, on top
             u, w = (int(round(c)) for c in uv[rank])
             color = (0, 200, 0) if rank == 0 else (255, 140, 0)

@@ -252,6 +252,8 @@ class TransferTrainer:
         self.model.to(self.device)
         self.frozen = req.backbone is not None and self.cfg.backbone_training == "frozen"
         self.finetune = req.backbone is not None and not self.frozen
+        # the manifest's backbone_mode
+        self.backbone_mode = "frozen" if self.frozen else "finetuned" if self.finetune else "joint"
         mcfg = self.model.nerf.cfg
         for d in (self.ds, self.val_ds):
             if d is not None and tuple(d.image_size) != tuple(mcfg.image_size):
@@ -539,7 +541,9 @@ def _train(tr: TransferTrainer, sr: StageRun) -> GraspModelManifest:
     tr.build_caches()
     held: HeldoutMetrics | None = None
     loss = float("nan")
-    desc = "transfer" if tr.frozen else ("transfer (fine-tuning Ω, Φ)" if tr.finetune else "transfer (joint, no-NeRF)")
+    desc = {"frozen": "transfer", "finetuned": "transfer (fine-tuning Ω, Φ)", "joint": "transfer (joint, no-NeRF)"}[
+        tr.backbone_mode
+    ]
     with TrainingProgress(tr.total_steps, desc, plain=req.plain) as progress:
         if tr.cache is not None:
             progress.log(
@@ -587,7 +591,7 @@ def _train(tr: TransferTrainer, sr: StageRun) -> GraspModelManifest:
         graspnerf_version=__version__,
         fingerprint=fp,
         created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        backbone_mode="frozen" if tr.frozen else ("finetuned" if tr.finetune else "joint"),
+        backbone_mode=tr.backbone_mode,
         backbone=BackboneLink(
             path=str(Path(req.backbone).resolve()),
             fingerprint=bm.fingerprint,
