@@ -174,6 +174,11 @@ def test_oracle_clears_a_smoke_episode(tmp_path, make_generation_config):
     attempts = read_attempts(out)
     assert [a.objects_left for a in attempts] == [5, 4, 3, 2, 1]
     assert all(a.outcome.success and a.translation_error_mm < 1e-6 for a in attempts)
+    # A face centre of set B (every part at least 2 cm wide) holds the 7.5 mm cup: every attempt seals
+    # geometrically, and the metric agrees with the simulation on all of them.
+    assert all(a.seals for a in attempts)
+    assert s.seal_counts == {"sealed_success": 5, "sealed_failure": 0, "unsealed_success": 0, "unsealed_failure": 0}
+    assert s.seal_agreement == 1.0
     assert m.model is None and m.config is None and m.method == "oracle"
     # The episode is test episode 0 of gen-scenes --set B --split test --seed 0: the same objects and poses.
     gen = generate_dataset(make_generation_config("B", 1, split="test"), tmp_path / "store")

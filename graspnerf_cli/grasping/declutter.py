@@ -37,7 +37,7 @@ from .declutter_manifest import (
     EpisodeSummary,
 )
 from .lineage import TASK_LABELS, read_lineage
-from .metrics import MM, translation_error
+from .metrics import MM, seals, translation_error
 
 SETTLE_S = 0.5  # simulated seconds after every attempt, so released or pushed objects come to rest
 LOST_BELOW = -0.05  # an object whose centre of mass is this far below the table top has fallen off
@@ -235,6 +235,8 @@ def _run_episode(sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failu
         flat = quads.copy()
         flat[..., 2] = 0.0
         xy_err = float(translation_error(np.array([[x[0], x[1], 0.0]]), flat)[0] * MM)
+        faces = [scene.top_faces(b) for b in scene.bodies]
+        sealed = bool(seals(x[None], faces, gripper.cup_radius, reach=(gripper.overshoot, gripper.pregrasp))[0])
         t1 = time.perf_counter()
         left = len(scene.bodies)
         outcome = execute_grasp(scene, x, d, gripper)
@@ -258,7 +260,8 @@ def _run_episode(sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failu
         records.append(
             AttemptRecord(
                 episode=e, attempt=attempt, objects_left=left, seed=att_seed, x=x.tolist(), d=d.tolist(),
-                score=score, translation_error_mm=err, xy_error_mm=xy_err, outcome=outcome, object_shape=shape, lost=lost,
+                score=score, translation_error_mm=err, xy_error_mm=xy_err, outcome=outcome, seals=sealed,
+                object_shape=shape, lost=lost,
                 optimize_s=t1 - t0, execute_s=time.perf_counter() - t1,
             )
         )  # fmt: skip
@@ -282,6 +285,7 @@ def summarise(records: list[AttemptRecord], episodes: list[EpisodeSummary]) -> D
         values = list(values)
         return float(np.mean(values)) if values else 0.0
 
+    counts = seal_counts(records)
     return DeclutterSummary(
         episodes=len(episodes),
         objects_spawned=spawned,
@@ -293,11 +297,23 @@ def summarise(records: list[AttemptRecord], episodes: list[EpisodeSummary]) -> D
         attempts_per_object=attempts / removed if removed else None,
         failures=dict(sorted(Counter(r.outcome.reason for r in records if not r.outcome.success).items())),
         mean_translation_error_mm=mean(r.translation_error_mm for r in records) if records else float("nan"),
+        seal_counts=counts,
+        seal_agreement=None if not counts else (counts["sealed_success"] + counts["unsealed_failure"]) / attempts,
         seconds_per_attempt=mean(r.optimize_s + r.execute_s for r in records),
         optimize_seconds_per_attempt=mean(r.optimize_s for r in records),
         execute_seconds_per_attempt=mean(r.execute_s for r in records),
         per_episode=episodes,
     )
+
+
+def seal_counts(records: list[AttemptRecord]) -> dict[str, int] | None:
+    """Attempts by geometric seal and executed outcome; None unless every attempt carries a seal flag."""
+    if not records or any(r.seals is None for r in records):
+        return None
+    counts = Counter(
+        f"{'sealed' if r.seals else 'unsealed'}_{'success' if r.outcome.success else 'failure'}" for r in records
+    )
+    return {k: counts.get(k, 0) for k in ("sealed_success", "sealed_failure", "unsealed_success", "unsealed_failure")}
 
 
 def read_attempts(run_dir: Path) -> list[AttemptRecord]:
@@ -316,4 +332,8 @@ def summary_lines(m: DeclutterManifest) -> list[str]:
         f"({s.objects_removed}/{s.objects_spawned}) | attempts per object {apo}",
         f"  failures: {fails} | mean translation error {s.mean_translation_error_mm:.1f} mm | "
         f"{s.seconds_per_attempt:.2f} s per attempt ({s.optimize_seconds_per_attempt:.2f} s choosing)",
-    ]
+    ] + ([] if s.seal_agreement is None else [
+        f"  geometric seal against execution: agreement {s.seal_agreement:.1%} | sealed: "
+        f"{s.seal_counts['sealed_success']} succeeded, {s.seal_counts['sealed_failure']} failed | not sealed: "
+        f"{s.seal_counts['unsealed_success']} succeeded, {s.seal_counts['unsealed_failure']} failed"
+    ])  # fmt: skip

@@ -32,6 +32,12 @@ class AttemptRecord(BaseModel):
     translation_error_mm: float = Field(description="distance from x to the top faces on the table at that moment")
     xy_error_mm: float = Field(description="the same distance in x-y only (top faces projected onto the table)")
     outcome: GraspOutcome
+    seals: bool | None = Field(
+        None,
+        description="the geometric seal metric of x against the top faces on the table at that moment "
+        "(grasping.metrics.seals, with this run's gripper): a check of the metric against the executed outcome; "
+        "None in runs made before it was recorded",
+    )
     object_shape: int | None = Field(None, description="catalogue index of the object touched")
     lost: list[int] = Field(default_factory=list, description="slots of objects that fell off the table")
     optimize_s: float = Field(description="seconds to render the three cameras and choose the grasp")
@@ -63,6 +69,14 @@ class DeclutterSummary(BaseModel):
     attempts_per_object: float | None = Field(description="attempts per removed object (None: none removed)")
     failures: dict[str, int] = Field(description="failed attempts by reason")
     mean_translation_error_mm: float
+    seal_counts: dict[str, int] | None = Field(
+        None,
+        description="attempts by geometric seal and executed outcome: sealed_success, sealed_failure, "
+        "unsealed_success, unsealed_failure (None: attempts without seal flags)",
+    )
+    seal_agreement: float | None = Field(
+        None, ge=0, le=1, description="share of attempts whose geometric seal equals their executed success"
+    )
     seconds_per_attempt: float = Field(description="render + choose + execute, mean over attempts")
     optimize_seconds_per_attempt: float
     execute_seconds_per_attempt: float

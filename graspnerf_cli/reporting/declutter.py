@@ -17,7 +17,10 @@ from . import listing
 from .table import ROWS
 
 METHOD_ORDER = {"gradient": 0, "cem": 1, "random": 2, "oracle": 3}
-HEADER = ("task", "grasp model", "method", "views", "episodes", "GSR", "DR", "attempts/object", "s/attempt")
+HEADER = (
+    "task", "grasp model", "method", "views", "episodes", "GSR", "DR", "attempts/object", "edge contacts",
+    "seal agreement", "s/attempt",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,8 @@ def rows(runs: list[DeclutterRun]) -> list[dict]:
                 "GSR": s.grasp_success_rate,
                 "DR": s.declutter_rate,
                 "attempts/object": s.attempts_per_object,
+                "edge contacts": s.failures.get("edge_contact", 0) / s.attempts if s.attempts else None,
+                "seal agreement": s.seal_agreement,
                 "s/attempt": s.seconds_per_attempt,
                 "successes": s.successes,
                 "attempts": s.attempts,
@@ -124,7 +129,7 @@ def rows(runs: list[DeclutterRun]) -> list[dict]:
 def _cell(key: str, v) -> str:
     if v is None:
         return "-"
-    if key in ("GSR", "DR"):
+    if key in ("GSR", "DR", "edge contacts", "seal agreement"):
         return f"{100 * v:.1f} %"
     if key in ("attempts/object", "s/attempt"):
         return f"{v:.2f}"
