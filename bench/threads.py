@@ -25,6 +25,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from graspnerf_cli.common.jsonl import read_jsonl_lines
+
 IMAGE_SIZE = {"smoke": "64x80", "cpu": "128x160"}
 
 
@@ -42,7 +44,7 @@ def _rays_per_s(run: Path, proc: subprocess.Popen) -> float:
     _, err = proc.communicate()
     if proc.returncode != 0:
         raise SystemExit(f"pretrain failed ({proc.returncode}):\n{err[-2000:]}")
-    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    rows = [json.loads(line) for line in read_jsonl_lines(run / "metrics.jsonl")]
     rates = [r["rays_per_s"] for r in rows if "rays_per_s" in r]
     tail = rates[len(rates) // 2 :]  # the second half: past the warm-up
     return sum(tail) / len(tail)

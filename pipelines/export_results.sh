@@ -1,12 +1,16 @@
 #!/usr/bin/env bash
 # Copy the small outputs of finished runs under SRC into DST (for committing under results/):
 # eval runs (manifest.json, results.jsonl, timings.jsonl), declutter runs (attempts.jsonl too), model and backbone runs (manifest.json,
-# metrics.jsonl). Never weights, checkpoints or datasets. `graspnerf report DST` reprints the tables.
+# metrics.jsonl). Never weights, checkpoints or datasets. Every .jsonl is then written compressed, as
+# .jsonl.gz (pipelines/compress_results.py: reproducible bytes, numbers as float32's shortest decimal, the
+# final trajectory kept for each eval run's first scene), which every reader takes as it takes the plain
+# file. `graspnerf report DST` reprints the tables.
 #
-#   bash pipelines/export_results.sh runs results/cpu
+#   bash pipelines/export_results.sh runs results/general-model/e18/test
 #   TRIM=1 bash pipelines/export_results.sh runs results/topic   # per-scene.jsonl instead of results.jsonl:
 #       each scene's last recorded step only (positions, scores, errors, seals), no trajectories or faces
 #       (about 4 % of the bytes; values rounded to 0.01 mm); the manifests keep every table's numbers.
+#   GZIP=0 ...   # keep the plain .jsonl files
 set -euo pipefail
 src="${1:?usage: export_results.sh SRC DST}"
 dst="${2:?usage: export_results.sh SRC DST}"
@@ -39,4 +43,7 @@ PY
   fi
   n=$((n + 1))
 done < <(find "$src" -name manifest.json -not -path "*/checkpoints/*" -print0)
+if [[ "${GZIP:-1}" == "1" && -d "$dst" ]]; then
+  python3 "$(dirname "$0")/compress_results.py" "$dst" --compact --trajectories first
+fi
 echo "exported $n runs from $src to $dst"

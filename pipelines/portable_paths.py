@@ -1,4 +1,4 @@
-"""Rewrite machine paths in exported manifests (JSON and JSONL under DIR) as relative ones, in place.
+"""Rewrite machine paths in exported manifests (JSON and JSONL, plain or .gz, under DIR) as relative ones, in place.
 
     python pipelines/portable_paths.py results/topic --prefix /data/gn/runs/=runs/ --prefix /data/gn/datasets/=datasets/
 
@@ -11,7 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from graspnerf_cli.common.jsonl import gzip_bytes, read_jsonl_text  # noqa: E402
 
 
 def rewrite(value, prefixes: list[tuple[str, str]], left: list[str]):
@@ -36,11 +40,13 @@ def main() -> None:
     prefixes = [tuple(p.split("=", 1)) for p in a.prefix]
     left: list[str] = []
     n = 0
-    for path in sorted(a.root.rglob("*.json")) + sorted(a.root.rglob("*.jsonl")):
-        text = path.read_text(encoding="utf-8")
+    files = sorted(a.root.rglob("*.json")) + sorted(a.root.rglob("*.jsonl")) + sorted(a.root.rglob("*.jsonl.gz"))
+    for path in files:
+        gz = path.name.endswith(".gz")
+        text = read_jsonl_text(path) if gz else path.read_text(encoding="utf-8")
         if not any(old in text for old, _ in prefixes) and '"/' not in text:
             continue  # nothing to rewrite or report: the file keeps its bytes
-        if path.suffix == ".jsonl":
+        if path.suffix == ".jsonl" or gz:
             lines = [
                 json.dumps(rewrite(json.loads(ln), prefixes, left), separators=(",", ":"))
                 for ln in text.splitlines()
@@ -49,7 +55,10 @@ def main() -> None:
             new = "\n".join(lines) + "\n"
         else:
             new = json.dumps(rewrite(json.loads(text), prefixes, left), indent=2) + "\n"
-        if new != text:
+        if new != text and gz:
+            path.write_bytes(gzip_bytes(new.encode("utf-8")))
+            n += 1
+        elif new != text:
             path.write_text(new, encoding="utf-8")
             n += 1
     print(f"rewrote {n} files under {a.root}")

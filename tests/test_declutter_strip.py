@@ -180,3 +180,17 @@ def test_a_run_rendered_with_egl_replays_here(oracle_run, tmp_path):
     (run_dir / "manifest.json").write_text(json.dumps(m))
     replay = replay_episode(_run(run_dir), 0)
     assert replay.first_difference is None and len(replay.attempts) == 5
+
+
+def test_a_run_with_compressed_attempts_reports_and_draws_the_same(oracle_run, tmp_path):
+    from graspnerf_cli.common.jsonl import write_gzip
+
+    run_dir = tmp_path / "oracle-B"
+    shutil.copytree(oracle_run, run_dir)
+    write_gzip(run_dir / "attempts.jsonl")
+    (run_dir / "attempts.jsonl").unlink()
+    plain = invoke("report", oracle_run, "--format", "csv")
+    res = invoke("report", run_dir, "--figures", tmp_path / "figs", "--format", "csv")
+    assert res.exit_code == 0, res.output
+    assert res.stdout.replace(str(run_dir), str(oracle_run)) == plain.stdout
+    assert (tmp_path / "figs" / "declutter-episode-oracle-B-episode0.png").is_file()

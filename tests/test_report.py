@@ -145,6 +145,30 @@ def test_two_runs_for_one_cell_is_an_error(tmp_path: Path) -> None:
         build_tables(load_eval_runs([a, b]))
 
 
+def test_runs_that_differ_outside_the_key_make_one_table_each(tmp_path: Path) -> None:
+    """A topic folder may hold one cell's run twice, for two models or two searches: one table each,
+    titled by what tells them apart, instead of an error; a run of another cell goes with the runs that
+    share its values."""
+    make_eval_run(tmp_path, "a", task="so", head="multi-grasp", backbone="no-NeRF", errors=[1.0])
+    b = make_eval_run(tmp_path, "b", task="so", head="multi-grasp", backbone="no-NeRF", errors=[2.0])
+    other = make_eval_run(tmp_path, "c", task="mo-A", head="single-grasp", backbone="no-NeRF", errors=[4.0])
+    doc = json.loads((b / "manifest.json").read_text())
+    doc["config"]["candidates"] = 32
+    (b / "manifest.json").write_text(json.dumps(doc))
+    tables = build_tables(load_eval_runs([tmp_path]))
+    assert [t.variant for t in tables] == ["candidates 16", "candidates 32"]
+    cell = ("best-success", "so", ("multi-grasp", "no-NeRF"))
+    assert [t.cells[cell] for t in tables] == pytest.approx([1.0, 2.0])
+    assert "(candidates 32)" in tables[1].title and tables[1].sources[("so", ("multi-grasp", "no-NeRF"))] == str(b)
+    assert ("mo-A", ("single-grasp", "no-NeRF")) in tables[0].sources and str(other) in tables[0].sources.values()
+    doc["config"]["candidates"] = 16
+    doc["model"]["fingerprint"] = "b" * 64
+    (b / "manifest.json").write_text(json.dumps(doc))
+    tables = build_tables(load_eval_runs([tmp_path]))
+    assert [t.variant for t in tables] == ["model a-model", "model b-model"]  # c: a's fingerprint, a's table
+    assert [d["variant"] for d in json.loads(to_json(tables))] == [t.variant for t in tables]
+
+
 def test_cli_formats_and_figures(runs, tmp_path: Path) -> None:
     for fmt in ("table", "markdown", "csv", "json"):
         res = runner.invoke(app, ["report", *map(str, runs), "--format", fmt])

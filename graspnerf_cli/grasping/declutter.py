@@ -317,8 +317,10 @@ def seal_counts(records: list[AttemptRecord]) -> dict[str, int] | None:
 
 
 def read_attempts(run_dir: Path) -> list[AttemptRecord]:
-    path = Path(run_dir) / ATTEMPTS_FILE
-    return [AttemptRecord.model_validate_json(line) for line in path.read_text(encoding="utf-8").splitlines() if line]
+    """The run's attempts.jsonl, or its compressed attempts.jsonl.gz (common/jsonl.py)."""
+    from ..common.jsonl import read_jsonl_lines
+
+    return [AttemptRecord.model_validate_json(line) for line in read_jsonl_lines(Path(run_dir) / ATTEMPTS_FILE)]
 
 
 def summary_lines(m: DeclutterManifest) -> list[str]:

@@ -141,12 +141,15 @@ def summarise(results: list[SceneResult], cfg: OptimizeConfig, seconds: Sequence
 
 
 def read_results(run_dir: Path) -> list[SceneResult]:
+    """The run's results.jsonl, or its compressed results.jsonl.gz (common/jsonl.py)."""
+    from ..common.jsonl import read_jsonl_lines
+
     path = Path(run_dir) / RESULTS_FILE
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        lines = read_jsonl_lines(path, hint="re-run `graspnerf evaluate --force` into that run folder")
     except FileNotFoundError as exc:
         raise ValidationError(f"eval run {run_dir} has no {RESULTS_FILE}", hint="re-run `graspnerf evaluate`") from exc
-    return [SceneResult.model_validate_json(line) for line in lines if line.strip()]
+    return [SceneResult.model_validate_json(line) for line in lines]
 
 
 _RESULT_KEY = ', "result": '

@@ -11,6 +11,7 @@ import numpy as np
 import pydantic
 
 from ..common.errors import GraspNerfError, ValidationError
+from ..common.jsonl import read_jsonl_text
 from ..common.runs import MANIFEST, RunDir
 from ..grasping.declutter_manifest import AttemptRecord, DeclutterManifest
 from . import listing
@@ -43,7 +44,7 @@ def load_attempts(path: Path, manifest: DeclutterManifest) -> list[AttemptRecord
     f = Path(path) / manifest.attempts_file
     hint = REDO_HINT
     try:
-        text = f.read_text(encoding="utf-8")
+        text = read_jsonl_text(f, hint=hint)
     except FileNotFoundError as exc:
         raise ValidationError(f"declutter run {path} has no {manifest.attempts_file}", hint=hint) from exc
     except (OSError, UnicodeDecodeError) as exc:

@@ -5,7 +5,10 @@ split into no-NeRF, single-NeRF and multi-NeRF, then the columns of a fused NeRF
 fills them (e.g. multi-grasp × fused multi-NeRF), then the Transporter (RGB-D) baseline's group, split
 by the task it was trained on (single-grasp, multi-grasp data); a best-success block and a lowest-from-5 block; the
 best (lowest) of each row is bold; cells without a run are blank. Labels come from the manifests.
-One table is built per (method, objective, `--nms-mm`, `--polish-mm`); the cells are at the last recorded step.
+One table is built per (method, objective, `--nms-mm`, `--polish-mm`, scene set); where runs of one
+such group would fill a cell twice, the group is split by what tells those runs apart (the model, the
+dataset version, a config field such as `--candidates`) and each part is a table titled by it. The
+cells are at the last recorded step.
 Each cell also keeps its run's seal rates, which `reporting.seal` lists run by run.
 """
 
@@ -15,6 +18,7 @@ import csv
 import io
 import json
 from dataclasses import dataclass, field
+from pathlib import PurePosixPath
 
 from ..common.errors import UsageError
 from .runs import EvalRun
@@ -41,6 +45,7 @@ class Table1:
     nms_mm: float = 0.0  # the top five's minimum spacing (`--nms-mm`); 0: the paper's top five
     polish_mm: float = 0.0  # the final line search's half-width along d (`--polish-mm`); 0: none, the paper
     scenes: str = "test"  # which scene set of each task (`scene_set`): one table per set
+    variant: str = ""  # what sets this table's runs apart from another table's of the same group
     cells: dict[tuple[str, str, tuple[str, str]], float] = field(default_factory=dict)
     stats: dict[tuple[str, str, tuple[str, str]], dict] = field(default_factory=dict)
     sources: dict[tuple[str, tuple[str, str]], str] = field(default_factory=dict)
@@ -56,9 +61,10 @@ class Table1:
         nms = f", top five at least {self.nms_mm:g} mm apart" if self.nms_mm else ""
         pol = f", polished ±{self.polish_mm:g} mm along d" if self.polish_mm else ""
         on = "" if self.scenes == "test" else f", {self.scenes} scenes"
+        variant = f" ({self.variant})" if self.variant else ""
         return (
             f"Table 1: mean translation error (mm), {self.method}, {view} objective, after step {self.step}"
-            f"{pol}{nms}{on}"
+            f"{pol}{nms}{on}{variant}"
         )
 
     def best_column(self, block: str, row: str) -> tuple[str, str] | None:
@@ -73,9 +79,81 @@ def scene_set(dataset_ref: str) -> str:
     return dataset_ref.split("@")[0].rsplit("-", 1)[-1]
 
 
+def _model_label(r: EvalRun) -> str:
+    """A model's short name: its run folder's name (the folder above ``model/`` when it is called that)."""
+    p = PurePosixPath(r.manifest.model.path.replace("\\", "/"))
+    return (p.parent.name if p.name == "model" and p.parent.name else p.name) or r.manifest.model.fingerprint[:8]
+
+
+def _features(r: EvalRun) -> dict[str, str]:
+    """What a run's table could be told apart by, besides the group key: model, dataset version, config."""
+    m = r.manifest
+    out = {"model": m.model.fingerprint, "data": m.dataset.ref}
+    for k, v in sorted(m.config.model_dump(mode="json").items()):
+        if k not in ("method", "views", "nms_mm", "polish_mm"):
+            out[k] = json.dumps(v, sort_keys=True)
+    return out
+
+
+def _cell(r: EvalRun) -> tuple[str, tuple[str, str]]:
+    return r.manifest.task_label, r.column
+
+
+def _split_variants(members: list[EvalRun]) -> list[tuple[str, list[EvalRun]]]:
+    """The group as one part, or, where two runs would fill one cell, one part per value of the fields
+    in which such runs differ; each part is (its label, its runs)."""
+    by_cell: dict[tuple[str, tuple[str, str]], list[EvalRun]] = {}
+    for r in members:
+        by_cell.setdefault(_cell(r), []).append(r)
+    feats = {id(r): _features(r) for r in members}
+    fields: list[str] = []
+    for runs in by_cell.values():
+        if len(runs) < 2:
+            continue
+        differ = [k for k in feats[id(runs[0])] if len({feats[id(r)][k] for r in runs}) > 1]
+        if not differ and len({r.path.parent for r in runs}) == len(runs):
+            differ = ["folder"]  # the same evaluation repeated (e.g. two quickstart runs): one table per folder
+        fields += [k for k in differ if k not in fields]
+    if not fields:
+        return [("", members)]
+    parents = [r.path.parent.parts for r in members]
+    common = 0
+    while all(len(p) > common and p[common] == parents[0][common] for p in parents):
+        common += 1
+    names: dict[str, str] = {}  # model fingerprint -> short name, unique within the group
+    for r in members:
+        label = _model_label(r)
+        taken = {v for f, v in names.items() if f != r.manifest.model.fingerprint}
+        names.setdefault(r.manifest.model.fingerprint, label if label not in taken else f"{label} {r.manifest.model.fingerprint[:8]}")
+    order = ["model", "data"] + sorted(f for f in fields if f not in ("model", "data", "folder")) + ["folder"]
+    parts: dict[str, list[EvalRun]] = {}
+    for r in members:
+        f = feats[id(r)]
+        bits = []
+        for k in order:
+            if k not in fields:
+                continue
+            if k == "model":
+                bits.append(f"model {names[r.manifest.model.fingerprint]}")
+            elif k == "data":
+                bits.append(f"data {r.manifest.dataset.ref}")
+            elif k == "folder":
+                bits.append(f"folder {'/'.join(r.path.parent.parts[common:]) or r.path.parent.name}")
+            else:
+                bits.append(f"{k} {json.loads(f[k])}")
+        parts.setdefault(", ".join(bits), []).append(r)
+    if len(parts) == 1:
+        return sorted(parts.items())  # nothing told them apart: _fill names the two runs
+    out = []
+    for label, part in sorted(parts.items()):  # a part may still fill a cell twice: split it by what is left
+        out += [(", ".join(x for x in (label, sub) if x), runs) for sub, runs in _split_variants(part)]
+    return out
+
+
 def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
-    """Group runs by (method, views, NMS radius, polish, scene set); fill each table's cells; two runs for
-    one cell is an error."""
+    """Group runs by (method, views, NMS radius, polish, scene set); split a group whose runs would fill
+    one cell twice by what tells them apart; fill each table's cells. Two runs that differ in nothing
+    that a table shows, for one cell, are an error."""
     groups: dict[tuple[str, int, float, float, str], list[EvalRun]] = {}
     for r in runs:
         c = r.manifest.config
@@ -88,40 +166,51 @@ def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
         groups.items(),
         key=lambda kv: (kv[0][4] != "test", kv[0][4], order.get(kv[0][0], 9), -kv[0][1], kv[0][3], kv[0][2]),
     )
-    for (method, views, nms_mm, polish_mm, scenes), members in ranked:
-        at = step if step is not None else min(r.manifest.config.record[-1] for r in members)
-        t = Table1(
-            method=method, views=views, step=at, nms_mm=nms_mm, polish_mm=polish_mm, scenes=scenes, columns=columns
-        )
-        uniform: dict[str, list[float]] = {}
-        for r in members:
-            m = r.manifest
-            row, col = m.task_label, r.column
-            if col not in columns or row not in ROWS:
-                continue  # e.g. a mixed-NeRF backbone: not a Table 1 column (the json output keeps it)
-            if (row, col) in t.sources:
-                raise UsageError(
-                    f"two eval runs fill the same cell ({row}, {col[0]}/{col[1]}, {method}, {views}-view"
-                    f"{f', NMS {nms_mm:g} mm' if nms_mm else ''}{f', polish {polish_mm:g} mm' if polish_mm else ''}): "
-                    f"{t.sources[(row, col)]} and {r.path}",
-                    hint="pass only one of them",
+    for (method, views, nms_mm, polish_mm, scenes), group in ranked:
+        for variant, members in _split_variants(group):
+            tables.append(
+                _fill(
+                    Table1(
+                        method=method, views=views, step=0, nms_mm=nms_mm, polish_mm=polish_mm, scenes=scenes,
+                        variant=variant, columns=columns,
+                    ),
+                    members,
+                    step,
                 )
-            by_step = {s.step: s for s in m.summary.steps}
-            if at not in by_step:
-                raise UsageError(
-                    f"eval run {r.path} has no record at step {at}", hint="choose --step among its records"
-                )
-            s = by_step[at]
-            for block, stats in (("best-success", s.best_success), ("lowest-from-5", s.lowest_from_5)):
-                t.cells[(block, row, col)] = stats.mean_mm
-                t.stats[(block, row, col)] = stats.model_dump()
-            t.sources[(row, col)] = str(r.path)
-            if s.seal_rate is not None:
-                t.seal[(row, col)] = (s.seal_rate, s.seal_rate_of_5)
-            uniform.setdefault(row, []).append(m.summary.random_candidate.mean_mm)
-        t.uniform = {row: sum(v) / len(v) for row, v in uniform.items()}
-        tables.append(t)
+            )
     return tables
+
+
+def _fill(t: Table1, members: list[EvalRun], step: int | None) -> Table1:
+    at = step if step is not None else min(r.manifest.config.record[-1] for r in members)
+    t.step = at
+    uniform: dict[str, list[float]] = {}
+    for r in members:
+        m = r.manifest
+        row, col = _cell(r)
+        if col not in t.columns or row not in ROWS:
+            continue  # e.g. a mixed-NeRF backbone: not a Table 1 column (the json output keeps it)
+        if (row, col) in t.sources:
+            nms, pol = t.nms_mm, t.polish_mm
+            raise UsageError(
+                f"two eval runs fill the same cell ({row}, {col[0]}/{col[1]}, {t.method}, {t.views}-view"
+                f"{f', NMS {nms:g} mm' if nms else ''}{f', polish {pol:g} mm' if pol else ''}) and differ in nothing "
+                f"a table is keyed by: {t.sources[(row, col)]} and {r.path}",
+                hint="pass only one of them",
+            )
+        by_step = {s.step: s for s in m.summary.steps}
+        if at not in by_step:
+            raise UsageError(f"eval run {r.path} has no record at step {at}", hint="choose --step among its records")
+        s = by_step[at]
+        for block, stats in (("best-success", s.best_success), ("lowest-from-5", s.lowest_from_5)):
+            t.cells[(block, row, col)] = stats.mean_mm
+            t.stats[(block, row, col)] = stats.model_dump()
+        t.sources[(row, col)] = str(r.path)
+        if s.seal_rate is not None:
+            t.seal[(row, col)] = (s.seal_rate, s.seal_rate_of_5)
+        uniform.setdefault(row, []).append(m.summary.random_candidate.mean_mm)
+    t.uniform = {row: sum(v) / len(v) for row, v in uniform.items()}
+    return t
 
 
 def _fmt(v: float | None) -> str:
@@ -202,6 +291,7 @@ def to_json(tables: list[Table1]) -> str:
                 "nms_mm": t.nms_mm,
                 "polish_mm": t.polish_mm,
                 "scenes": t.scenes,
+                "variant": t.variant,
                 "blocks": blocks,
                 "random_candidate_mm": {row: t.uniform.get(row) for row in ROWS},
             }
