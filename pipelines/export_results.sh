@@ -7,7 +7,7 @@
 # file. `graspnerf report DST` reprints the tables.
 #
 #   bash pipelines/export_results.sh runs results/general-model/e18/test
-#   TRIM=1 bash pipelines/export_results.sh runs results/topic   # per-scene.jsonl instead of results.jsonl:
+#   TRIM=1 bash pipelines/export_results.sh runs results/<topic>   # per-scene.jsonl instead of results.jsonl:
 #       each scene's last recorded step only (positions, scores, errors, seals), no trajectories or faces
 #       (about 4 % of the bytes; values rounded to 0.01 mm); the manifests keep every table's numbers.
 #   GZIP=0 ...   # keep the plain .jsonl files

@@ -1,6 +1,6 @@
 """Rewrite machine paths in exported manifests (JSON and JSONL, plain or .gz, under DIR) as relative ones, in place.
 
-    python pipelines/portable_paths.py results/topic --prefix /data/gn/runs/=runs/ --prefix /data/gn/datasets/=datasets/
+    python pipelines/portable_paths.py results/<topic> --prefix /data/gn/runs/=runs/ --prefix /data/gn/datasets/=datasets/
 
 Every string value that starts with a given prefix gets the replacement instead; a string that is still
 an absolute path afterwards is reported, and the exit code is 1, so no machine's path is committed by
