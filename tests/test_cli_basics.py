@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
 import typer
 from typer.testing import CliRunner
 
+from graspnerf_cli import __version__
 from graspnerf_cli.cli import app
 from graspnerf_cli.commands.schema_export import export_schemas, manifest_models, stale_schemas
 
@@ -40,7 +42,15 @@ def test_every_command_has_help(path: list[str]) -> None:
 def test_version() -> None:
     result = runner.invoke(app, ["--version"])
     assert result.exit_code == 0
-    assert result.output.startswith("graspnerf ")
+    assert result.output == f"graspnerf {__version__}\n"
+
+
+def test_the_version_is_the_release_pyproject_and_changelog_name() -> None:
+    pyproject = (REPO / "pyproject.toml").read_text()
+    assert re.search(r'^version = "([^"]+)"$', pyproject, re.M).group(1) == __version__ == "0.2.0"
+    changelog = (REPO / "CHANGELOG.md").read_text()
+    assert f"## [{__version__}] - " in changelog
+    assert changelog.index("## [Unreleased]") < changelog.index(f"## [{__version__}]")
 
 
 def test_unknown_command_is_a_usage_error() -> None:

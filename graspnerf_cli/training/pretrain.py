@@ -23,7 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .. import __version__
+from .. import FINGERPRINT_CODE_VERSION, __version__
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import TrainingDivergedError, UsageError, ValidationError
 from ..common.precision import Precision, resolve_precision
@@ -322,7 +322,7 @@ def run_fingerprint(inputs, val_inputs, cfg: PretrainConfig, vit: VitInit) -> st
             "inputs": [(i.ref, i.fingerprint) for i in inputs],
             "val_inputs": [(i.ref, i.fingerprint) for i in val_inputs],
             "config": config,
-            "code_version": __version__,
+            "code_version": FINGERPRINT_CODE_VERSION,
             "vit": [vit.source, vit.vit_name, vit.file_sha256],
         }
     )

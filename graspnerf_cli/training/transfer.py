@@ -38,6 +38,7 @@ from ..model.config import ModelConfig
 from ..model.grasp_head import GraspSuccessModel, images_to_tensor
 from ..model.load import encode_observations
 from ..model.visionnerf import VisionNeRF
+from ..model.vit_weights import VitInit
 from .backbone_manifest import load_backbone
 from .candidates import DOWN, demonstrated_faces, on_top_faces, other_top_faces, sample_candidates
 from .grasp_manifest import BackboneLink, GraspModelManifest, HeldoutMetrics
@@ -207,6 +208,30 @@ def joint_model_config(
         ) from exc
 
 
+def grasp_model_fingerprint(
+    cfg: TransferConfig,
+    backbone: str | None,
+    vit_init: VitInit | None,
+    model: ModelConfig,
+    data: str,
+    val_data: str | None,
+) -> str:
+    """A grasp-model run's skip key: its config as fingerprints see it, the backbone run's fingerprint, the
+    ViT init, Ω's and Φ's shapes and the training (and --val-data) datasets' fingerprints. No code version:
+    a release keeps every trained model's fingerprint."""
+    return json_fingerprint(
+        {
+            "kind": "grasp_model",
+            "config": cfg.fingerprint_dump(),
+            "backbone": backbone,
+            "vit_init": vit_init.model_dump(mode="json") if vit_init else None,
+            "model": model.model_dump(mode="json"),
+            "data": data,
+            "val_data": val_data,
+        }
+    )
+
+
 class TransferTrainer:
     """One transfer run's state: model, optimiser, data and caches."""
 
@@ -303,16 +328,13 @@ class TransferTrainer:
 
     # -- identity ------------------------------------------------------------------------------
     def fingerprint(self) -> str:
-        return json_fingerprint(
-            {
-                "kind": "grasp_model",
-                "config": self.cfg.fingerprint_dump(),
-                "backbone": self.backbone_manifest.fingerprint if self.backbone_manifest else None,
-                "vit_init": self.vit_init.model_dump(mode="json") if self.vit_init else None,
-                "model": self.model.nerf.cfg.model_dump(mode="json"),
-                "data": self.ds.fingerprint,
-                "val_data": self.val_ds.fingerprint if self.val_ds else None,
-            }
+        return grasp_model_fingerprint(
+            self.cfg,
+            self.backbone_manifest.fingerprint if self.backbone_manifest else None,
+            self.vit_init,
+            self.model.nerf.cfg,
+            self.ds.fingerprint,
+            self.val_ds.fingerprint if self.val_ds else None,
         )
 
     # -- data ----------------------------------------------------------------------------------
