@@ -126,3 +126,60 @@ def test_test_split_scenes_differ_from_train(tmp_path, make_generation_config):
     assert str(test.ref) == "single-test@v1"
     with open_dataset(train.ref.path) as a, open_dataset(test.ref.path) as b:
         assert all(not (a[i].obj_position == b[i].obj_position).all() for i in range(2))
+
+
+def _flip_colour_byte(shard: Path) -> None:
+    """The lowest bit of an object's colour: the shard stays readable, well formed and finite; only its
+    bytes differ (a structure check alone would adopt it)."""
+    import h5py
+
+    from graspnerf_cli.data.shardio import structure_problems
+
+    with h5py.File(shard, "r") as h5:
+        offset = h5["obj_color"].id.get_offset()  # contiguous, uncompressed
+    shard.chmod(0o644)
+    with open(shard, "r+b") as f:
+        f.seek(offset)
+        b = f.read(1)
+        f.seek(offset)
+        f.write(bytes([b[0] ^ 0x01]))
+    with h5py.File(shard, "r") as h5:
+        assert not structure_problems(h5, scenes=h5["rgb"].shape[0],
+                                      image_size=h5["rgb"].shape[2:4], images=True)  # fmt: skip
+
+
+def _interrupted_after(cfg, store: Path, index: int) -> Path:
+    """The .partial folder of a run of ``cfg`` stopped right after shard ``index`` was written."""
+
+    def stop(i: int) -> None:
+        if i == index:
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        generate_dataset(cfg, store, on_shard_written=stop)
+    return store / cfg.name / ".v1.partial"
+
+
+def test_a_resumed_run_rehashes_the_shards_it_adopts(tmp_path, make_generation_config):
+    cfg = make_generation_config("single", 3, shard_size=1)
+    partial = _interrupted_after(cfg, tmp_path, 1)
+    assert (partial / ".shard-00000.h5.sha256").read_text().strip() == sha256_file(partial / "shard-00000.h5")
+    _flip_colour_byte(partial / "shard-00001.h5")
+    done = generate_dataset(cfg, tmp_path)
+    assert done.resumed_shards == 1  # shard 0 adopted; the changed shard 1 generated again
+    assert sorted(p.name for p in done.ref.path.iterdir()) == ["manifest.json"] + [
+        f"shard-0000{i}.h5" for i in range(3)
+    ]  # no hash notes left in the version
+    fresh = generate_dataset(cfg, tmp_path / "fresh")
+    assert _hashes(done.ref.path) == _hashes(fresh.ref.path)
+    assert [s.sha256 for s in done.manifest.shards] == _hashes(fresh.ref.path)
+
+
+def test_a_shard_without_its_hash_note_is_generated_again(tmp_path, make_generation_config):
+    cfg = make_generation_config("single", 2, shard_size=1)
+    partial = _interrupted_after(cfg, tmp_path, 0)
+    (partial / ".shard-00000.h5.sha256").unlink()  # e.g. killed between the shard's rename and its note
+    _flip_colour_byte(partial / "shard-00000.h5")
+    done = generate_dataset(cfg, tmp_path)
+    assert done.resumed_shards == 0
+    assert _hashes(done.ref.path) == _hashes(generate_dataset(cfg, tmp_path / "fresh").ref.path)

@@ -30,8 +30,8 @@ from typing import Any
 import h5py
 
 from .. import __version__
-from ..common.atomic import ensure_writable_dir, sha256_file, write_json_atomic
-from ..common.errors import GraspNerfError, UsageError, ValidationError
+from ..common.atomic import ensure_writable_dir, sha256_file, write_json_atomic, write_text_atomic
+from ..common.errors import DataCorruptionError, GraspNerfError, UsageError, ValidationError
 from ..common.locks import FolderLock
 from .layout import ATTR_FINGERPRINT, SHARD_SCHEMA_VERSION, shard_name
 from .manifest import DatasetManifest, GenerationConfig, ShardEntry, Totals, current_catalog, load_manifest
@@ -49,6 +49,7 @@ from .store import (
 
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 PENDING_CONFIG = "generation.json"  # inside a .partial folder: which config it is being written for
+HASH_NOTE_SUFFIX = ".sha256"  # .shard-00000.h5.sha256 inside a .partial folder: the shard's hash when written
 
 
 @dataclass(frozen=True)
@@ -150,6 +151,19 @@ def build_shard(sim: Any, cfg: GenerationConfig, index: int, path: Path, progres
     h, w = cfg.sim.image_size
     arrays = stack_scenes(scenes, h, w)
     write_shard(path, arrays, config_fingerprint=cfg.fingerprint(), index=index, start=start, image_size=(h, w))
+    write_text_atomic(_hash_note(path), sha256_file(path) + "\n")  # after the rename: a resume checks it
+
+
+def _hash_note(shard: Path) -> Path:
+    """Where a partial folder keeps a finished shard's sha256 (hidden; removed before the version is made)."""
+    return shard.with_name(f".{shard.name}{HASH_NOTE_SUFFIX}")
+
+
+def _noted_hash(shard: Path) -> str | None:
+    try:
+        return _hash_note(shard).read_text(encoding="ascii").strip() or None
+    except (OSError, UnicodeDecodeError):
+        return None
 
 
 # -- parent side --------------------------------------------------------------------------------
@@ -193,9 +207,14 @@ def _pending_config(folder: Path) -> GenerationConfig | None:
 
 
 def _shard_is_done(path: Path, cfg: GenerationConfig, index: int) -> bool:
-    """A shard left by an interrupted run: keep it if it is readable, for this config, and well formed.
-    (Shards are renamed into place only when complete, so a present file is never half-written.)"""
+    """A shard left by an interrupted run: keep it if its bytes still hash to what was noted when it was
+    written, and it is readable, for this config, and well formed. (Shards are renamed into place only
+    when complete, so a present file is never half-written; one without a note, or whose bytes changed
+    since, is generated again, byte-identical to what it should hold.)"""
     if not path.is_file():
+        return False
+    noted = _noted_hash(path)
+    if noted is None or sha256_file(path) != noted:
         return False
     start, end = shard_scene_range(cfg, index)
     try:
@@ -258,6 +277,7 @@ def _generate_locked(cfg, store, workers, progress, on_shard_written, t0) -> Gen
             progress(end - start)
         else:
             path.unlink(missing_ok=True)
+            _hash_note(path).unlink(missing_ok=True)
             todo.append(i)
 
     from ..sim.tasks import PlacementError
@@ -332,9 +352,15 @@ def _finish(store: Path, cfg: GenerationConfig, k: int, folder: Path) -> Dataset
     for i in range(cfg.n_shards):
         path = folder / shard_name(i)
         start, end = shard_scene_range(cfg, i)
-        shards.append(
-            ShardEntry(file=path.name, scenes=end - start, bytes=path.stat().st_size, sha256=sha256_file(path))
-        )
+        digest = sha256_file(path)
+        if digest != _noted_hash(path):
+            raise DataCorruptionError(
+                f"{path} changed on disk after it was written (its sha256 differs from the one noted then)",
+                hint="check the disk, then run the same gen-scenes again: the shard is generated anew",
+            )
+        shards.append(ShardEntry(file=path.name, scenes=end - start, bytes=path.stat().st_size, sha256=digest))
+    for note in folder.glob(f".*{HASH_NOTE_SUFFIX}"):
+        note.unlink()
     man = DatasetManifest(
         schema_version=SHARD_SCHEMA_VERSION,
         generator_version=__version__,
