@@ -194,3 +194,27 @@ def test_a_run_with_compressed_attempts_reports_and_draws_the_same(oracle_run, t
     assert res.exit_code == 0, res.output
     assert res.stdout.replace(str(run_dir), str(oracle_run)) == plain.stdout
     assert (tmp_path / "figs" / "declutter-episode-oracle-B-episode0.png").is_file()
+
+
+def test_success_by_error_is_bars_with_their_counts(oracle_run, weak_run, tmp_path, monkeypatch):
+    from graspnerf_cli.reporting import declutter as report
+
+    caught = []
+    monkeypatch.setattr("graspnerf_cli.reporting.figures._save", lambda fig, path: caught.append(fig) or path)
+    runs = [_run(oracle_run), _run(weak_run)]
+    report.success_figure(runs, tmp_path)
+    (fig,) = caught
+    left, right = fig.axes
+    assert not left.get_lines() and not right.get_lines()  # categorical bins: no joining lines
+    bars = [p for p in left.patches if p.get_gid() == "bar"]
+    attempts = [report.load_attempts(r.path, r.manifest) for r in runs]
+    cells = [report.success_by_error([a.translation_error_mm for a in at], [a.outcome.success for a in at])
+             for at in attempts]  # fmt: skip
+    assert len(bars) == sum(1 for c in cells for _, n, _ in c if n)
+    counts = sorted(int(t.get_text()[2:]) for t in left.texts)
+    assert counts == sorted(n for c in cells for _, n, _ in c if n)
+    assert sum(counts) == sum(len(a) for a in attempts)
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        assert not fig.legends[0].get_window_extent(r).overlaps(ax.get_window_extent(r))

@@ -182,7 +182,7 @@ def test_cli_formats_and_figures(runs, tmp_path: Path) -> None:
         app, ["report", *map(str, runs), "--format", "markdown", "--out", str(out_md), "--figures", str(figs)]
     )
     assert res.exit_code == 0, res.output
-    assert out_md.read_text().startswith("### Table 1")
+    assert out_md.read_text().startswith("Report written ") and "\n### Table 1" in out_md.read_text()
     names = sorted(p.name for p in figs.iterdir())
     assert "errors-so-gradient.png" in names and "errors-mo-B-random.png" in names
     assert any(n.startswith("trajectories-so-") for n in names)
@@ -258,4 +258,19 @@ def test_validation_and_test_runs_of_one_model_make_two_tables(tmp_path) -> None
     tables = build_tables(load_eval_runs([test_run, val_run]))
     assert [t.scenes for t in tables] == ["test", "val"]
     assert [t.cells[("best-success", "mo-B", ("multi-grasp", "no-NeRF"))] for t in tables] == [2.0, 6.0]
-    assert tables[1].title.endswith("val scenes") and "scenes" not in tables[0].title
+    assert tables[1].title.endswith("val scenes (smoke: not a result)") and "scenes" not in tables[0].title
+
+
+def test_figures_of_a_scene_not_in_the_runs_exit_2(runs, tmp_path: Path) -> None:
+    figs = tmp_path / "figs"
+    res = runner.invoke(app, ["report", *map(str, runs), "--figures", str(figs), "--scene", "999"])
+    assert res.exit_code == 2, res.output
+    assert "--scene 999 is not among the scenes with trajectories (0, 1)" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and res.stdout == ""  # before any table is printed
+    assert not figs.exists() or not list(figs.iterdir())
+    res = runner.invoke(app, ["report", *map(str, runs), "--figures", str(figs), "--scene", "1"])
+    assert res.exit_code == 0 and any(p.name.endswith("-scene1.png") for p in figs.iterdir())
+    no_traj = make_eval_run(tmp_path, "nt", task="so", head="single-grasp", backbone="no-NeRF", errors=[1.0],
+                            trajectories=False)  # fmt: skip
+    res = runner.invoke(app, ["report", str(no_traj), "--figures", str(tmp_path / "f2"), "--scene", "0"])
+    assert res.exit_code == 2 and "no gradient run among these kept trajectories" in res.stderr

@@ -34,7 +34,7 @@ def report(
     from ..reporting import declutter as declutter_report
     from ..reporting import seal as seal_report
     from ..reporting.runs import load_eval_runs
-    from ..reporting.table import build_tables, render, to_markdown
+    from ..reporting.table import build_tables, render, report_header, to_markdown
 
     if out is not None:
         check_output_file(out, "--out")  # before any work; checked again as it is written
@@ -42,8 +42,14 @@ def report(
         check_output_folder(figures, "--figures")
     eval_paths, declutter_runs = declutter_report.split_runs(runs)
     loaded = load_eval_runs(eval_paths) if eval_paths or not declutter_runs else []
+    if figures is not None and scene is not None:
+        from ..reporting.figures import trajectory_source
+
+        trajectory_source(loaded, scene)  # a scene the runs do not hold: exit 2 before anything is printed
     tables = build_tables(loaded, step=step) if loaded else []
     rendered = render(tables, fmt.value) if loaded else None
+    if fmt is FormatChoice.markdown and rendered is not None:
+        rendered = report_header(tables) + rendered  # preset, scenes, views, commit and date
     seals = seal_report.render(tables, fmt.value)
     extra = declutter_report.render(declutter_runs, fmt.value) if declutter_runs else None
     if fmt is FormatChoice.json and loaded and declutter_runs:
@@ -67,7 +73,7 @@ def report(
                 wide.print(t)
     if out is not None:
         if fmt is FormatChoice.table:
-            text_parts = [to_markdown(tables)] if loaded else []
+            text_parts = [report_header(tables) + to_markdown(tables)] if loaded else []
             if seals is not None:
                 text_parts.append(seal_report.to_markdown(tables))
             if declutter_runs:

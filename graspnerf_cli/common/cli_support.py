@@ -16,10 +16,12 @@ from rich.markup import escape
 
 from .errors import GraspNerfError, storage_failure
 
-# Piped or redirected output is for programs and files: never wrapped at 80 columns.
+# Piped or redirected output is for programs and files: never wrapped at 80 columns (log lines stay
+# whole, e.g. `graspnerf declutter ... > log 2>&1`); tables get a wide page instead.
 _PIPED = not sys.stdout.isatty()
+_ERR_PIPED = not sys.stderr.isatty()
 console = Console(soft_wrap=_PIPED, width=240 if _PIPED else None)
-err_console = Console(stderr=True)
+err_console = Console(stderr=True, soft_wrap=_ERR_PIPED, width=240 if _ERR_PIPED else None)
 
 F = TypeVar("F", bound=Callable[..., Any])
 

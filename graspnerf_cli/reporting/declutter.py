@@ -178,29 +178,39 @@ def success_by_error(errors_mm, success, bins=ERROR_BINS_MM) -> list[tuple[str, 
 
 
 def success_figure(runs: list[DeclutterRun], out: Path) -> Path:
-    """declutter-success-vs-error.png: success rate of the executed grasps against the translation error
-    and against the x-y error at the moment of the attempt, one line per run."""
+    """declutter-success-vs-error.png: success rate of the executed grasps in each bin of the translation
+    error and of the x-y error at the moment of the attempt. The bins are categories, so each run is a
+    set of bars (gid ``bar``; none where a bin is empty), each labelled with its bin's attempts n."""
     from .figures import _plt, _save
 
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
-    for r in runs:
+    names = [c[0] for c in success_by_error([], [])]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharey=True)
+    width = 0.8 / max(len(runs), 1)
+    colors = plt.get_cmap("tab10")
+    for k, r in enumerate(runs):
         attempts = load_attempts(r.path, r.manifest)
         ok = [a.outcome.success for a in attempts]
-        label = f"{r.manifest.task_label} {r.model_label} {r.manifest.method}"
+        label = f"{r.manifest.task_label} {r.model_label} {r.manifest.method} ({len(attempts)} attempts)"
         for ax, errors in zip(
             axes, ([a.translation_error_mm for a in attempts], [a.xy_error_mm for a in attempts]), strict=True
         ):
             cells = success_by_error(errors, ok)
-            xs = [i for i, (_, n, _) in enumerate(cells) if n]
-            ax.plot(xs, [cells[i][2] for i in xs], marker="o", label=label)
-    names = [c[0] for c in success_by_error([], [])]
+            xs = [i - 0.4 + width * (k + 0.5) for i, (_, n, _) in enumerate(cells) if n]
+            rates = [rate for _, n, rate in cells if n]
+            counts = [n for _, n, _ in cells if n]
+            bars = ax.bar(xs, rates, width=width * 0.92, color=colors(k % 10), label=label if ax is axes[0] else None)
+            for bar in bars:
+                bar.set_gid("bar")
+            for x, rate, n in zip(xs, rates, counts, strict=True):
+                ax.text(x, rate + 0.02, f"n={n}", ha="center", va="bottom", fontsize=7)
     for ax, what in zip(axes, ("translation error (mm)", "x-y error (mm)"), strict=True):
         ax.set_xticks(range(len(names)), names)
         ax.set_xlabel(what)
-        ax.set_ylim(-0.05, 1.05)
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("grasp success rate")
-    axes[1].legend(fontsize=7, loc="best")
+        ax.set_ylim(0, 1.15)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].set_ylabel("grasp success rate (n: attempts in the bin)")
+    fig.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=min(len(runs), 2) or 1, fontsize=8, frameon=False)
     fig.suptitle("Executed grasps: success against the error of the grasp position")
+    fig.tight_layout()
     return _save(fig, Path(out) / "declutter-success-vs-error.png")

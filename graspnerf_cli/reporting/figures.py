@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..common.errors import UsageError
 from ..common.outputs import output_path
 from ..grasping.eval_manifest import SceneResult
 from .runs import EvalRun, read_eval_results
-from .table import COLUMNS, PICK_COLUMNS, ROWS
+from .table import COLUMNS, PICK_COLUMNS, ROWS, has_steps
 
 METRICS = (("best_success_mm", "best-success"), ("lowest_from_5_mm", "lowest-from-5"))
 
@@ -68,49 +69,83 @@ def _error_axis(ax, top: float, low: float = 0.0) -> bool:
     return top > 100
 
 
+STRIP_BELOW = 5  # groups with fewer scenes are drawn as their points (a strip plot), not as a box
+
+
+def _steps_drawn(run: EvalRun) -> tuple[int, ...]:
+    """The recorded steps a figure shows for a run: all of them, or only the last for a method without
+    steps (random search records the same top five at every step)."""
+    record = tuple(run.manifest.config.record)
+    return record if has_steps(run.manifest.method) else record[-1:]
+
+
 def error_distribution_figure(task: str, method: str, runs: list[EvalRun], out: Path) -> Path:
-    """Box plots of per-scene errors: rows = metrics, columns = objectives, groups = configurations;
-    every group's label gives its number of scenes n, and one legend (the recorded steps) sits above
-    the panels, clear of the boxes."""
+    """Per-scene errors: rows = metrics, columns = objectives, groups = configurations, one entry per
+    recorded step (one only for a method without steps). A group of at least 5 scenes is a box plot; a
+    smaller one shows its points (strip plot, gid ``strip``) with their median as a black bar, since a
+    box of 2 points draws quartiles that do not exist. Every group's label gives its number of scenes n;
+    one legend (the recorded steps) sits above the panels, clear of the data."""
     plt = _plt()
     views = sorted({r.manifest.views for r in runs})
     fig, axes = plt.subplots(len(METRICS), len(views), figsize=(4.5 * len(views) + 2, 7.5), squeeze=False)
     all_steps: list[int] = []
-    cmap = None
+    any_box = any_strip = False
+    stepless = not all(has_steps(r.manifest.method) for r in runs)
     for j, v in enumerate(views):
         members = sorted((r for r in runs if r.manifest.views == v), key=_config_order)
         for i, (key, name) in enumerate(METRICS):
             ax = axes[i, j]
             data, positions, colors, ticks, labels = [], [], [], [], []
-            steps = members[0].manifest.config.record if members else ()
+            steps = _steps_drawn(members[0]) if members else ()
             all_steps = list(steps) if len(steps) > len(all_steps) else all_steps
             cmap = plt.get_cmap("viridis", max(len(all_steps), 1) + 1)
             for c, run in enumerate(members):
                 results = read_eval_results(run.path)
-                for s_i, s in enumerate(run.manifest.config.record):
+                for s_i, s in enumerate(_steps_drawn(run)):
                     data.append([getattr(r.records[str(s)], key) for r in results])
                     positions.append(c * (len(steps) + 1) + s_i)
                     colors.append(cmap(s_i))
                 ticks.append(c * (len(steps) + 1) + (len(steps) - 1) / 2)
                 labels.append(f"{_config_label(run)}\nn = {len(results)}")
-            if data:
-                box = ax.boxplot(data, positions=positions, widths=0.8, patch_artist=True, showfliers=True)
-                for patch, col in zip(box["boxes"], colors, strict=True):
-                    patch.set_facecolor(col)
+            boxes = [k for k, d in enumerate(data) if len(d) >= STRIP_BELOW]
+            if boxes:
+                any_box = True
+                box = ax.boxplot([data[k] for k in boxes], positions=[positions[k] for k in boxes], widths=0.8,
+                                 patch_artist=True, showfliers=True, manage_ticks=False)  # fmt: skip
+                for patch, k in zip(box["boxes"], boxes, strict=True):
+                    patch.set_facecolor(colors[k])
+                    patch.set_gid("box")
                 for med in box["medians"]:
                     med.set_color("black")
+            rng = np.random.default_rng(0)
+            for k, d in enumerate(data):
+                if len(d) >= STRIP_BELOW or not d:
+                    continue
+                any_strip = True
+                xs = positions[k] + rng.uniform(-0.18, 0.18, size=len(d))
+                pts = ax.scatter(xs, d, s=28, color=colors[k], edgecolors="black", linewidths=0.6, zorder=3)
+                pts.set_gid("strip")
+                ax.plot([positions[k] - 0.35, positions[k] + 0.35], [np.median(d)] * 2, color="black", lw=1.5)
+            if data:
                 ax.set_xticks(ticks, labels, fontsize=7)
+                ax.set_xlim(min(positions) - 0.8, max(positions) + 0.8)
             logy = _error_axis(
                 ax, max((max(d) for d in data if d), default=0.0), min((min(d) for d in data if d), default=0.0)
             )
             ax.set_ylabel(f"{name} error (mm{', log scale' if logy else ''})")
             ax.set_title(f"{task}, {'1-view' if v == 1 else '3-views'} objective, {name}", fontsize=9)
             ax.grid(axis="y", alpha=0.3)
-    if all_steps and cmap is not None:
+    if all_steps:
+        cmap = plt.get_cmap("viridis", len(all_steps) + 1)
         handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(k)) for k in range(len(all_steps))]
+        names = ["one search (no steps)"] if stepless else [f"after step {s}" for s in all_steps]
         handles.append(plt.Line2D([], [], color="black"))
-        fig.legend(handles, [f"after step {s}" for s in all_steps] + ["median (box: quartiles, whiskers: 1.5 IQR)"],
-                   loc="upper center", bbox_to_anchor=(0.5, 0.95), ncol=len(handles), fontsize=8, frameon=False)  # fmt: skip
+        parts = (["box: quartiles, whiskers 1.5 IQR"] if any_box else []) + (
+            [f"points: each scene (n < {STRIP_BELOW})"] if any_strip else []
+        )
+        names.append("median (" + "; ".join(parts) + ")")
+        fig.legend(handles, names, loc="upper center", bbox_to_anchor=(0.5, 0.95), ncol=len(handles), fontsize=8,
+                   frameon=False)  # fmt: skip
     sources = sorted({r.manifest.dataset.ref for r in runs})
     fig.suptitle(f"Per-scene translation error, task {task} ({', '.join(sources)}), method {method}")
     fig.tight_layout(rect=(0, 0, 1, 0.92))
@@ -178,9 +213,10 @@ def trajectory_figure(run: EvalRun, result: SceneResult, out: Path) -> Path:
         proxies.append(plt.Line2D([], [], marker="*", ms=14, mfc="magenta", mec="black", ls="none",
                                   label="demonstrated grasp"))  # fmt: skip
     handles, _ = top.get_legend_handles_labels()
-    top.legend(handles=handles + proxies, fontsize=7, loc="best", framealpha=0.85)
-    side.legend(handles=proxies, fontsize=7, loc="best", framealpha=0.85)
-    prog.legend(fontsize=7, loc="lower right")
+    below = {"loc": "upper center", "bbox_to_anchor": (0.5, -0.13), "fontsize": 7, "frameon": False}
+    top.legend(handles=handles + proxies, ncol=2, **below)  # below the axes: never over the paths
+    side.legend(handles=proxies, ncol=1, **below)
+    prog.legend(ncol=3, **below)
     for ax in (top, side, prog):
         ax.grid(alpha=0.3)
     head, backbone = run.column
@@ -196,9 +232,36 @@ def _slug(text: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_" else "-" for ch in text).strip("-")
 
 
+def trajectory_source(runs: list[EvalRun], scene: int | None = None) -> tuple[EvalRun, SceneResult] | None:
+    """The run and scene the trajectory figure (Fig. 4) draws: the first gradient run (preferring
+    3-views) that kept trajectories, at ``scene`` when given. None when no run kept any; a ``scene`` that
+    no such run holds is a usage error (exit 2) naming the scenes there are."""
+    grads = sorted(
+        (r for r in runs if r.manifest.method == "gradient"), key=lambda r: (-r.manifest.views, _config_order(r))
+    )
+    kept: set[int] = set()
+    for r in grads:
+        results = [x for x in read_eval_results(r.path) if x.trajectory is not None]
+        kept |= {x.scene for x in results}
+        if scene is not None:
+            results = [x for x in results if x.scene == scene]
+        if results:
+            return r, results[0]
+    if scene is None:
+        return None
+    if not kept:
+        raise UsageError(
+            f"--scene {scene}: no gradient run among these kept trajectories, so there is no trajectory figure",
+            hint="leave out --scene, or pass a gradient eval run",
+        )
+    shown = ", ".join(str(s) for s in sorted(kept)[:12]) + (", ..." if len(kept) > 12 else "")
+    raise UsageError(f"--scene {scene} is not among the scenes with trajectories ({shown})", hint="pick one of them")
+
+
 def write_figures(runs: list[EvalRun], out_dir: Path, *, scene: int | None = None) -> list[Path]:
-    """Every error-distribution figure the runs allow, and one trajectory figure."""
+    """Every error-distribution figure the runs allow, and one trajectory figure (`trajectory_source`)."""
     out_dir = Path(out_dir)
+    source = trajectory_source(runs, scene)  # a --scene that is not there fails before any file is written
     written = []
     by_task: dict[tuple[str, str], list[EvalRun]] = {}
     for r in runs:
@@ -207,19 +270,8 @@ def write_figures(runs: list[EvalRun], out_dir: Path, *, scene: int | None = Non
         by_task.items(), key=lambda kv: (ROWS.index(kv[0][0]) if kv[0][0] in ROWS else 9, kv[0][1])
     ):
         written.append(error_distribution_figure(task, method, members, out_dir / f"errors-{task}-{method}.png"))
-    # Fig. 4: the first gradient run (preferring 3-views) that kept trajectories.
-    grads = sorted(
-        (r for r in runs if r.manifest.method == "gradient"), key=lambda r: (-r.manifest.views, _config_order(r))
-    )
-    for r in grads:
-        results = [x for x in read_eval_results(r.path) if x.trajectory is not None]
-        if scene is not None:
-            results = [x for x in results if x.scene == scene]
-        if results:
-            res = results[0]
-            name = (
-                f"trajectories-{r.manifest.task_label}-{_slug(r.column[0])}-{_slug(r.column[1])}-scene{res.scene}.png"
-            )
-            written.append(trajectory_figure(r, res, out_dir / name))
-            break
+    if source is not None:
+        r, res = source
+        name = f"trajectories-{r.manifest.task_label}-{_slug(r.column[0])}-{_slug(r.column[1])}-scene{res.scene}.png"
+        written.append(trajectory_figure(r, res, out_dir / name))
     return written

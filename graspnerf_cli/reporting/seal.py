@@ -7,7 +7,7 @@ left out."""
 from __future__ import annotations
 
 from . import listing
-from .table import ROWS, Table1
+from .table import ROWS, Table1, has_steps
 
 HEADER = ("task", "grasp model", "method", "views", "step", "best-success mm", "seal rate", "seal rate of 5")
 TITLE = "Seal rate: the top-1 (and any of the top five) with the cup's disc on one top face, geometric"
@@ -33,7 +33,7 @@ def rows(tables: list[Table1]) -> list[dict]:
                         "grasp model": f"{col[0]} / {col[1]}",
                         "method": _method(t),
                         "views": t.views,
-                        "step": t.step,
+                        "step": t.step if has_steps(t.method) else None,  # random: one search, no steps
                         "best-success mm": t.cells.get(("best-success", row, col)),
                         "seal rate": top1,
                         "seal rate of 5": of5,

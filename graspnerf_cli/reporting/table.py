@@ -15,6 +15,7 @@ Each cell also keeps its run's seal rates, which `reporting.seal` lists run by r
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 from dataclasses import dataclass, field
@@ -33,6 +34,88 @@ PICK_HEAD = "Transporter (RGB-D)"  # grasping/lineage.py: the baseline that sees
 PICK_COLUMNS = tuple((PICK_HEAD, h) for h in HEADS)
 """The Transporter baseline's column group; shown only when some eval run fills it."""
 BLOCKS = ("best-success", "lowest-from-5")
+STEPLESS_METHODS = ("random",)
+"""Methods whose recorded steps are one search (all records equal): their tables and figures show no step."""
+SMOKE_PRESET = "smoke"
+SMOKE_NOTE = "smoke: not a result"
+
+
+def has_steps(method: str) -> bool:
+    return method not in STEPLESS_METHODS
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Where a table's numbers come from: the runs' presets, scenes per task, objective, graspnerf
+    versions and creation dates."""
+
+    presets: tuple[str, ...]
+    scenes: dict[str, str]  # task row -> scenes evaluated per run ("50", or "20-50" when runs differ)
+    views: int
+    versions: tuple[str, ...]
+    dates: tuple[str, str]  # first and last run's creation date (UTC, YYYY-MM-DD)
+
+    @property
+    def smoke(self) -> bool:
+        return SMOKE_PRESET in self.presets
+
+    def line(self) -> str:
+        scenes = ", ".join(f"{row} {n}" for row, n in self.scenes.items())
+        first, last = self.dates
+        when = first if first == last else f"{first} to {last}"
+        return (
+            f"preset {', '.join(self.presets)}; scenes per task: {scenes}; {self.views}-view(s) objective; "
+            f"runs made {when} by graspnerf {', '.join(self.versions)}"
+        )
+
+    @classmethod
+    def of(cls, runs: list[EvalRun], views: int) -> Provenance:
+        scenes: dict[str, str] = {}
+        for row in ROWS:
+            counts = sorted({len(r.manifest.scenes) for r in runs if r.manifest.task_label == row})
+            if counts:
+                scenes[row] = str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+        dates = sorted(r.manifest.created_utc[:10] for r in runs)
+        return cls(
+            presets=tuple(sorted({r.manifest.preset for r in runs})),
+            scenes=scenes,
+            views=views,
+            versions=tuple(sorted({r.manifest.graspnerf_version for r in runs})),
+            dates=(dates[0], dates[-1]) if dates else ("?", "?"),
+        )
+
+
+def code_commit() -> str:
+    """The commit of the graspnerf code running now (``git rev-parse``; "+modified" when the checkout
+    differs from it), or "unknown" outside a git checkout."""
+    import subprocess
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=here, capture_output=True, text=True,
+                              timeout=10)  # fmt: skip
+        if head.returncode != 0:
+            return "unknown (not a git checkout)"
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", str(here.parent)],
+                               cwd=here, capture_output=True, text=True, timeout=30)  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return "unknown (git not available)"
+    return head.stdout.strip() + ("+modified" if dirty.stdout.strip() else "")
+
+
+def report_header(tables: list[Table1]) -> str:
+    """The markdown lines that open a report: the code's version and commit, and the day it was written."""
+    import datetime as dt
+
+    from .. import __version__
+
+    today = dt.datetime.now(dt.timezone.utc).date().isoformat()
+    smoke = any(t.provenance is not None and t.provenance.smoke for t in tables)
+    lines = [f"Report written {today} by graspnerf {__version__} at commit {code_commit()}."]
+    if smoke:
+        lines.append(f"Tables marked *{SMOKE_NOTE}* come from `--preset smoke` runs: they prove the wiring only.")
+    return "\n".join(lines) + "\n\n"
 
 
 @dataclass
@@ -54,6 +137,7 @@ class Table1:
     # (row, column) -> (seal rate of the top-1, share of scenes with a seal among the top five); runs
     # evaluated before the seal metric existed have none
     seal: dict[tuple[str, tuple[str, str]], tuple[float, float | None]] = field(default_factory=dict)
+    provenance: Provenance | None = None
 
     @property
     def title(self) -> str:
@@ -62,9 +146,11 @@ class Table1:
         pol = f", polished ±{self.polish_mm:g} mm along d" if self.polish_mm else ""
         on = "" if self.scenes == "test" else f", {self.scenes} scenes"
         variant = f" ({self.variant})" if self.variant else ""
+        at = f", after step {self.step}" if has_steps(self.method) else ""
+        smoke = f" ({SMOKE_NOTE})" if self.provenance is not None and self.provenance.smoke else ""
         return (
-            f"Table 1: mean translation error (mm), {self.method}, {view} objective, after step {self.step}"
-            f"{pol}{nms}{on}{variant}"
+            f"Table 1: mean translation error (mm), {self.method}, {view} objective{at}"
+            f"{pol}{nms}{on}{variant}{smoke}"
         )
 
     def best_column(self, block: str, row: str) -> tuple[str, str] | None:
@@ -210,6 +296,7 @@ def _fill(t: Table1, members: list[EvalRun], step: int | None) -> Table1:
             t.seal[(row, col)] = (s.seal_rate, s.seal_rate_of_5)
         uniform.setdefault(row, []).append(m.summary.random_candidate.mean_mm)
     t.uniform = {row: sum(v) / len(v) for row, v in uniform.items()}
+    t.provenance = Provenance.of(members, t.views)
     return t
 
 
@@ -229,6 +316,8 @@ def to_markdown(tables: list[Table1]) -> str:
         header = "| task | " + " | ".join(f"{h} {b}" for h, b in t.columns) + " | random candidate |"
         sep = "|---|" + "---:|" * (len(t.columns) + 1)
         out.append(f"### {t.title}\n")
+        if t.provenance is not None:
+            out.append(f"{t.provenance.line()}\n")
         for block in BLOCKS:
             out += [f"**{block}**\n", header, sep]
             for row, cells in _rows(t, block):
@@ -294,6 +383,7 @@ def to_json(tables: list[Table1]) -> str:
                 "variant": t.variant,
                 "blocks": blocks,
                 "random_candidate_mm": {row: t.uniform.get(row) for row in ROWS},
+                "provenance": None if t.provenance is None else dataclasses.asdict(t.provenance),
             }
         )
     return json.dumps(doc, indent=2) + "\n"
@@ -306,7 +396,8 @@ def to_rich(tables: list[Table1]):
     rendered = []
     for t in tables:
         for block in BLOCKS:
-            rt = Table(title=f"{t.title}: {block}", title_justify="left")
+            sub = f"\n{t.provenance.line()}" if t.provenance is not None else ""
+            rt = Table(title=f"{t.title}: {block}{sub}", title_justify="left")
             rt.add_column("task")
             for h, b in t.columns:
                 rt.add_column(f"{h}\n{b}", justify="right")
