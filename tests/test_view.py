@@ -105,8 +105,25 @@ def test_view_eval_adds_candidates_and_trajectories(single_dataset, tmp_path) ->
     want |= {f"/world/trajectories/top{k}" for k in range(1, 6)} | {f"/theta/top{k}" for k in range(1, 6)}
     assert want <= set(ents), want - set(ents)
     assert "Points3D:colors" in ents["/world/candidates/initial"]  # coloured by Θ
+    assert "Points3D:labels" in ents["/world/candidates/top5"]
+    assert "Points3D:colors" in ents["/world/theta_slice"] and "Image:buffer" in ents["/theta_slice/image"]
     res = runner.invoke(app, ["view", "--eval", str(ev), "--scene", "0", "--save", str(rrd)])
     assert res.exit_code == 2 and "was not evaluated" in res.stderr
+    from graspnerf_cli.reporting.view3d import eval_content, top_labels
+
+    sc, content = eval_content(ev, 1, theta=True, device="cpu")
+    ts = content.theta_slice
+    assert ts.best.shape == (len(ts.ys), len(ts.xs)) and np.isfinite(ts.best).all()
+    assert ts.image().shape == (len(ts.xs), len(ts.ys), 3) and len(ts.points()) == ts.best.size
+    low, high = sc.workspace
+    assert (ts.points() >= low - 1e-9).all() and (ts.points() <= high + 1e-9).all()
+    last = content.trajectory.shape[0] - 1
+    labels = top_labels(5, content.trajectory_scores[last], content.trajectory_errors[last])
+    from graspnerf_cli.grasping.evaluate import read_results
+
+    final = read_results(ev)[0].records["4"]  # the last recorded step holds the final top five
+    assert labels[0] == f"top1: Θ {final.scores[0]:.2f}, {final.errors_mm[0]:.1f} mm"
+    np.testing.assert_allclose(content.trajectory_errors[last], final.errors_mm, atol=0.05)
 
 
 def test_view_declutter_plays_an_episode_on_the_attempt_timeline(tmp_path) -> None:
@@ -120,8 +137,39 @@ def test_view_declutter_plays_an_episode_on_the_attempt_timeline(tmp_path) -> No
     assert res.exit_code == 0, res.output
     assert res.stdout.strip().splitlines()[-1] == str(rrd)
     ents = _rrd_entities(rrd)
-    want = {"/description", "/world/workspace", "/world/top_faces", "/world/attempts/current",
-            "/world/attempts/current/approach", "/world/attempts/history"}  # fmt: skip
+    want = {"/description", "/world/workspace", "/world/top_faces", "/world/spawned", "/world/attempts/current",
+            "/world/attempts/current/approach", "/world/attempts/history",
+            *(f"/world/cameras/{c}{s}" for c in ("front", "left", "right") for s in ("", "/image"))}  # fmt: skip
     assert want <= set(ents), want - set(ents)
+    from graspnerf_cli.reporting.view3d import declutter_content
+
+    dc = declutter_content(run, 0)
+    assert not dc.differences  # the replay follows the record
+    assert len(dc.images_before) == len(dc.attempts) and dc.images_before[0].shape == (3, 64, 80, 3)
+    on_table = [len(f) for f in dc.faces_before] + [len(dc.final_faces)]
+    for k, a in enumerate(dc.attempts):  # a lifted object's faces are gone at the next attempt
+        assert (on_table[k + 1] < on_table[k]) == (a.outcome.success or bool(a.lost))
+    assert on_table[-1] < on_table[0]
+    assert not np.array_equal(dc.images_before[0], dc.images_before[-1])  # the cameras see the change
     res = runner.invoke(app, ["view", "--declutter", str(run), "--episode", "3", "--save", str(rrd)])
     assert res.exit_code == 2 and "outside the run's 0..0" in res.stderr
+
+
+def test_spawn_without_a_display_exits_2_and_names_save(single_dataset, monkeypatch, tmp_path) -> None:
+    pytest.importorskip("rerun")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(app, ["view", "--data", str(single_dataset.path), "--scene", "0", "--spawn"])
+    assert res.exit_code == 2 and "--save" in res.stderr and "display" in res.stderr
+    assert not list(tmp_path.iterdir())
+
+
+def test_png_alone_writes_no_rrd(single_dataset, monkeypatch, tmp_path) -> None:
+    pytest.importorskip("rerun")
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(app, ["view", "--data", str(single_dataset.path), "--scene", "0", "--png", "v.png"])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["v.png"]
+    assert res.stdout.strip().splitlines()[-1] == "v.png"

@@ -27,12 +27,16 @@ def view(
     save: Path | None = typer.Option(
         None, "--save", help="Write the recording to FILE.rrd (open it later with `rerun FILE.rrd`)."
     ),
-    spawn: bool = typer.Option(False, "--spawn", help="Open rerun's viewer on the recording."),
+    spawn: bool = typer.Option(
+        False, "--spawn", help="Open rerun's viewer on the recording (needs a display; otherwise use --save)."
+    ),
     theta: bool = typer.Option(
         True, "--theta/--no-theta", help="--eval: load the run's model and colour the initial candidates by Θ."
     ),
     png: Path | None = typer.Option(
-        None, "--png", help="Also draw the same 3-D content with matplotlib into FILE.png (not a rerun screenshot)."
+        None,
+        "--png",
+        help="Draw the same 3-D content with matplotlib into FILE.png (not a rerun screenshot); alone, no .rrd.",
     ),
     out: Path | None = typer.Option(None, "--out", help="Dataset store folder. Default: $GRASPNERF_DATASETS."),
     device: str = typer.Option("cpu", "--device", help="Device for Θ with --eval: auto, cpu, cuda."),
@@ -44,8 +48,9 @@ def view(
     --declutter, one episode's executed grasps on an `attempt` timeline.
 
     Needs the optional extra: pip install -e '.\\[viz]'.
-    Without --save or --spawn the recording is saved as view-<ref>-scene<N>.rrd.
-    The last line on stdout is the .rrd path.
+    Without --save, --spawn or --png the recording is saved as view-<ref>-scene<N>.rrd; --png alone
+    writes the drawing only. --spawn needs a display (elsewhere: --save, then `rerun FILE.rrd`).
+    The last line on stdout is the .rrd path (the .png path with --png alone).
     """
     from ..data.store import default_store
     from ..reporting import view3d
@@ -56,6 +61,8 @@ def view(
             hint="e.g. graspnerf view --data single-test --scene 0",
         )
     view3d.import_rerun()  # fail before any work when the extra is missing
+    if spawn:
+        view3d.check_display()  # rerun would drop every message on a machine without a display
     if declutter_run is not None:
         if png is not None:
             raise UsageError("--png draws a dataset or eval scene; a declutter episode is rerun-only")
@@ -70,21 +77,24 @@ def view(
         with open_dataset(data, out if out is not None else default_store(), verify_bytes=True) as ds:
             sc, ev = view3d.scene_content(ds, scene), None
             stem = f"view-{ds.ref.replace('@', '-')}-scene{scene}"
-    if save is None and not spawn:
+    if save is None and not spawn and png is None:
         save = Path(f"{stem}.rrd")
     if spawn:
         err_console.print(ANALYTICS_NOTE, highlight=False)
-    paths = view3d.write_recording(sc, ev, save=save, spawn=spawn)
+    paths = view3d.write_recording(sc, ev, save=save, spawn=spawn) if save is not None or spawn else []
     if png is not None:
         view3d.draw_matplotlib(sc, ev, png)
         err_console.print(f"wrote {png} (matplotlib drawing, not a rerun screenshot)", highlight=False)
     if as_json:
         print_json({"rrd": str(save) if save else None, "png": str(png) if png else None, "entities": paths})
         return
-    err_console.print(f"{len(paths)} entities: {sc.title}", highlight=False)
+    if paths:
+        err_console.print(f"{len(paths)} entities: {sc.title}", highlight=False)
     if save is not None:
         err_console.print(f"open it with: rerun {save}", highlight=False)
         typer.echo(str(save))
+    elif png is not None:
+        typer.echo(str(png))
 
 
 def register(app: typer.Typer) -> None:

@@ -38,6 +38,8 @@ class ReplayedAttempt:
     approach_uv: np.ndarray  # (2, 2) pixels of x - APPROACH_DRAWN d and of x
     replayed: GraspOutcome
     differences: list[str] = field(default_factory=list)  # the replay against the record; empty: agrees
+    images: np.ndarray | None = None  # (V, H, W, 3) every camera before the attempt (``all_cameras``)
+    faces: np.ndarray | None = None  # (Q, 4, 3) the top faces on the table before the attempt
 
 
 @dataclass
@@ -49,6 +51,9 @@ class EpisodeReplay:
     final_rgb: np.ndarray  # (H, W, 3) after the last attempt
     final_left: int  # objects on the table at the end
     view: tuple[float, float, float, float]  # (u0, u1, v0, v1) pixels drawn: the workspace's part of the image
+    final_faces: np.ndarray | None = None  # (Q, 4, 3) the top faces left at the end
+    intrinsics: np.ndarray | None = None  # (V, 3, 3) of the simulator's cameras
+    extrinsics: np.ndarray | None = None  # (V, 4, 4) world-to-camera
 
     @property
     def first_difference(self) -> int | None:
@@ -74,8 +79,9 @@ def _outcome_text(o: GraspOutcome) -> str:
     return o.reason or "failed"
 
 
-def replay_episode(run: DeclutterRun, episode: int = 0, camera: int = 0) -> EpisodeReplay:
-    """Replay episode ``episode`` of a declutter run (see the module docstring)."""
+def replay_episode(run: DeclutterRun, episode: int = 0, camera: int = 0, *, all_cameras: bool = False) -> EpisodeReplay:
+    """Replay episode ``episode`` of a declutter run (see the module docstring); ``all_cameras`` keeps
+    every camera's image before each attempt (`view --declutter`), not only ``camera``'s."""
     from ..grasping.declutter import LOST_BELOW, SETTLE_S
     from ..grasping.metrics import MM, translation_error
     from ..sim import Simulator
@@ -104,7 +110,9 @@ def replay_episode(run: DeclutterRun, episode: int = 0, camera: int = 0) -> Epis
         scene = PhysicsScene(sim, placements)
         for rec in records:
             x, d = np.asarray(rec.x, dtype=np.float64), np.asarray(rec.d, dtype=np.float64)
-            rgb = sim.world.render(cam)[0]
+            faces = scene.all_top_faces()
+            images = scene.render_rgb() if all_cameras else None
+            rgb = images[camera] if images is not None else sim.world.render(cam)[0]
             diffs = []
             if len(scene.bodies) != rec.objects_left:
                 diffs.append(f"{len(scene.bodies)} object(s) on the table, recorded {rec.objects_left}")
@@ -129,14 +137,16 @@ def replay_episode(run: DeclutterRun, episode: int = 0, camera: int = 0) -> Epis
             approach = np.stack([x - APPROACH_DRAWN * d, x])
             contact = None if want.contact_point is None else cam.project(np.asarray([want.contact_point]))[0]
             uv = cam.project(x[None])[0]
-            out.append(ReplayedAttempt(rec, rgb, uv, contact, cam.project(approach), replayed, diffs))
+            out.append(ReplayedAttempt(rec, rgb, uv, contact, cam.project(approach), replayed, diffs, images, faces))
         final = sim.world.render(cam)[0]
         left = len(scene.bodies)
         tops = np.concatenate([pl.face_corners().reshape(-1, 3) for pl in placements])
         feet = tops * np.array([1.0, 1.0, 0.0])
         grasps = np.asarray([a.x for a in records]).reshape(-1, 3)
         view = _crop(cam.project(np.concatenate([tops, feet, grasps])), cam)
-    return EpisodeReplay(run, episode, cam, out, final, left, view)
+        final_faces = scene.all_top_faces()
+        K, E = np.asarray(sim.intrinsics), np.asarray(sim.extrinsics)
+    return EpisodeReplay(run, episode, cam, out, final, left, view, final_faces, K, E)
 
 
 def _crop(uv: np.ndarray, cam: Camera, margin: float = 0.06) -> tuple[float, float, float, float]:

@@ -47,6 +47,20 @@ def import_rerun():
     return rr
 
 
+def check_display() -> None:
+    """A usage error (exit 2) when rerun's viewer has no display to open on (Linux without $DISPLAY or
+    $WAYLAND_DISPLAY): a spawned viewer would then drop every message while the command exits 0."""
+    import os
+    import sys
+
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise UsageError(
+            "--spawn needs a display to open rerun's viewer on, and this machine has none ($DISPLAY and "
+            "$WAYLAND_DISPLAY are unset)",
+            hint="use --save FILE.rrd and open it with `rerun FILE.rrd` where there is a display",
+        )
+
+
 @dataclass
 class SceneContent:
     """What `view --data` shows, as arrays (world frame, metres)."""
@@ -75,40 +89,84 @@ class EvalContent:
     trajectory_scores: np.ndarray | None  # (S+1, k)
     records: dict[int, np.ndarray]  # recorded step -> (k, 3) top-k positions
     label: str
+    record_scores: dict[int, np.ndarray] = field(default_factory=dict)  # recorded step -> (k,) Θ
+    record_errors: dict[int, np.ndarray] = field(default_factory=dict)  # recorded step -> (k,) mm
+    trajectory_errors: np.ndarray | None = None  # (S+1, k) mm to the nearest top face
+    theta_slice: ThetaSlice | None = None
+
+
+@dataclass
+class ThetaSlice:
+    """The heatmap's plane (`graspnerf heatmap`, inference/heatmap.py): Σ Θ on an x-y grid of the
+    workspace, d = (0, 0, -1), the maximum over heights per cell, and the height of that maximum."""
+
+    xs: np.ndarray  # (nx,) cell centres, m
+    ys: np.ndarray  # (ny,)
+    best: np.ndarray  # (ny, nx) Σ Θ
+    best_z: np.ndarray  # (ny, nx) m
+    objective: str
+
+    def points(self) -> np.ndarray:
+        gy, gx = np.meshgrid(self.ys, self.xs, indexing="ij")
+        return np.stack([gx.ravel(), gy.ravel(), self.best_z.ravel()], axis=1)
+
+    def image(self) -> np.ndarray:
+        """(nx, ny, 3) uint8, viridis, as `heatmap` draws the table: y to the right, x downwards."""
+        return _viridis(self.best.T.ravel()).reshape(len(self.xs), len(self.ys), 3)
 
 
 @dataclass
 class DeclutterContent:
-    """What `view --declutter` shows: one episode's spawned top faces and its executed attempts."""
+    """What `view --declutter` shows: one episode replayed (reporting/episode_strip.py), with the top
+    faces and the three camera images before every attempt, and the attempts' records."""
 
     title: str
     workspace: tuple[np.ndarray, np.ndarray]
     faces: list[np.ndarray]  # (4, 3) quads of the objects spawned at the episode's start
     attempts: list[Any]  # AttemptRecord, in order
+    faces_before: list[np.ndarray] = field(default_factory=list)  # per attempt (Q, 4, 3): what is on the table
+    images_before: list[np.ndarray] = field(default_factory=list)  # per attempt (V, H, W, 3)
+    final_faces: np.ndarray | None = None  # (Q, 4, 3) after the last attempt
+    intrinsics: np.ndarray | None = None  # (V, 3, 3)
+    extrinsics: np.ndarray | None = None  # (V, 4, 4)
+    differences: list[str] = field(default_factory=list)  # where the replay differs from the record
 
 
 def declutter_content(run_dir: Path, episode: int) -> DeclutterContent:
-    """Episode ``episode`` of a declutter run: its objects rebuilt from the run's seeds (the same
-    generator as the run) and its attempts from attempts.jsonl."""
+    """Episode ``episode`` of a declutter run, replayed in pybullet from the run's seeds and its
+    recorded grasps (as the episode strip does): the objects lifted or lost leave the scene as they
+    did in the run, and every camera is rendered before each attempt. Where the replay differs from
+    attempts.jsonl, the recording's description says so."""
     from ..common.runs import RunDir
     from ..grasping.declutter_manifest import DeclutterManifest
-    from ..sim.tasks import sample_episode
-    from .declutter import load_attempts
+    from .declutter import DeclutterRun
+    from .episode_strip import replay_episode
 
     run = RunDir(Path(run_dir))
     m: DeclutterManifest = run.load_manifest(DeclutterManifest)  # type: ignore[assignment]
     if not 0 <= episode < len(m.episode_seeds):
         raise UsageError(f"--episode {episode} is outside the run's 0..{len(m.episode_seeds) - 1}")
-    attempts = [a for a in load_attempts(run.path, m) if a.episode == episode]
-    placements = sample_episode(m.sim, m.episode_seeds[episode], episode)[0].placements
-    faces = [q for pl in placements for q in pl.face_corners()]
+    rp = replay_episode(DeclutterRun(run.path, m), episode, all_cameras=True)
+    attempts = [a.record for a in rp.attempts]
+    faces = [q for pl in _spawned(m, episode) for q in pl.face_corners()]
     ws = m.sim.workspace
     ok = sum(a.outcome.success for a in attempts)
     title = (
         f"declutter {run.path.name}: episode {episode}, set {m.object_set}, {m.method}, "
         f"{ok}/{len(attempts)} grasps succeeded"
     )
-    return DeclutterContent(title, (np.asarray(ws.low), np.asarray(ws.high)), faces, attempts)
+    diffs = [f"attempt {a.record.attempt}: {d}" for a in rp.attempts for d in a.differences]
+    return DeclutterContent(
+        title, (np.asarray(ws.low), np.asarray(ws.high)), faces, attempts,
+        faces_before=[a.faces for a in rp.attempts], images_before=[a.images for a in rp.attempts],
+        final_faces=rp.final_faces, intrinsics=rp.intrinsics, extrinsics=rp.extrinsics, differences=diffs,
+    )  # fmt: skip
+
+
+def _spawned(m: Any, episode: int) -> list[Any]:
+    from ..sim.tasks import sample_episode
+
+    return list(sample_episode(m.sim, m.episode_seeds[episode], episode)[0].placements)
 
 
 class _Logger:
@@ -138,29 +196,47 @@ class _Logger:
 
 
 def log_declutter(rec: Any, dc: DeclutterContent) -> list[str]:
-    """The episode on an ``attempt`` timeline: each executed grasp (green: lifted, red: failed, with its
-    reason), the attempts so far, and the objects spawned at the start."""
+    """The episode on an ``attempt`` timeline: before each attempt, the three camera images and the top
+    faces still on the table (a lifted or lost object is gone from the next attempt on); the executed
+    grasp (green: lifted, red: failed, with its reason) and the attempts so far. One step past the last
+    attempt shows the table as the episode left it."""
     import rerun as rr
 
     log = _Logger(rec)
     legend = [
         f"# {dc.title}",
         "",
-        "- **world/top_faces** (cyan): the objects spawned at the start of the episode;",
-        "- **world/attempts/current**: the attempt at the `attempt` timeline's position, green if the object",
-        "  was lifted and held, red otherwise (label: the outcome), arrow = approach d;",
+        "- **world/spawned** (grey): the objects' top faces at the start of the episode;",
+        "- **world/top_faces** (cyan): the top faces on the table at the `attempt` timeline's position: a lifted",
+        "  or fallen object leaves at the next attempt (the episode replayed in pybullet from the run's seeds);",
+        "- **world/cameras/...**: the three cameras, each with its image before that attempt;",
+        "- **world/attempts/current**: the attempt at that position, green if the object was lifted and held,",
+        "  red otherwise (label: the outcome and the error in mm), arrow = approach d;",
         "- **world/attempts/history**: every attempt up to that one.",
     ]
+    if dc.differences:
+        legend += ["", "**The replay differs from attempts.jsonl** (the record is what is drawn):"]
+        legend += [f"- {d}" for d in dc.differences]
     log.frame(legend, dc.workspace)
     if dc.faces:
         loops = [np.vstack([f, f[:1]]) for f in dc.faces]
-        log("world/top_faces", rr.LineStrips3D(loops, colors=[FACE_RGB], radii=0.0012), static=True)
+        log("world/spawned", rr.LineStrips3D(loops, colors=[(150, 150, 150)], radii=0.0006), static=True)
+    if dc.intrinsics is not None and dc.extrinsics is not None and dc.images_before:
+        h, w = dc.images_before[0].shape[1:3]
+        for cam in range(len(dc.intrinsics)):
+            _log_camera(log, _camera_name(cam), dc.intrinsics[cam], dc.extrinsics[cam], (h, w))
     xs, colors, labels = [], [], []
-    for a in dc.attempts:
+    for i, a in enumerate(dc.attempts):
         rec.set_time("attempt", sequence=a.attempt)
+        if i < len(dc.faces_before) and dc.faces_before[i] is not None:
+            _log_faces(log, dc.faces_before[i])
+        if i < len(dc.images_before) and dc.images_before[i] is not None:
+            for cam, img in enumerate(dc.images_before[i]):
+                log(f"world/cameras/{_camera_name(cam)}/image", rr.Image(img))
         x, d = np.asarray(a.x), np.asarray(a.d) / (np.linalg.norm(a.d) or 1.0)
         color = (40, 200, 60) if a.outcome.success else (230, 40, 40)
-        label = f"attempt {a.attempt}: " + ("lifted" if a.outcome.success else a.outcome.reason or "failed")
+        what = "lifted" if a.outcome.success else a.outcome.reason or "failed"
+        label = f"attempt {a.attempt}: {what}, {a.translation_error_mm:.1f} mm"
         xs.append(x), colors.append(color), labels.append(label)
         log("world/attempts/current", rr.Points3D([x], colors=[color], radii=0.005, labels=[label]))
         log(
@@ -168,7 +244,42 @@ def log_declutter(rec: Any, dc: DeclutterContent) -> list[str]:
             rr.Arrows3D(origins=[x - APPROACH_M * d], vectors=[APPROACH_M * d], colors=[color], radii=0.0015),
         )
         log("world/attempts/history", rr.Points3D(np.array(xs), colors=colors, radii=0.003, labels=labels))
+    if dc.final_faces is not None and dc.attempts:
+        rec.set_time("attempt", sequence=dc.attempts[-1].attempt + 1)
+        _log_faces(log, dc.final_faces)
+        for path in ("world/attempts/current", "world/attempts/current/approach"):
+            log(path, rr.Clear(recursive=False))
     return log.paths
+
+
+def _camera_name(cam: int) -> str:
+    return CAMERA_NAMES[cam] if cam < len(CAMERA_NAMES) else f"cam{cam}"
+
+
+def _log_camera(log: _Logger, name: str, K: np.ndarray, E: np.ndarray, hw: tuple[int, int]) -> str:
+    """A camera's pose and pinhole (static) at world/cameras/<name>; returns the entity path."""
+    import rerun as rr
+
+    base = f"world/cameras/{name}"
+    R_cw, centre = camera_to_world(E)
+    log(base, rr.Transform3D(translation=centre, mat3x3=R_cw), static=True)
+    K = np.array(K, dtype=np.float64)
+    K[0, 2] += 0.5  # OpenCV: integer pixel coordinates are pixel centres; rerun: pixel corners
+    K[1, 2] += 0.5
+    h, w = hw
+    log(
+        base,
+        rr.Pinhole(image_from_camera=K, resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.1),
+        static=True,
+    )
+    return base
+
+
+def _log_faces(log: _Logger, quads: np.ndarray) -> None:
+    import rerun as rr
+
+    loops = [np.vstack([q, q[:1]]) for q in np.asarray(quads)]
+    log("world/top_faces", rr.LineStrips3D(loops, colors=[FACE_RGB], radii=0.0012))
 
 
 def camera_to_world(E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -279,27 +390,46 @@ def eval_content(run_dir: Path, scene: int, *, theta: bool, device: str = "cpu")
         sc = scene_content(ds, scene, title=title)
         cfg = manifest.config
         init = initial_candidates(Box.of(ds.workspace), cfg, cfg.seed + scene).double().numpy()
-        scores = None
+        scores = theta_slice = None
         if theta:
-            scores = _theta_on(Path(manifest.model.path), sc, init, cfg, device)
+            scores, theta_slice = _theta_on(Path(manifest.model.path), sc, init, cfg, device)
     records = {int(k): np.asarray(r.positions, dtype=np.float64) for k, r in res.records.items()}
+    traj = None if res.trajectory is None else np.asarray(res.trajectory, dtype=np.float64)
+    traj_err = None
+    if traj is not None and len(res.quads):
+        from ..grasping.metrics import MM, translation_error
+
+        quads = np.asarray(res.quads, dtype=np.float64)
+        traj_err = (translation_error(traj.reshape(-1, 3), quads) * MM).reshape(traj.shape[:2])
     ev = EvalContent(
         initial=init,
         initial_theta=scores,
-        trajectory=None if res.trajectory is None else np.asarray(res.trajectory, dtype=np.float64),
+        trajectory=traj,
         trajectory_scores=None if res.trajectory_scores is None else np.asarray(res.trajectory_scores),
         records=records,
         label=f"{manifest.method} {manifest.views}v",
+        record_scores={int(k): np.asarray(r.scores, dtype=np.float64) for k, r in res.records.items()},
+        record_errors={int(k): np.asarray(r.errors_mm, dtype=np.float64) for k, r in res.records.items()},
+        trajectory_errors=traj_err,
+        theta_slice=theta_slice,
     )
     return sc, ev
 
 
-def _theta_on(model_dir: Path, sc: SceneContent, x: np.ndarray, cfg: Any, device: str) -> np.ndarray:
+SLICE_RESOLUTION = 40  # cells along the workspace's longer side (heatmap's default is 64: this keeps view quick)
+SLICE_Z_LEVELS = 8
+
+
+def _theta_on(
+    model_dir: Path, sc: SceneContent, x: np.ndarray, cfg: Any, device: str
+) -> tuple[np.ndarray, ThetaSlice]:
+    """Θ (the objective's views summed) at the candidates x, and the heatmap's plane on the same views."""
     import torch
 
     from ..common.torch_utils import pick_device
     from ..grasping.objective import ThetaObjective
     from ..grasping.optimize import scores_only
+    from ..inference.heatmap import evaluate_grid
     from ..inference.load import encode_observations, load_grasp_model
 
     if not (model_dir / "manifest.json").is_file():
@@ -309,7 +439,16 @@ def _theta_on(model_dir: Path, sc: SceneContent, x: np.ndarray, cfg: Any, device
         raise UsageError(f"{model_dir} is a Transporter pick model: it has no Θ to draw", hint="pass --no-theta")
     feats = encode_observations(model, sc.rgb, sc.intrinsics, sc.extrinsics)
     obj = ThetaObjective(model, feats, sc.intrinsics, sc.extrinsics, views=range(cfg.views), direction=cfg.direction)
-    return scores_only(obj, torch.as_tensor(x, dtype=torch.float32), cfg.chunk).double().cpu().numpy()
+    scores = scores_only(obj, torch.as_tensor(x, dtype=torch.float32), cfg.chunk).double().cpu().numpy()
+    v = cfg.views  # the heatmap's views: the first v cameras, encoded on their own
+    if v != feats.shape[0]:
+        feats = encode_observations(model, sc.rgb[:v], sc.intrinsics[:v], sc.extrinsics[:v])
+    K = torch.as_tensor(sc.intrinsics[:v], dtype=feats.dtype, device=feats.device)
+    E = torch.as_tensor(sc.extrinsics[:v], dtype=feats.dtype, device=feats.device)
+    low, high = (np.asarray(a, dtype=np.float64) for a in sc.workspace)
+    grid = evaluate_grid(model, feats, K, E, low, high, resolution=SLICE_RESOLUTION, z="auto",
+                         z_levels=SLICE_Z_LEVELS)  # fmt: skip
+    return scores, ThetaSlice(grid.xs, grid.ys, grid.best, grid.best_z, grid.objective)
 
 
 def _viridis(values: np.ndarray) -> np.ndarray:
@@ -349,25 +488,18 @@ def log_recording(rec: Any, sc: SceneContent, ev: EvalContent | None = None) -> 
             + (", coloured by Θ (viridis: yellow = high)" if ev.initial_theta is not None else "")
             + ";",
             "- **world/trajectories/top1..5**, **world/candidates/top5**: the final top five, followed from step 0 "
-            "(scrub the `step` timeline); **theta/top1..5**: their Θ.",
+            "(scrub the `step` timeline), labelled with their Θ and error (mm to the nearest top face); "
+            "**theta/top1..5**: their Θ.",
         ]
+        if ev.theta_slice is not None:
+            legend.append(
+                f"- **world/theta_slice**, **theta_slice/image**: the heatmap's plane, {ev.theta_slice.objective} "
+                "with d = (0, 0, -1) on an x-y grid, the maximum over heights (the point sits at that height; "
+                "viridis: yellow = high; the image as `graspnerf heatmap` draws it, y right, x down)."
+            )
     log.frame(legend, sc.workspace)
     for cam in range(sc.rgb.shape[0]):
-        name = CAMERA_NAMES[cam] if cam < len(CAMERA_NAMES) else f"cam{cam}"
-        base = f"world/cameras/{name}"
-        R_cw, centre = camera_to_world(sc.extrinsics[cam])
-        log(base, rr.Transform3D(translation=centre, mat3x3=R_cw), static=True)
-        h, w = sc.rgb.shape[1:3]
-        K = sc.intrinsics[cam].copy()
-        K[0, 2] += 0.5  # OpenCV: integer pixel coordinates are pixel centres; rerun: pixel corners
-        K[1, 2] += 0.5
-        log(
-            base,
-            rr.Pinhole(
-                image_from_camera=K, resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.1
-            ),
-            static=True,
-        )
+        base = _log_camera(log, _camera_name(cam), sc.intrinsics[cam], sc.extrinsics[cam], sc.rgb.shape[1:3])
         log(f"{base}/image", rr.Image(sc.rgb[cam]), static=True)
         log(f"{base}/depth", rr.DepthImage(sc.depth[cam], meter=1.0), static=True)
     if len(sc.points):
@@ -410,14 +542,24 @@ def log_recording(rec: Any, sc: SceneContent, ev: EvalContent | None = None) -> 
         _viridis(ev.initial_theta) if ev.initial_theta is not None else np.full((len(ev.initial), 3), 150, np.uint8)
     )
     log("world/candidates/initial", rr.Points3D(ev.initial, colors=colors, radii=0.0012))
+    if ev.theta_slice is not None:
+        ts = ev.theta_slice
+        log(
+            "world/theta_slice",
+            rr.Points3D(ts.points(), colors=_viridis(ts.best.ravel()), radii=0.002),
+            static=True,
+        )
+        log("theta_slice/image", rr.Image(ts.image()), static=True)
     if ev.trajectory is not None:
         steps, k = ev.trajectory.shape[:2]
         for s in range(steps):
             rec.set_time("step", sequence=s)
+            scores = None if ev.trajectory_scores is None else ev.trajectory_scores[s]
+            errors = None if ev.trajectory_errors is None else ev.trajectory_errors[s]
             log(
                 "world/candidates/top5",
                 rr.Points3D(ev.trajectory[s], colors=[TOP5_RGB[j % 5] for j in range(k)], radii=0.003,
-                            labels=[f"top{j + 1}" for j in range(k)]),
+                            labels=top_labels(k, scores, errors), show_labels=True),
             )  # fmt: skip
             for j in range(k):
                 log(
@@ -431,9 +573,24 @@ def log_recording(rec: Any, sc: SceneContent, ev: EvalContent | None = None) -> 
             rec.set_time("step", sequence=step)
             log(
                 "world/candidates/top5",
-                rr.Points3D(pos, colors=[TOP5_RGB[j % 5] for j in range(len(pos))], radii=0.003),
-            )
+                rr.Points3D(pos, colors=[TOP5_RGB[j % 5] for j in range(len(pos))], radii=0.003,
+                            labels=top_labels(len(pos), ev.record_scores.get(step), ev.record_errors.get(step)),
+                            show_labels=True),
+            )  # fmt: skip
     return log.paths
+
+
+def top_labels(k: int, scores: np.ndarray | None, errors_mm: np.ndarray | None) -> list[str]:
+    """'top1: Θ 4.21, 3.2 mm' for each of the top k (Θ: the objective's sum; mm: to the nearest top face)."""
+    out = []
+    for j in range(k):
+        parts = [f"top{j + 1}"]
+        if scores is not None:
+            parts.append(f"Θ {float(scores[j]):.2f}")
+        if errors_mm is not None:
+            parts.append(f"{float(errors_mm[j]):.1f} mm")
+        out.append(parts[0] + (": " + ", ".join(parts[1:]) if len(parts) > 1 else ""))
+    return out
 
 
 def write_recording(
@@ -480,12 +637,14 @@ def draw_matplotlib(sc: SceneContent, ev: EvalContent | None, out: Path) -> Path
         ax = fig.add_subplot(1, 2, i + 1, projection="3d", computed_zorder=False)  # draw order = call order
         _draw_3d(ax, sc, ev, zoom=zoom)
         ax.set_title("close-up of the workspace" if zoom else "the setup: cameras, workspace, scene", fontsize=10)
-        if not zoom:
-            ax.legend(loc="upper left", fontsize=8, framealpha=0.85, bbox_to_anchor=(-0.1, 1.0))
+        if not zoom:  # one legend below both panels, clear of the drawing
+            handles, labels = ax.get_legend_handles_labels()
+            fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.06), ncol=3, fontsize=8,
+                       frameon=False)  # fmt: skip
     fig.suptitle(
         sc.title + "\n(matplotlib drawing of what `graspnerf view` records; not a rerun screenshot)", fontsize=11
     )
-    fig.subplots_adjust(left=0.02, right=0.98, wspace=0.05)
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.1, wspace=0.05)
     with output_path(Path(out), "--png") as tmp:
         fig.savefig(tmp, format="png", dpi=100, bbox_inches="tight")
     plt.close(fig)
