@@ -274,3 +274,15 @@ def test_figures_of_a_scene_not_in_the_runs_exit_2(runs, tmp_path: Path) -> None
                             trajectories=False)  # fmt: skip
     res = runner.invoke(app, ["report", str(no_traj), "--figures", str(tmp_path / "f2"), "--scene", "0"])
     assert res.exit_code == 2 and "no gradient run among these kept trajectories" in res.stderr
+
+
+def test_a_model_is_named_by_its_run_folder_in_the_tables():
+    from graspnerf_cli.grasping.lineage import ModelLineage
+
+    def lineage(path):
+        return ModelLineage.model_construct(path=path, fingerprint="0123456789abcdef", backbone="no-NeRF", head="x")
+
+    assert lineage("runs/grasp/pm-e9").name == "pm-e9"
+    assert lineage("runs/exp/e1-cnn-near/model").name == "e1-cnn-near"  # a folder called model: its parent
+    assert lineage("C:\\runs\\a7").name == "a7"
+    assert lineage("").name == "01234567"

@@ -11,7 +11,7 @@ as "backbone" the task it was trained on (single-grasp or multi-grasp data).
 
 from __future__ import annotations
 
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -66,6 +66,13 @@ class ModelLineage(BaseModel):
     members: list[str] | None = Field(
         None, description="an ensemble's grasp-model runs (`graspnerf ensemble`); the labels above are theirs"
     )
+
+    @property
+    def name(self) -> str:
+        """A short name for tables: the run folder's name (the folder above ``model/`` when it is called
+        that), else the fingerprint's first 8 characters."""
+        p = PurePosixPath(self.path.replace("\\", "/"))
+        return (p.parent.name if p.name == "model" and p.parent.name else p.name) or self.fingerprint[:8]
 
 
 def dataset_info(

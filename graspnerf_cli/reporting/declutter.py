@@ -32,7 +32,7 @@ class DeclutterRun:
     @property
     def model_label(self) -> str:
         m = self.manifest.model
-        return "oracle" if m is None else f"{m.head} / {m.backbone}"
+        return "oracle" if m is None else f"{m.head} / {m.backbone} ({m.name})"
 
 
 REDO_HINT = "re-run `graspnerf declutter` with the same options and --force"

@@ -19,7 +19,6 @@ import dataclasses
 import io
 import json
 from dataclasses import dataclass, field
-from pathlib import PurePosixPath
 
 from ..common.errors import UsageError
 from .runs import EvalRun
@@ -165,12 +164,6 @@ def scene_set(dataset_ref: str) -> str:
     return dataset_ref.split("@")[0].rsplit("-", 1)[-1]
 
 
-def _model_label(r: EvalRun) -> str:
-    """A model's short name: its run folder's name (the folder above ``model/`` when it is called that)."""
-    p = PurePosixPath(r.manifest.model.path.replace("\\", "/"))
-    return (p.parent.name if p.name == "model" and p.parent.name else p.name) or r.manifest.model.fingerprint[:8]
-
-
 def _features(r: EvalRun) -> dict[str, str]:
     """What a run's table could be told apart by, besides the group key: model, dataset version, config."""
     m = r.manifest
@@ -208,7 +201,7 @@ def _split_variants(members: list[EvalRun]) -> list[tuple[str, list[EvalRun]]]:
         common += 1
     names: dict[str, str] = {}  # model fingerprint -> short name, unique within the group
     for r in members:
-        label = _model_label(r)
+        label = r.manifest.model.name
         taken = {v for f, v in names.items() if f != r.manifest.model.fingerprint}
         names.setdefault(r.manifest.model.fingerprint, label if label not in taken else f"{label} {r.manifest.model.fingerprint[:8]}")
     order = ["model", "data"] + sorted(f for f in fields if f not in ("model", "data", "folder")) + ["folder"]
