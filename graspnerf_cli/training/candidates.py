@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..common.errors import ValidationError
-from ..common.faces import clearance, face_centre, face_outline
+from ..common.faces import clearance, face_centre, face_outline, inside
 
 DOWN = np.array([0.0, 0.0, -1.0])  # the paper's 3-DoF approach direction
 
@@ -122,6 +122,8 @@ def sample_candidates(
     beside_distance: tuple[float, float] = (0.003, 0.03),
     beside_above: float = 0.0,
     positive_margin: float = 0.0,
+    hole_negatives: int = 0,
+    hole_above: float = 0.04,
 ) -> np.ndarray:
     """(n_candidates, 3): index 0 one positive on ``faces`` (F, 4, 3), then negatives in the box.
 
@@ -143,7 +145,14 @@ def sample_candidates(
     it), where uniform negatives almost never land and where Θ's maximum otherwise ends below a face.
     ``beside_above`` metres raises the top of their height range above the face (the air over a
     ring's hole or a U's notch, where Θ's maximum otherwise ends above a face). Their draws come after
-    all others, so ``beside_negatives=0`` changes nothing."""
+    all others, so ``beside_negatives=0`` changes nothing.
+
+    ``hole_negatives`` more (the ones before the beside ones) lie over the demonstrated object's holes
+    and notches: uniform in the x-y bounding box of its face, outside every face in the scene seen from
+    above, between the workspace floor and ``hole_above`` metres over the face (`over_holes`): the air
+    over a ring's hole, where Θ's maximum otherwise floats a few centimetres above the ring. A slot
+    whose draws all land on a face (a rectangle fills its box) keeps its uniform negative. Their draws
+    come after all others, so ``hole_negatives=0`` changes nothing."""
     pos = sample_positive(faces, rng, positive_margin)
     neg = sample_uniform_box(low, high, n_candidates - 1, rng)
     k = min(near_negatives, n_candidates - 1)  # the near negatives: the last k
@@ -166,7 +175,50 @@ def sample_candidates(
         kb = min(beside_negatives, end)
         every = faces if other_faces is None or len(other_faces) == 0 else np.concatenate([faces, other_faces])
         neg[end - kb : end] = beside_faces(every, kb, beside_distance, low, high, rng, above=beside_above)
+    if hole_negatives > 0:
+        end = n_candidates - 1 - k - (min(beside_negatives, n_candidates - 1 - k) if beside_negatives > 0 else 0)
+        kh = min(hole_negatives, end)
+        every = faces if other_faces is None or len(other_faces) == 0 else np.concatenate([faces, other_faces])
+        pts, ok = over_holes(faces, every, kh, low, high, rng, above=hole_above)
+        slots = neg[end - kh : end]
+        slots[ok] = pts[ok]
     return np.concatenate([pos, neg], axis=0)
+
+
+def over_holes(
+    faces: np.ndarray,
+    every: np.ndarray,
+    n: int,
+    low: np.ndarray,
+    high: np.ndarray,
+    rng: np.random.Generator,
+    above: float = 0.04,
+    tries: int = 64,
+) -> tuple[np.ndarray, np.ndarray]:
+    """n points (n, 3) in the x-y bounding box of the quads ``faces`` (F, 4, 3) that lie on none of the
+    quads ``every`` seen from above (a hole, a notch, a concave corner, or beside a turned face), at a
+    height uniform between the box's floor and ``above`` metres over the face, clipped to the box; and
+    (n,) whether each found such a place within ``tries`` draws (a face that fills its bounding box has
+    none)."""
+    q = np.asarray(faces, dtype=np.float64)
+    low = np.asarray(low, dtype=np.float64)
+    high = np.asarray(high, dtype=np.float64)
+    lo_xy, hi_xy = q[..., :2].reshape(-1, 2).min(axis=0), q[..., :2].reshape(-1, 2).max(axis=0)
+    top = float(q[..., 2].mean())
+    out = np.zeros((n, 3))
+    ok = np.zeros(n, dtype=bool)
+    for _ in range(tries):
+        todo = np.flatnonzero(~ok)
+        if len(todo) == 0:
+            break
+        m = len(todo)
+        pts = np.empty((m, 3))
+        pts[:, :2] = lo_xy + rng.random((m, 2)) * (hi_xy - lo_xy)
+        pts[:, 2] = low[2] + rng.random(m) * max(top + above - low[2], 0.0)
+        free = ~inside(pts, every)
+        out[todo[free]] = np.clip(pts[free], low, high)
+        ok[todo[free]] = True
+    return out, ok
 
 
 def beside_faces(

@@ -357,6 +357,7 @@ class TransferTrainer:
         near: int = 0,
         views: np.ndarray | None = None,
         beside: int = 0,
+        holes: int = 0,
     ) -> tuple:
         """feats (B, C, h, w), K (B, 3, 3), E (B, 4, 4), x (B, N, 3), d (B, N, 3) for observations obs.
 
@@ -378,6 +379,8 @@ class TransferTrainer:
                     beside_distance=self.cfg.beside_distance,
                     beside_above=self.cfg.beside_above,
                     positive_margin=self.cfg.positive_margin,
+                    hole_negatives=holes,
+                    hole_above=self.cfg.hole_above,
                 )
                 for k, s in enumerate(scene)
             ]
@@ -431,6 +434,7 @@ class TransferTrainer:
                 near=self.cfg.near_negatives,
                 views=views,
                 beside=self.cfg.beside_negatives,
+                holes=self.cfg.hole_negatives,
             )
             mined = None
             if self.cfg.mined_negatives > 0:

@@ -33,6 +33,8 @@ FINGERPRINT_NEUTRAL = (
     "backbone_training",
     "backbone_lr_factor",
     "train_episodes",
+    "hole_negatives",
+    "hole_above",
 )
 
 
@@ -85,6 +87,16 @@ class TransferConfig(BaseModel):
         le=0.2,
         description="metres above its face that a beside negative's height may reach (the air over a hole or "
         "a notch); 0: from the floor to the face",
+    )
+    hole_negatives: int = Field(
+        0,
+        ge=0,
+        description="training negatives over the demonstrated object's holes and notches: in the x-y bounding box "
+        "of its face, on no face seen from above, from the floor to hole_above over the face (the air over a "
+        "ring's hole, where Θ's maximum otherwise floats above the ring); 0: none",
+    )
+    hole_above: float = Field(
+        0.04, gt=0, le=0.2, description="metres above the face that a hole negative's height may reach"
     )
     positive_margin: float = Field(
         0.0,
@@ -146,14 +158,16 @@ class TransferConfig(BaseModel):
             raise ValueError("near_distance must be [min, max] in metres with 0 < min <= max <= 1")
         if self.near_negatives >= self.candidates:
             raise ValueError("near_negatives must be fewer than candidates (one candidate is the positive)")
-        if self.near_negatives + self.beside_negatives >= self.candidates:
+        placed = self.near_negatives + self.beside_negatives + self.hole_negatives
+        if placed >= self.candidates:
             raise ValueError(
-                "near_negatives + beside_negatives must be fewer than candidates (one candidate is the positive)"
+                "near_negatives + beside_negatives + hole_negatives must be fewer than candidates (one candidate "
+                "is the positive)"
             )
-        if self.mined_negatives > self.candidates - 1 - self.near_negatives - self.beside_negatives:
+        if self.mined_negatives > self.candidates - 1 - placed:
             raise ValueError(
                 "mined_negatives must be at most the uniform negatives "
-                "(candidates - 1 - near_negatives - beside_negatives): they start from them"
+                "(candidates - 1 - near_negatives - beside_negatives - hole_negatives): they start from them"
             )
         lo, hi = self.beside_distance
         if not 0 < lo <= hi <= 1.0:
