@@ -205,6 +205,15 @@ def test_val_data_that_is_the_training_data_is_refused(multi_dataset, tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+def test_pretrain_val_data_that_is_the_training_data_is_refused(multi_dataset, tmp_path):
+    res = _invoke(
+        "pretrain", "--data", multi_dataset.path, "--val-data", multi_dataset.path, "--preset", "smoke",
+        "--out", tmp_path / "x",
+    )  # fmt: skip
+    assert res.exit_code == 2 and "is one of the training datasets" in res.output
+    assert not (tmp_path / "x").exists()
+
+
 def test_rays_per_step_has_an_upper_bound():
     from graspnerf_cli.common.errors import UsageError
 

@@ -234,3 +234,19 @@ def test_gen_scenes_with_an_empty_name_or_through_a_linked_name_folder(tmp_path)
     res = invoke(*GEN, "--out", store)
     assert res.exit_code == 2 and "is a symbolic link" in res.stderr, res.output
     assert list(elsewhere.iterdir()) == []
+
+
+def test_an_output_under_a_dangling_link_or_a_file_is_refused_before_anything_is_written(tmp_path):
+    from graspnerf_cli.common.outputs import check_output_file, check_output_folder
+
+    (tmp_path / "dangling").symlink_to(tmp_path / "missing")
+    (tmp_path / "plain.txt").write_text("mine")
+    with pytest.raises(UsageError, match="link to a missing folder"):
+        check_output_file(tmp_path / "dangling" / "x.json", "--out")
+    with pytest.raises(UsageError, match="is a file, not a folder"):
+        check_output_file(tmp_path / "plain.txt" / "x.json", "--out")
+    with pytest.raises(UsageError, match="link to a missing folder"):
+        check_output_folder(tmp_path / "dangling" / "figs", "--figures")
+    res = invoke("report", tmp_path, "--out", tmp_path / "dangling" / "report.md")
+    assert res.exit_code == 2 and "link to a missing folder" in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "missing").exists() and (tmp_path / "plain.txt").read_text() == "mine"

@@ -77,6 +77,22 @@ def test_optimize_on_non_finite_cameras_or_depth_exits_3(copy_store, smoke_grasp
     assert field in res.stderr and "NaN or infinite" in res.stderr and "Traceback" not in res.output
 
 
+@pytest.mark.parametrize(
+    ("field", "value", "what"),
+    [("extrinsics", 1e30, "not a rigid motion"), ("intrinsics", -300.0, "focal length that is not positive")],
+)
+def test_finite_but_impossible_cameras_are_corrupt_data(copy_store, smoke_grasp_model, field, value, what):
+    version = copy_store / "multi-B-train" / "v1"
+    _poison(version, field, value, scene=0)  # element 0: R[0, 0] of camera 0, or its focal length fx
+    report = verify_dataset("multi-B-train", copy_store)
+    with pytest.raises(DataCorruptionError, match=what) as exc:
+        report.raise_if_bad()
+    assert exc.value.exit_code == 3
+    res = invoke("optimize", "--model", smoke_grasp_model, "--data", version, "--preset", "smoke", "--scenes", "0")
+    assert res.exit_code == 3, res.output
+    assert field in res.stderr and what in res.stderr and "Traceback" not in res.output
+
+
 def test_finite_shards_still_open_and_verify(copy_store):
     assert verify_dataset("multi-B-train", copy_store).ok
     with open_dataset("multi-B-train", copy_store, verify_bytes=True) as ds:

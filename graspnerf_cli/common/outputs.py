@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -59,8 +60,22 @@ def check_output_file(path: Path, flag: str) -> Path:
         raise UsageError(f"{flag} {path} is a folder", hint=f"give {flag} a file name")
     if path.name in OWNED_NAMES:
         raise UsageError(f"{flag} {path} is a file graspnerf keeps for itself", hint=f"choose another {flag}")
+    _check_parents(path.parent, path, flag)
     _refuse_owned_folders(path, flag, {path.absolute().parent, path.resolve().parent})
     return path
+
+
+def _check_parents(folder: Path, path: Path, flag: str) -> None:
+    """The folders above an output must be folders or not exist yet: a file or a link to nothing there
+    would fail half-way (the folder cannot be made)."""
+    for p in (folder, *folder.parents):
+        if p.is_symlink() and not p.exists():
+            raise UsageError(
+                f"{flag} {path}: {p} is a link to a missing folder ({os.readlink(p)})",
+                hint=f"create the folder it points to, or give {flag} another path",
+            )
+        if p.exists() and not p.is_dir():
+            raise UsageError(f"{flag} {path}: {p} is a file, not a folder", hint=f"give {flag} another path")
 
 
 def check_output_folder(path: Path, flag: str) -> Path:
@@ -68,6 +83,7 @@ def check_output_folder(path: Path, flag: str) -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise UsageError(f"{flag} {path} is a file, not a folder", hint=f"give {flag} a folder")
+    _check_parents(path, path, flag)
     _refuse_owned_folders(path, flag, {path.absolute(), path.resolve()})
     return path
 

@@ -131,7 +131,7 @@ def structure_problems(h5: h5py.File, *, scenes: int, image_size: tuple[int, int
     reader checks each scene's depth as it reads it instead)."""
     try:
         problems = _structure_problems(h5, scenes, image_size)
-        return problems or non_finite_problems(h5, images=images)
+        return problems or non_finite_problems(h5, images=images) or camera_problems(h5)
     except H5_READ_ERRORS as exc:
         return [f"HDF5 metadata is unreadable ({exc})"]
 
@@ -151,6 +151,26 @@ def non_finite_problems(h5: h5py.File, *, images: bool) -> list[str]:
             first = int(np.argmax(bad)) if bad.any() else None
         if first is not None:
             problems.append(f"dataset {f.name!r} holds NaN or infinite values (scene {first} of the shard)")
+    return problems
+
+
+def camera_problems(h5: h5py.File, tol: float = 1e-3) -> list[str]:
+    """A camera pose that is no rigid motion (its rotation not orthonormal with det +1, or the last row not
+    0 0 0 1), or a K with a non-positive focal length: finite numbers that no camera has."""
+    E = np.asarray(h5["extrinsics"][()], dtype=np.float64)  # (S, C, 4, 4)
+    K = np.asarray(h5["intrinsics"][()], dtype=np.float64)  # (S, C, 3, 3)
+    R = E[..., :3, :3]
+    off = np.abs(R @ np.swapaxes(R, -1, -2) - np.eye(3)).max(axis=(-1, -2))
+    bad_pose = (off > tol) | (np.linalg.det(R) < 0) | (np.abs(E[..., 3, :] - [0, 0, 0, 1]).max(axis=-1) > tol)
+    bad_k = (K[..., 0, 0] <= 0) | (K[..., 1, 1] <= 0)
+    problems = []
+    for name, bad, what in (
+        ("extrinsics", bad_pose, "is not a rigid motion (rotation not orthonormal with det +1)"),
+        ("intrinsics", bad_k, "has a focal length that is not positive"),
+    ):
+        if bad.any():
+            scene, cam = (int(v[0]) for v in np.nonzero(bad))
+            problems.append(f"dataset {name!r}: camera {cam} of scene {scene} of the shard {what}")
     return problems
 
 

@@ -342,6 +342,14 @@ def pretrain(req: PretrainRequest) -> StageResult:
 def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) -> StageResult:
     datasets = _open(req.data, "--data")
     val_datasets = _open(req.val_data, "--val-data")
+    trained = {d.fingerprint for d in datasets}
+    for v in val_datasets:
+        if v.fingerprint in trained:
+            raise UsageError(
+                f"--val-data {v.ref} is one of the training datasets: its held-out PSNR would measure the training "
+                "scenes",
+                hint="pass a dataset of other scenes (gen-scenes --split test --seed S), or leave --val-data out",
+            )
     cfg, low, high = _check_compatible(datasets + val_datasets, req.config)
     precision = resolve_precision(cfg.precision, device)
     cfg = cfg.model_copy(update={"precision": precision.name})  # the fingerprint and manifest say what ran
