@@ -8,33 +8,32 @@ from pathlib import Path
 import typer
 
 from ..common.cli_support import err_console, handle_errors, print_json
-from .choices import config_options, preset_choice, preset_help
+from . import options
 
 
 class BaselineChoice(str, Enum):
     transporter = "transporter"
 
 
-PresetChoice = preset_choice("train-baseline")
-CONFIG_OPTION, OVERRIDE_OPTION = config_options()
+PresetChoice = options.preset_choice("train-baseline")
 
 
 @handle_errors
 def train_baseline(
     baseline: BaselineChoice = typer.Argument(..., help="Which baseline: transporter (a pick FCN on a heightmap)."),
     data: str = typer.Option(..., "--data", help="Training dataset REF with depth and demonstrated grasps."),
-    preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=preset_help("train-baseline")),  # type: ignore[valid-type]
-    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
-    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
+    preset: PresetChoice = options.preset(PresetChoice, options.preset_help("train-baseline")),  # type: ignore[valid-type]
+    config: Path | None = options.config(),
+    override: list[str] = options.override(),
     out: Path | None = typer.Option(
         None, "--out", help="Run folder. Default: runs/baselines/transporter--<data>--<preset>[--<N>demos]."
     ),
     demos: int | None = typer.Option(None, "--demos", help="Train on the first N scenes only (default: all)."),
     set_: list[str] = typer.Option([], "--set", help="Deprecated: --override (the same KEY=VALUE)."),
-    resume: bool = typer.Option(False, "--resume", help="Continue an unfinished run from its last checkpoint."),
-    force: bool = typer.Option(False, "--force", help="Redo the run even if an identical one exists."),
-    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
-    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+    resume: bool = options.resume(),
+    force: bool = options.force(),
+    device: str = options.device(),
+    json_out: bool = options.json("Print the result as JSON on stdout."),
 ) -> None:
     """Train a baseline grasp model; `transporter`: Ravens' pick network on the fused RGB-D heightmap."""
     from ..baselines.train_pick import PickRequest, train_pick

@@ -10,6 +10,7 @@ import typer
 
 from ..common.cli_support import console, err_console, handle_errors, interactive, print_json
 from ..common.errors import UsageError
+from . import options
 
 datasets_app = typer.Typer(help="List, inspect and verify the versioned scene datasets.", no_args_is_help=True)
 
@@ -173,7 +174,7 @@ def gen_scenes(
         "and value (hsv: as many dark colours as bright ones), or rgb with a quarter of them grey, white to black "
         "(rgb-grey).",
     ),
-    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary instead of the ref."),
+    json_out: bool = options.json("Print a JSON summary instead of the ref."),
 ) -> None:
     """Simulate scenes and write a new immutable dataset version OUT/NAME/vK (or reuse an identical one).
 
@@ -196,7 +197,7 @@ def gen_scenes(
         colors.value if colors is not None else None,
     )
     store = _store(out)
-    if interactive() and not as_json:
+    if interactive() and not json_out:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
         with Progress(
@@ -210,7 +211,7 @@ def gen_scenes(
             result = generate_dataset(cfg, store, workers=workers, progress=lambda n: bar.advance(task, n))
     else:
         result = generate_dataset(cfg, store, workers=workers)
-    if as_json:
+    if json_out:
         print_json(result.summary())
         return
     if result.reused:
@@ -228,7 +229,7 @@ def gen_scenes(
 @handle_errors
 def list_cmd(
     out: Path | None = typer.Option(None, "--out", help=_OUT_HELP),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON rows instead of a table."),
+    json_out: bool = options.json("Print JSON rows instead of a table."),
 ) -> None:
     """List every complete dataset version in the store."""
     from rich.table import Table
@@ -237,7 +238,7 @@ def list_cmd(
 
     store = _store(out)
     rows = store_listing(store)
-    if as_json:
+    if json_out:
         print_json(rows)
         return
     if not rows:
@@ -261,7 +262,7 @@ def show_cmd(
     out: Path | None = typer.Option(None, "--out", help=_OUT_HELP),
     scene: int | None = typer.Option(None, "--scene", min=0, help="Also summarise scene I (0-based)."),
     png: Path | None = typer.Option(None, "--png", help="Write the three camera images of --scene (default 0) here."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of tables."),
+    json_out: bool = options.json("Print JSON instead of tables."),
 ) -> None:
     """Summarise a dataset version; with --png, draw one scene (mask tinted, grasp marked)."""
     from rich.table import Table
@@ -276,7 +277,7 @@ def show_cmd(
         if png is not None:
             h, w = write_scene_png(ds, scene or 0, png)
             info["png"] = {"path": str(png), "height": h, "width": w}
-    if as_json:
+    if json_out:
         print_json(info)
         return
     table = Table(title=info["ref"], show_header=False)
@@ -329,13 +330,13 @@ def export_observation_cmd(
 def verify_cmd(
     ref: str = typer.Argument(..., help="name@vK, name (latest version) or a version folder path."),
     out: Path | None = typer.Option(None, "--out", help=_OUT_HELP),
-    as_json: bool = typer.Option(False, "--json", help="Print a JSON report."),
+    json_out: bool = options.json("Print a JSON report."),
 ) -> None:
     """Check every shard's size, sha256 and structure against the manifest (exit 3: corrupt, 2: invalid)."""
     from ..data.verify import verify_dataset
 
     report = verify_dataset(ref, _store(out))
-    if as_json:
+    if json_out:
         print_json(
             {
                 "ref": str(report.ref),
@@ -348,7 +349,7 @@ def verify_cmd(
             if not s.ok:
                 err_console.print(f"[red]BAD[/] {s.file}: {'; '.join(s.problems)}", highlight=False)
     report.raise_if_bad()
-    if not as_json:
+    if not json_out:
         console.print(
             f"{report.ref}: {len(report.shards)} shard(s), {report.manifest.totals.scenes} scenes: all OK",
             highlight=False,

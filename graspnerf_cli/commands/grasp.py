@@ -10,18 +10,10 @@ import typer
 from ..common.cli_support import err_console, handle_errors, print_json
 from ..common.errors import UsageError
 from ..models import resolve_model
-from .choices import (
-    PRECISION_HELP,
-    PrecisionChoice,
-    config_options,
-    model_option,
-    preset_choice,
-    preset_help,
-)
+from . import options
 
-PresetChoice = preset_choice("transfer")
-CONFIG_OPTION, OVERRIDE_OPTION = config_options()
-MODEL_OPTION = model_option()
+PresetChoice = options.preset_choice("transfer")
+MODEL_OPTION = options.model()
 
 
 def _backbone_path(text: str) -> Path | None:
@@ -44,9 +36,9 @@ def transfer(
         help="Training dataset REF (name, name@vK or folder); repeatable: the scenes of all are concatenated "
         "(same image size and workspace).",
     ),
-    preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=preset_help("transfer")),  # type: ignore[valid-type]
-    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
-    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
+    preset: PresetChoice = options.preset(PresetChoice, options.preset_help("transfer")),  # type: ignore[valid-type]
+    config: Path | None = options.config(),
+    override: list[str] = options.override(),
     out: Path | None = typer.Option(
         None, "--out", help="Run folder. Default: runs/grasp/<data>[+<data>...]--<backbone>--<preset>."
     ),
@@ -57,11 +49,11 @@ def transfer(
     vit_weights: Path | None = typer.Option(
         None, "--vit-weights", help="ViT initial weights (.safetensors/.pth); --backbone none only."
     ),
-    precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP),
-    resume: bool = typer.Option(False, "--resume", help="Continue an unfinished run from its last checkpoint."),
-    force: bool = typer.Option(False, "--force", help="Redo the run even if an identical one exists."),
-    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
-    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+    precision: options.PrecisionChoice | None = options.precision(),
+    resume: bool = options.resume(),
+    force: bool = options.force(),
+    device: str = options.device(),
+    json_out: bool = options.json("Print the result as JSON on stdout."),
 ) -> None:
     """Train the grasp-success head Ψ on a frozen VisionNeRF (or, with --backbone none, Ω, Φ, Ψ jointly)."""
     from ..common.overrides import deprecated_set
@@ -126,8 +118,8 @@ def heatmap(
         help="Put the section's plane at y = Y, centred on x = X (metres), e.g. an evaluated best candidate; "
         "implies --section.",
     ),
-    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
-    json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
+    device: str = options.device(),
+    json_out: bool = options.json("Print the summary as JSON on stdout."),
 ) -> None:
     """Draw the paper's Fig. 3: the scene, Σ_i Θ(g, o_i) seen from above, and the top cells; with
     --section, also Θ on a vertical plane, which shows height errors that a view from above hides."""
@@ -181,8 +173,8 @@ def ensemble(
         help="A `graspnerf transfer` run; repeat it (at least 2): the ensemble's members, in order.",
     ),
     out: Path | None = typer.Option(None, "--out", help="Run folder. Default: runs/grasp/ensemble--<runs>."),
-    force: bool = typer.Option(False, "--force", help="Rewrite the run even if an identical one exists."),
-    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+    force: bool = options.force("Rewrite the run even if an identical one exists."),
+    json_out: bool = options.json("Print the result as JSON on stdout."),
 ) -> None:
     """Make one grasp model of several transfer runs: Θ is the mean of theirs (e.g. one preset, other seeds).
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from ..common.cli_support import console, handle_errors, print_json
+from . import options
 
 models_app = typer.Typer(help="The grasp models shipped inside the package.", no_args_is_help=True)
 
@@ -14,7 +15,7 @@ TASKS = ("single-test", "multi-A-test", "multi-B-test", "multi-C-test")
 @models_app.command("list")
 @handle_errors
 def list_cmd(
-    as_json: bool = typer.Option(False, "--json", help="Print the models' cards as JSON on stdout."),
+    json_out: bool = options.json("Print the models' cards as JSON on stdout."),
 ) -> None:
     """The shipped models, with the test numbers they were shipped with; `--model NAME` uses one."""
     from rich.table import Table
@@ -22,7 +23,7 @@ def list_cmd(
     from ..models import DEFAULT_MODEL, shipped_models
 
     rows = shipped_models()
-    if as_json:
+    if json_out:
         print_json(
             [
                 {"name": n, "path": str(p), "default": n == DEFAULT_MODEL, **(c.model_dump() if c else {})}

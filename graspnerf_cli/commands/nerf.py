@@ -8,10 +8,9 @@ from pathlib import Path
 import typer
 
 from ..common.cli_support import err_console, handle_errors, print_json
-from .choices import PRECISION_HELP, PrecisionChoice, config_options, preset_choice, preset_help
+from . import options
 
-PresetChoice = preset_choice("pretrain")
-CONFIG_OPTION, OVERRIDE_OPTION = config_options()
+PresetChoice = options.preset_choice("pretrain")
 
 
 class DeviceChoice(str, Enum):
@@ -31,21 +30,21 @@ def pretrain(
     val_data: list[str] = typer.Option(
         [], "--val-data", help="Held-out dataset REF (repeatable). Default: hold out the last episodes of --data."
     ),
-    preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=preset_help("pretrain")),  # type: ignore[valid-type]
-    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
-    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
+    preset: PresetChoice = options.preset(PresetChoice, options.preset_help("pretrain")),  # type: ignore[valid-type]
+    config: Path | None = options.config(),
+    override: list[str] = options.override(),
     out: Path | None = typer.Option(None, "--out", help="Run folder. Default: runs/nerf/<datasets>--<preset>."),
-    resume: bool = typer.Option(False, "--resume", help="Continue from the run's last checkpoint."),
-    force: bool = typer.Option(False, "--force", help="Redo the run even if an identical one exists."),
+    resume: bool = options.resume("Continue from the run's last checkpoint."),
+    force: bool = options.force(),
     vit_weights: Path | None = typer.Option(None, "--vit-weights", help="Local ViT .safetensors/.pth (timm path)."),
     vit_pretrained: bool = typer.Option(False, "--vit-pretrained", help="Download ViT weights from the timm hub."),
-    device: DeviceChoice = typer.Option(DeviceChoice.auto, "--device", help="auto, cpu or cuda."),
+    device: DeviceChoice = options.device(DeviceChoice.auto, "auto, cpu or cuda."),
     steps: int | None = typer.Option(None, "--steps", min=1, help="Override: optimiser steps."),
     rays: int | None = typer.Option(None, "--rays", min=1, help="Override: rays per step."),
     lr_omega: float | None = typer.Option(None, "--lr-omega", help="Override: Adam learning rate of Ω."),
     lr_phi: float | None = typer.Option(None, "--lr-phi", help="Override: Adam learning rate of Φ."),
     warmup: int | None = typer.Option(None, "--warmup", min=0, help="Override: warm-up steps."),
-    precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP),
+    precision: options.PrecisionChoice | None = options.precision(),
     amp: AmpChoice | None = typer.Option(None, "--amp", help="Deprecated: --amp bf16 = --precision bf16.", hidden=True),
     seed: int | None = typer.Option(None, "--seed", min=0, help="Override: seed."),
     depth_weight: float | None = typer.Option(
@@ -54,7 +53,7 @@ def pretrain(
         help="Weight W of an L1 depth loss (m) on the colour loss's rays, against the shards' depth "
         "(simulation only; inference still takes RGB). 0 = the paper.",
     ),
-    as_json: bool = typer.Option(False, "--json", help="Print the final summary as JSON on stdout."),
+    json_out: bool = options.json("Print the final summary as JSON on stdout."),
 ) -> None:
     """Train the VisionNeRF (Ω encoder + Φ MLP) for novel-view synthesis on the three cameras.
 
@@ -84,7 +83,7 @@ def pretrain(
         vit_weights=vit_weights,
         vit_pretrained=vit_pretrained,
         device=device.value,
-        plain=True if as_json else None,
+        plain=True if json_out else None,
         preset_name=preset.value,
     )
     result = run_pretrain(req)
@@ -93,7 +92,7 @@ def pretrain(
     if result.skipped:
         err_console.print(f"{result.run} already holds an identical finished run; skipping (pass --force to redo it)")
     m = result.manifest.metrics
-    if as_json:
+    if json_out:
         print_json(result.doc)
     else:
         held = f"{m.heldout_psnr:.2f} dB" if m.heldout_psnr is not None else "n/a"
@@ -115,14 +114,14 @@ def render(
     data: str = typer.Option(..., "--data", help="Dataset REF to take the scene from."),
     scene: int = typer.Option(..., "--scene", min=0, help="Scene index in the dataset."),
     png: Path | None = typer.Option(None, "--png", help="Write the ground truth vs render grid here."),
-    device: DeviceChoice = typer.Option(DeviceChoice.cpu, "--device", help="auto, cpu or cuda."),
-    as_json: bool = typer.Option(False, "--json", help="Print the PSNRs as JSON on stdout."),
+    device: DeviceChoice = options.device(DeviceChoice.cpu, "auto, cpu or cuda."),
+    json_out: bool = options.json("Print the PSNRs as JSON on stdout."),
 ) -> None:
     """From each camera as the source, render the other two views; print the PSNR of each pair."""
     from ..inference.render_views import render_scene
 
     out = render_scene(model, data, scene, png, device.value)
-    if as_json:
+    if json_out:
         print_json(out)
         return
     for p in out["pairs"]:

@@ -10,23 +10,13 @@ import typer
 from ..common.cli_support import console, err_console, handle_errors, print_json
 from ..common.errors import UsageError
 from ..models import resolve_model
-from .choices import PRECISION_HELP, PrecisionChoice, config_options, model_option, preset_choice
+from . import options
 
 
 class MethodChoice(str, Enum):
     gradient = "gradient"
     random = "random"
     cem = "cem"
-
-
-PresetChoice = preset_choice("optimize")
-CONFIG_OPTION, OVERRIDE_OPTION = config_options()
-
-
-def _views(views: int | None) -> int | None:
-    if views is not None and views not in (1, 3):
-        raise UsageError(f"--views {views} is not 1 or 3", hint="1: Θ(g, o_1); 3: Σ_i Θ(g, o_i)")
-    return views
 
 
 def _scenes(text: str | None) -> list[int] | None:
@@ -49,25 +39,7 @@ def _scenes(text: str | None) -> list[int] | None:
     return chosen
 
 
-MODEL_OPTION = model_option()
-OPT_PRESET_HELP = (
-    "smoke: 256 candidates; cpu: 2048, halving 2,4,6,8, polish 4 mm; paper: 8192; quick: the quickstart's (cpu, 4096)."
-)
-HALVING_HELP = (
-    "Successive halving: after each listed step drop the lower-scoring half, e.g. 2,4,6,8; 'off' = none "
-    "(cpu preset: 2,4,6,8 for gradient ascent)."
-)
-POLISH_HELP = (
-    "After the last step, move the 5 best to Θ's maximum on their line along d within ± this many mm "
-    "(0.25 mm spacing; cpu preset: 4; 0: the paper)."
-)
-
-
-def _config(preset: str, config: Path | None, override: list[str], **flags):
-    """The OptimizeConfig of ``--preset`` (any optimize preset of the registry) < --config < --override < flags."""
-    from ..presets import build_config
-
-    return build_config("optimize", preset, config_file=config, overrides=override, **flags)
+MODEL_OPTION = options.model()
 
 
 def _top_table(where: str, sc):
@@ -84,18 +56,12 @@ def _top_table(where: str, sc):
     return table
 
 
-def _base_preset(preset: str) -> str:
-    """The base preset a registry preset starts from: what evaluate and declutter record."""
-    from ..presets import get_preset
-
-    return get_preset("optimize", preset).base
-
-
 def _log(quiet: bool):
     return (lambda msg: None) if quiet else (lambda msg: err_console.print(msg, highlight=False, soft_wrap=True))
 
 
 @handle_errors
+@options.optimiser_options(help={"record": "Steps after which the top five are kept (8,12,16)."})
 def optimize(
     model: str | None = MODEL_OPTION,  # type: ignore[assignment]
     data: str | None = typer.Option(None, "--data", help="Dataset REF whose scenes to optimise on."),
@@ -114,37 +80,20 @@ def optimize(
     rescale_k: bool = typer.Option(
         False, "--rescale-k", help="Scale K to the observation's images when they are another size than K's."
     ),
-    views: int | None = typer.Option(None, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i) (default)."),
     method: MethodChoice | None = typer.Option(None, "--method", help="gradient (default), random or cem."),
-    candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
-    steps: int | None = typer.Option(None, "--steps", help="Optimisation steps (paper: 16)."),
-    record: str | None = typer.Option(None, "--record", help="Steps after which the top five are kept (8,12,16)."),
-    lr: float | None = typer.Option(None, "--lr", help="Adam learning rate at step 0 (paper: 0.05)."),
-    decay: float | None = typer.Option(None, "--decay", help="Learning-rate factor per step (paper: 0.8)."),
-    seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates."),
-    halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
-    nms_mm: float | None = typer.Option(None, "--nms-mm", help="Top five at least this many mm apart (0: paper)."),
-    polish_mm: float | None = typer.Option(None, "--polish-mm", help=POLISH_HELP),
-    precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP + " Default: auto."),
-    preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=OPT_PRESET_HELP),  # type: ignore[valid-type]
-    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
-    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
+    opt: dict = None,  # type: ignore[assignment]  # the optimiser options (options.OPTIMISER)
     out: Path | None = typer.Option(None, "--out", help="Write the grasps: FILE.json, or FILE.h5 for many scenes."),
     png: Path | None = typer.Option(
         None, "--png", help="Draw the top five on the images (an observation, or --data with one --scenes N)."
     ),
-    force: bool = typer.Option(False, "--force", help="Redo even if --out holds this exact result."),
-    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
-    json_out: bool = typer.Option(False, "--json", help="Print the grasps as JSON on stdout."),
+    force: bool = options.force("Redo even if --out holds this exact result."),
+    device: str = options.device(),
+    json_out: bool = options.json("Print the grasps as JSON on stdout."),
 ) -> None:
     """Optimise grasp poses (world frame) by gradient ascent on Θ, for dataset scenes or an observation."""
     from ..grasping.grasps import optimize_grasps
 
-    cfg = _config(
-        preset.value, config, override, views=_views(views), method=method.value if method else None,
-        candidates=candidates, steps=steps, record=record, lr=lr, decay=decay, seed=seed, halving=halving,
-        nms_mm=nms_mm, polish_mm=polish_mm, precision=precision.value if precision else None,
-    )  # fmt: skip
+    cfg = options.optimize_config(opt, method=method)
     output, status = optimize_grasps(
         resolve_model(model, _log(json_out)), cfg, data_ref=data, scenes=_scenes(scenes),
         observation=observation or None, out=out, force=force, device=device, log=_log(json_out), png=png,
@@ -170,35 +119,21 @@ def optimize(
 
 
 @handle_errors
+@options.optimiser_options(help={"seed": "Seed of the initial candidates (scene i: seed + i)."})
 def evaluate(
     model: str | None = MODEL_OPTION,  # type: ignore[assignment]
     data: str = typer.Option(..., "--data", help="Labelled test dataset REF (with ground-truth top faces)."),
-    views: int | None = typer.Option(None, "--views", help="Objective: 1 = Θ(g, o_1); 3 = Σ_i Θ(g, o_i) (default)."),
     method: MethodChoice | None = typer.Option(
         None, "--method", help="gradient (paper, default), random (best initial candidate), cem."
     ),
     scenes: str | None = typer.Option(None, "--scenes", help="Scene indices, e.g. 0,3,5 (default: all)."),
-    candidates: int | None = typer.Option(None, "--candidates", help="Initial candidates (paper: 8192)."),
-    steps: int | None = typer.Option(None, "--steps", help="Optimisation steps (paper: 16)."),
-    record: str | None = typer.Option(None, "--record", help="Recorded steps (paper: 8,12,16)."),
-    lr: float | None = typer.Option(None, "--lr", help="Adam learning rate at step 0 (paper: 0.05)."),
-    decay: float | None = typer.Option(None, "--decay", help="Learning-rate factor per step (paper: 0.8)."),
-    seed: int | None = typer.Option(None, "--seed", help="Seed of the initial candidates (scene i: seed + i)."),
-    halving: str | None = typer.Option(None, "--halving", help=HALVING_HELP),
-    nms_mm: float | None = typer.Option(None, "--nms-mm", help="Top five at least this many mm apart (0: paper)."),
-    polish_mm: float | None = typer.Option(None, "--polish-mm", help=POLISH_HELP),
-    precision: PrecisionChoice | None = typer.Option(None, "--precision", help=PRECISION_HELP + " Default: auto."),
-    preset: PresetChoice = typer.Option(PresetChoice("cpu"), "--preset", help=OPT_PRESET_HELP),  # type: ignore[valid-type]
-    config: Path | None = CONFIG_OPTION,  # type: ignore[assignment]
-    override: list[str] = OVERRIDE_OPTION,  # type: ignore[assignment]
+    opt: dict = None,  # type: ignore[assignment]  # the optimiser options (options.OPTIMISER)
     out: Path | None = typer.Option(
         None, "--out", help="Eval run folder. Default: runs/eval/<model>--<data>--<method>-<views>v."
     ),
-    force: bool = typer.Option(
-        False, "--force", help="Redo even if an identical eval run exists; start an interrupted one over."
-    ),
-    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
-    json_out: bool = typer.Option(False, "--json", help="Print the eval manifest as JSON on stdout."),
+    force: bool = options.force("Redo even if an identical eval run exists; start an interrupted one over."),
+    device: str = options.device(),
+    json_out: bool = options.json("Print the eval manifest as JSON on stdout."),
 ) -> None:
     """Optimise on every scene of a test dataset; record best-success and lowest-from-5 errors (mm).
 
@@ -211,13 +146,9 @@ def evaluate(
     from ..grasping.evaluate import evaluate as run_evaluate
     from ..grasping.evaluate import summary_lines
 
-    cfg = _config(
-        preset.value, config, override, views=_views(views), method=method.value if method else None,
-        candidates=candidates, steps=steps, record=record, lr=lr, decay=decay, seed=seed, halving=halving,
-        nms_mm=nms_mm, polish_mm=polish_mm, precision=precision.value if precision else None,
-    )  # fmt: skip
+    cfg = options.optimize_config(opt, method=method)
     result = run_evaluate(
-        resolve_model(model, _log(json_out)), data, out, cfg, preset=_base_preset(preset.value), scenes=_scenes(scenes), force=force, device=device,
+        resolve_model(model, _log(json_out)), data, out, cfg, preset=options.base_preset(opt["preset"].value), scenes=_scenes(scenes), force=force, device=device,
         log=_log(json_out), progress=not json_out,
     )  # fmt: skip
     if not result.main_process:

@@ -11,6 +11,7 @@ import typer
 
 from ..common.cli_support import console, err_console, handle_errors, print_json
 from ..common.errors import UsageError
+from . import options
 
 runs_app = typer.Typer(
     help="List the finished runs (pretrain, transfer, ensemble, train-baseline, evaluate, declutter).",
@@ -113,7 +114,7 @@ def list_cmd(
         "--dir",
         help="Runs folder. Default: $GRASPNERF_RUNS, else ./runs, else quickstart-out/runs and general-out/runs.",
     ),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON rows instead of a table."),
+    json_out: bool = options.json("Print JSON rows instead of a table."),
 ) -> None:
     """List finished runs: kind (nerf, grasp, ensemble, pick, eval, declutter), name, lineage, key metric and age.
 
@@ -126,7 +127,7 @@ def list_cmd(
     """
     roots = _roots(root)
     rows = [r for d in roots for r in list_runs(d)]
-    if as_json:
+    if json_out:
         print_json(rows)
         return
     where = " and ".join(str(d) for d in roots)

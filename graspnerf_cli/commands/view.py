@@ -8,6 +8,7 @@ import typer
 
 from ..common.cli_support import err_console, handle_errors, print_json
 from ..common.errors import UsageError
+from . import options
 
 ANALYTICS_NOTE = (
     "note: rerun's viewer may ask to collect anonymous usage data; graspnerf never opts you in. "
@@ -39,8 +40,8 @@ def view(
         help="Draw the same 3-D content with matplotlib into FILE.png (not a rerun screenshot); alone, no .rrd.",
     ),
     out: Path | None = typer.Option(None, "--out", help="Dataset store folder. Default: $GRASPNERF_DATASETS."),
-    device: str = typer.Option("cpu", "--device", help="Device for Θ with --eval: auto, cpu, cuda."),
-    as_json: bool = typer.Option(False, "--json", help="Print the file and entity paths as JSON."),
+    device: str = options.device("cpu", "Device for Θ with --eval: auto, cpu, cuda."),
+    json_out: bool = options.json("Print the file and entity paths as JSON."),
 ) -> None:
     """Show a scene in 3-D with rerun: the three cameras with their images, the coloured point cloud
     fused from depth, the top faces and the demonstrated grasp; with --eval, the initial candidates
@@ -85,7 +86,7 @@ def view(
     if png is not None:
         view3d.draw_matplotlib(sc, ev, png)
         err_console.print(f"wrote {png} (matplotlib drawing, not a rerun screenshot)", highlight=False)
-    if as_json:
+    if json_out:
         print_json({"rrd": str(save) if save else None, "png": str(png) if png else None, "entities": paths})
         return
     if paths:
