@@ -86,9 +86,9 @@ def test_the_replay_follows_the_record_and_the_strip_marks_each_grasp(oracle_run
         assert 0 <= uv[0] < cam.width and 0 <= uv[1] < cam.height
     assert "0 object(s) left" in axes[-1].get_title()
     assert "every attempt matches the record" in fig.texts[0].get_text()
-    from graspnerf_cli.reporting.figures import _plt
+    from graspnerf_cli.reporting.figures import pyplot
 
-    _plt().close(fig)
+    pyplot().close(fig)
 
 
 def test_failed_grasps_replay_their_physics_and_are_drawn_red(weak_run):
@@ -104,9 +104,9 @@ def test_failed_grasps_replay_their_physics_and_are_drawn_red(weak_run):
     for ax in fig.axes[:2]:
         (ring,) = [ln for ln in ax.get_lines() if ln.get_gid() == "grasp"]
         assert ring.get_markeredgecolor() == "red" and "failed: dropped" in ax.get_title()
-    from graspnerf_cli.reporting.figures import _plt
+    from graspnerf_cli.reporting.figures import pyplot
 
-    _plt().close(fig)
+    pyplot().close(fig)
 
 
 def test_report_figures_write_the_strip_png(oracle_run, tmp_path):
@@ -200,7 +200,7 @@ def test_success_by_error_is_bars_with_their_counts(oracle_run, weak_run, tmp_pa
     from graspnerf_cli.reporting import declutter as report
 
     caught = []
-    monkeypatch.setattr("graspnerf_cli.reporting.figures._save", lambda fig, path: caught.append(fig) or path)
+    monkeypatch.setattr("graspnerf_cli.reporting.figures.save_png", lambda fig, path: caught.append(fig) or path)
     runs = [_run(oracle_run), _run(weak_run)]
     report.success_figure(runs, tmp_path)
     (fig,) = caught

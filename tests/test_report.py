@@ -205,11 +205,11 @@ def test_cli_bad_inputs(tmp_path: Path) -> None:
 
 
 def _captured_figure(monkeypatch, draw):
-    """Run ``draw()`` with figures._save capturing the matplotlib figure instead of closing it."""
+    """Run ``draw()`` with figures.save_png capturing the matplotlib figure instead of closing it."""
     from graspnerf_cli.reporting import figures
 
     caught = []
-    monkeypatch.setattr(figures, "_save", lambda fig, path: caught.append(fig) or path)
+    monkeypatch.setattr(figures, "save_png", lambda fig, path: caught.append(fig) or path)
     draw()
     return caught[0]
 

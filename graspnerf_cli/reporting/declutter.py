@@ -181,9 +181,9 @@ def success_figure(runs: list[DeclutterRun], out: Path) -> Path:
     """declutter-success-vs-error.png: success rate of the executed grasps in each bin of the translation
     error and of the x-y error at the moment of the attempt. The bins are categories, so each run is a
     set of bars (gid ``bar``; none where a bin is empty), each labelled with its bin's attempts n."""
-    from .figures import _plt, _save
+    from .figures import pyplot, save_png
 
-    plt = _plt()
+    plt = pyplot()
     names = [c[0] for c in success_by_error([], [])]
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), sharey=True)
     width = 0.8 / max(len(runs), 1)
@@ -213,4 +213,4 @@ def success_figure(runs: list[DeclutterRun], out: Path) -> Path:
     fig.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=min(len(runs), 2) or 1, fontsize=8, frameon=False)
     fig.suptitle("Executed grasps: success against the error of the grasp position")
     fig.tight_layout()
-    return _save(fig, Path(out) / "declutter-success-vs-error.png")
+    return save_png(fig, Path(out) / "declutter-success-vs-error.png")

@@ -163,9 +163,9 @@ def _crop(uv: np.ndarray, cam: Camera, margin: float = 0.06) -> tuple[float, flo
 
 
 def strip_name(run: DeclutterRun, episode: int) -> str:
-    from .figures import _slug
+    from .figures import slug
 
-    return f"declutter-episode-{_slug(run.path.name)}-episode{episode}.png"
+    return f"declutter-episode-{slug(run.path.name)}-episode{episode}.png"
 
 
 def _panel_title(a: ReplayedAttempt) -> str:
@@ -178,9 +178,9 @@ def _panel_title(a: ReplayedAttempt) -> str:
 def strip_figure(replay: EpisodeReplay):
     """The matplotlib figure: one panel per attempt (the camera image before it, the grasp marked: green
     lifted, red failed; the line is the last 5 cm of the approach) and a last panel with the table at the end."""
-    from .figures import _plt
+    from .figures import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     n = len(replay.attempts) + 1
     cam = replay.camera
     u0, u1, v0, v1 = replay.view
@@ -226,9 +226,9 @@ def strip_figure(replay: EpisodeReplay):
 
 
 def episode_strip_figure(replay: EpisodeReplay, out: Path) -> Path:
-    from .figures import _save
+    from .figures import save_png
 
-    return _save(strip_figure(replay), out)
+    return save_png(strip_figure(replay), out)
 
 
 def write_strips(runs: list[DeclutterRun], out_dir: Path, *, episode: int = 0, log=print) -> list[Path]:

@@ -21,7 +21,8 @@ from .table import COLUMNS, PICK_COLUMNS, ROWS, has_steps
 METRICS = (("best_success_mm", "best-success"), ("lowest_from_5_mm", "lowest-from-5"))
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display); every figure module of reporting/ draws with it."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -30,10 +31,11 @@ def _plt():
     return plt
 
 
-def _save(fig, path: Path) -> Path:
+def save_png(fig, path: Path) -> Path:
+    """Write ``fig`` to ``path`` as PNG through the --figures output check, close it, return ``path``."""
     with output_path(path, "--figures") as tmp:
         fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
-    _plt().close(fig)
+    pyplot().close(fig)
     return path
 
 
@@ -85,7 +87,7 @@ def error_distribution_figure(task: str, method: str, runs: list[EvalRun], out: 
     smaller one shows its points (strip plot, gid ``strip``) with their median as a black bar, since a
     box of 2 points draws quartiles that do not exist. Every group's label gives its number of scenes n;
     one legend (the recorded steps) sits above the panels, clear of the data."""
-    plt = _plt()
+    plt = pyplot()
     views = sorted({r.manifest.views for r in runs})
     fig, axes = plt.subplots(len(METRICS), len(views), figsize=(4.5 * len(views) + 2, 7.5), squeeze=False)
     all_steps: list[int] = []
@@ -149,7 +151,7 @@ def error_distribution_figure(task: str, method: str, runs: list[EvalRun], out: 
     sources = sorted({r.manifest.dataset.ref for r in runs})
     fig.suptitle(f"Per-scene translation error, task {task} ({', '.join(sources)}), method {method}")
     fig.tight_layout(rect=(0, 0, 1, 0.92))
-    return _save(fig, out)
+    return save_png(fig, out)
 
 
 def _draw_quads(ax, quads: np.ndarray, axes: tuple[int, int]) -> None:
@@ -179,7 +181,7 @@ def trajectory_figure(run: EvalRun, result: SceneResult, out: Path) -> Path:
 
     Both views are drawn as `graspnerf heatmap` draws the table: as the front camera sees it, y to the
     right and x (away from the robot) downwards; the side view shares the horizontal y axis."""
-    plt = _plt()
+    plt = pyplot()
     traj = np.asarray(result.trajectory)  # (S+1, k, 3)
     scores = np.asarray(result.trajectory_scores)  # (S+1, k)
     quads = np.asarray(result.quads)
@@ -225,10 +227,11 @@ def trajectory_figure(run: EvalRun, result: SceneResult, out: Path) -> Path:
         f"({Path(run.manifest.model.path).name}), {run.manifest.views}-view(s) objective"
     )
     fig.tight_layout()
-    return _save(fig, out)
+    return save_png(fig, out)
 
 
-def _slug(text: str) -> str:
+def slug(text: str) -> str:
+    """``text`` as a file-name part: anything but letters, digits, '-' and '_' becomes '-'."""
     return "".join(ch if ch.isalnum() or ch in "-_" else "-" for ch in text).strip("-")
 
 
@@ -272,6 +275,6 @@ def write_figures(runs: list[EvalRun], out_dir: Path, *, scene: int | None = Non
         written.append(error_distribution_figure(task, method, members, out_dir / f"errors-{task}-{method}.png"))
     if source is not None:
         r, res = source
-        name = f"trajectories-{r.manifest.task_label}-{_slug(r.column[0])}-{_slug(r.column[1])}-scene{res.scene}.png"
+        name = f"trajectories-{r.manifest.task_label}-{slug(r.column[0])}-{slug(r.column[1])}-scene{res.scene}.png"
         written.append(trajectory_figure(r, res, out_dir / name))
     return written
