@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from ..common.cli_support import err_console, handle_errors, print_json
+from ..common.cli_support import handle_errors, report_run
 from . import options
 
 
@@ -29,7 +29,7 @@ def train_baseline(
         None, "--out", help="Run folder. Default: runs/baselines/transporter--<data>--<preset>[--<N>demos]."
     ),
     demos: int | None = typer.Option(None, "--demos", help="Train on the first N scenes only (default: all)."),
-    set_: list[str] = typer.Option([], "--set", help="Deprecated: --override (the same KEY=VALUE)."),
+    set_: list[str] = options.deprecated_set(),
     resume: bool = options.resume(),
     force: bool = options.force(),
     device: str = options.device(),
@@ -37,29 +37,22 @@ def train_baseline(
 ) -> None:
     """Train a baseline grasp model; `transporter`: Ravens' pick network on the fused RGB-D heightmap."""
     from ..baselines.train_pick import PickRequest, train_pick
-    from ..common.overrides import deprecated_set
-    from ..presets import build_config
 
-    items = [*deprecated_set(set_, lambda m: err_console.print(m, highlight=False)), *override]
-    cfg = build_config("train-baseline", preset.value, config_file=config, overrides=items)
+    cfg = options.stage_config("train-baseline", preset, config, override, set_)
     req = PickRequest(
         data=data, config=cfg, out=out, demos=demos, resume=resume, force=force, device=device,
         plain=True if json_out else None,
     )  # fmt: skip
     result = train_pick(req)
-    if json_out:
-        print_json(result.doc)
-        return
-    if result.skipped:
-        err_console.print(f"[yellow]skipped[/]: {result.run} already holds this run (pass --force to redo it)")
-    else:
+
+    def done() -> str:
         m = result.manifest
-        err_console.print(
+        return (
             f"[green]{result.status}[/] {result.run} ({m.steps} steps, loss {m.final_loss:.3f}, "
-            f"training-set argmax error {m.train_top1_mm:.1f} mm, {m.wall_time_s:.0f} s)",
-            highlight=False,
+            f"training-set argmax error {m.train_top1_mm:.1f} mm, {m.wall_time_s:.0f} s)"
         )
-    typer.echo(str(result.run))  # the last line on stdout is the run folder
+
+    report_run(result, json_out, "this run", done)
 
 
 def register(app: typer.Typer) -> None:

@@ -127,15 +127,9 @@ def build_config(
         )
     except pydantic.ValidationError as exc:
         raise UsageError(f"--set {object_set}: {_msg(exc)}") from exc
+    name = check_name(default_name(object_set, split) if name is None else name)
     return GenerationConfig(
-        name=check_name(default_name(object_set, split) if name is None else name),
-        task=task,
-        set=object_set,
-        split=split,
-        seed=seed,
-        episodes=episodes,
-        shard_size=shard_size,
-        sim=sim,
+        name=name, task=task, set=object_set, split=split, seed=seed, episodes=episodes, shard_size=shard_size, sim=sim
     )
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from ..common.cli_support import err_console, handle_errors, print_json
+from ..common.cli_support import err_console, handle_errors, print_json, report_run
 from ..common.errors import UsageError
 from ..models import resolve_model
 from . import options
@@ -45,7 +45,7 @@ def transfer(
     val_data: str | None = typer.Option(
         None, "--val-data", help="Held-out dataset REF; default: hold out the last episodes of --data."
     ),
-    set_: list[str] = typer.Option([], "--set", help="Deprecated: --override (the same KEY=VALUE)."),
+    set_: list[str] = options.deprecated_set(),
     vit_weights: Path | None = typer.Option(
         None, "--vit-weights", help="ViT initial weights (.safetensors/.pth); --backbone none only."
     ),
@@ -56,43 +56,26 @@ def transfer(
     json_out: bool = options.json("Print the result as JSON on stdout."),
 ) -> None:
     """Train the grasp-success head Ψ on a frozen VisionNeRF (or, with --backbone none, Ω, Φ, Ψ jointly)."""
-    from ..common.overrides import deprecated_set
-    from ..presets import build_config
     from ..training.transfer import TransferRequest, run_transfer
 
-    items = [*deprecated_set(set_, lambda m: err_console.print(m, highlight=False)), *override]
-    cfg = build_config(
-        "transfer", preset.value, config_file=config, overrides=items, precision=precision.value if precision else None
+    cfg = options.stage_config(
+        "transfer", preset, config, override, set_, precision=precision.value if precision else None
     )
     req = TransferRequest(
-        data=data[0] if len(data) == 1 else list(data),
-        backbone=_backbone_path(backbone),
-        config=cfg,
-        out=out,
-        val_data=val_data,
-        vit_weights=vit_weights,
-        resume=resume,
-        force=force,
-        device=device,
+        data=data[0] if len(data) == 1 else list(data), backbone=_backbone_path(backbone), config=cfg, out=out,
+        val_data=val_data, vit_weights=vit_weights, resume=resume, force=force, device=device,
         plain=True if json_out else None,
-    )
+    )  # fmt: skip
     result = run_transfer(req)
-    if json_out:
-        print_json(result.doc)
-        return
-    doc = result.doc
-    if result.skipped:
-        err_console.print(f"[yellow]skipped[/]: {result.run} already holds this run (pass --force to redo it)")
-        typer.echo(str(result.run))  # the last line on stdout is the run folder
-        return
-    held = doc.get("heldout")
-    line = f"[green]{result.status}[/] {result.run} ({doc['backbone_mode']}, {doc['steps']} steps, loss {doc['final_loss']:.3f})"
-    if held:
-        line += (
-            f"; held-out top-1 {held['top1']:.1%} (random {held['random_top1']:.2%}), mean rank {held['mean_rank']:.1f}"
-        )
-    err_console.print(line, highlight=False)
-    typer.echo(str(result.run))  # the last line on stdout is the run folder
+
+    def done() -> str:
+        doc, held = result.doc, result.doc.get("heldout")
+        line = f"[green]{result.status}[/] {result.run} ({doc['backbone_mode']}, {doc['steps']} steps, loss {doc['final_loss']:.3f})"
+        if held:
+            line += f"; held-out top-1 {held['top1']:.1%} (random {held['random_top1']:.2%}), mean rank {held['mean_rank']:.1f}"
+        return line
+
+    report_run(result, json_out, "this run", done)
 
 
 @handle_errors
@@ -185,14 +168,9 @@ def ensemble(
     from ..grasping.ensemble import make_ensemble
 
     result = make_ensemble(list(model), out, force=force)
-    if json_out:
-        print_json(result.doc)
-        return
-    if result.skipped:
-        err_console.print(f"[yellow]skipped[/]: {result.run} already holds this ensemble (pass --force to redo it)")
-    else:
-        err_console.print(f"[green]made[/] {result.run}: the mean Θ of {len(model)} grasp models", highlight=False)
-    typer.echo(str(result.run))  # the last line on stdout is the run folder
+    report_run(
+        result, json_out, "this ensemble", lambda: f"[green]made[/] {result.run}: the mean Θ of {len(model)} grasp models"
+    )
 
 
 def register(app: typer.Typer) -> None:

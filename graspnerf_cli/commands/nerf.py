@@ -58,7 +58,6 @@ def pretrain(
     """Train the VisionNeRF (Ω encoder + Φ MLP) for novel-view synthesis on the three cameras.
 
     An identical finished run (same inputs, config and code version) is reused; --force redoes it."""
-    from ..presets import build_config
     from ..training.pretrain import PretrainRequest
     from ..training.pretrain import pretrain as run_pretrain
 
@@ -72,7 +71,7 @@ def pretrain(
         "seed": seed,
         "depth_weight": depth_weight,
     }
-    cfg = build_config("pretrain", preset.value, config_file=config, overrides=override, **flags)
+    cfg = options.stage_config("pretrain", preset, config, override, **flags)
     req = PretrainRequest(
         data=list(data),
         config=cfg,

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import functools
 import inspect
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from enum import Enum
 from pathlib import Path
 from typing import Any
@@ -69,6 +69,24 @@ def override() -> Any:
     from ..common.overrides import OVERRIDE_FLAG, OVERRIDE_HELP
 
     return typer.Option([], OVERRIDE_FLAG, help=OVERRIDE_HELP)
+
+
+def deprecated_set() -> Any:
+    """``--set KEY=VALUE`` of transfer and train-baseline: the old spelling of --override."""
+    return typer.Option([], "--set", help="Deprecated: --override (the same KEY=VALUE).")
+
+
+def stage_config(
+    stage: str, preset: Enum, config: Path | None, override: list[str], set_: Sequence[str] = (), **flags: Any
+) -> Any:
+    """The config a stage command runs: its --preset < --config < the deprecated --set items (with
+    one warning) < --override < ``flags`` (the command's own options; None: not given)."""
+    from ..common.cli_support import err_console
+    from ..common.overrides import deprecated_set
+    from ..presets import build_config
+
+    items = [*deprecated_set(set_, lambda m: err_console.print(m, highlight=False)), *override]
+    return build_config(stage, preset.value, config_file=config, overrides=items, **flags)
 
 
 def precision(help: str = PRECISION_HELP) -> Any:
@@ -199,11 +217,7 @@ def optimiser_flags(opt: dict[str, Any], **extra: Any) -> dict[str, Any]:
 def optimize_config(opt: dict[str, Any], **extra: Any) -> Any:
     """The OptimizeConfig of the options ``opt`` of `optimiser_options`: the --preset (any optimize
     preset of the registry) < --config < --override < the flags."""
-    from ..presets import build_config
-
-    return build_config(
-        "optimize", opt["preset"].value, config_file=opt["config"], overrides=opt["override"], **optimiser_flags(opt, **extra)
-    )
+    return stage_config("optimize", opt["preset"], opt["config"], opt["override"], **optimiser_flags(opt, **extra))
 
 
 def base_preset(preset: str) -> str:

@@ -117,6 +117,20 @@ def print_json(obj: Any) -> None:
     sys.stdout.flush()
 
 
+def report_run(result: Any, json_out: bool, holds: str, done: Callable[[], str]) -> None:
+    """How a command that makes one run ends (transfer, ensemble, train-baseline): with --json the
+    run's document on stdout; otherwise one line on stderr, "skipped" when the folder already
+    ``holds`` that run, else ``done()``, and the run folder as the last line on stdout."""
+    if json_out:
+        print_json(result.doc)
+        return
+    if result.skipped:
+        err_console.print(f"[yellow]skipped[/]: {result.run} already holds {holds} (pass --force to redo it)")
+    else:
+        err_console.print(done(), highlight=False)
+    typer.echo(str(result.run))  # the last line on stdout is the run folder
+
+
 def interactive() -> bool:
     """Whether to draw rich progress bars (stderr is a terminal) or plain log lines (pipes, CI).
 
