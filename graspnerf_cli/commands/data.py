@@ -43,6 +43,9 @@ class ColorChoice(str, Enum):
 _OUT_HELP = "Dataset store folder. Default: $GRASPNERF_DATASETS, else ./datasets."
 
 
+REF_ARGUMENT = typer.Argument(..., help="name@vK, name (latest version) or a version folder path.")
+
+
 def _store(out: Path | None) -> Path:
     from ..data.store import default_store
 
@@ -252,7 +255,7 @@ def list_cmd(
 @datasets_app.command("show")
 @handle_errors
 def show_cmd(
-    ref: str = typer.Argument(..., help="name@vK, name (latest version) or a version folder path."),
+    ref: str = REF_ARGUMENT,  # type: ignore[assignment]
     out: Path | None = typer.Option(None, "--out", help=_OUT_HELP),
     scene: int | None = typer.Option(None, "--scene", min=0, help="Also summarise scene I (0-based)."),
     png: Path | None = typer.Option(None, "--png", help="Write the three camera images of --scene (default 0) here."),
@@ -295,7 +298,7 @@ def show_cmd(
 @datasets_app.command("export-observation")
 @handle_errors
 def export_observation_cmd(
-    ref: str = typer.Argument(..., help="name@vK, name (latest version) or a version folder path."),
+    ref: str = REF_ARGUMENT,  # type: ignore[assignment]
     scene: int = typer.Option(..., "--scene", min=0, help="Scene index (0-based)."),
     out: Path = typer.Option(..., "--out", help="The observation folder to write (must not exist)."),
     store: Path | None = typer.Option(None, "--store", help=_OUT_HELP),
@@ -322,7 +325,7 @@ def export_observation_cmd(
 @datasets_app.command("verify")
 @handle_errors
 def verify_cmd(
-    ref: str = typer.Argument(..., help="name@vK, name (latest version) or a version folder path."),
+    ref: str = REF_ARGUMENT,  # type: ignore[assignment]
     out: Path | None = typer.Option(None, "--out", help=_OUT_HELP),
     json_out: bool = options.json("Print a JSON report."),
 ) -> None:

@@ -41,6 +41,22 @@ class RunManifest(BaseModel):
         return str(getattr(self, "graspnerf_version", None) or getattr(self, "code_version", ""))
 
 
+class StageManifest(RunManifest):
+    """The header of the manifests of transfer, ensemble, evaluate and declutter, declared once:
+    ``kind``, ``schema_version``, ``graspnerf_version``, ``fingerprint``, ``created_utc``, in this order.
+
+    A subclass narrows ``kind`` to its Literal, sets ``schema_version``'s default and says what its
+    ``fingerprint`` covers; pydantic keeps a field that a subclass declares again at its place here,
+    so the fields, their order, the bytes written and the JSON Schemas are what each class had alone.
+    """
+
+    kind: str
+    schema_version: int
+    graspnerf_version: str
+    fingerprint: str
+    created_utc: str
+
+
 def schema_version_problem(data: dict[str, Any], model: type[RunManifest]) -> tuple[int | None, int] | None:
     """(found, expected) when ``data``'s schema_version is not the one ``model`` reads, else None."""
     expected = model.expected_schema_version()

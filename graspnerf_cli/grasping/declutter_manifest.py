@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..common.run_manifest import RunManifest
+from ..common.run_manifest import StageManifest
 from ..sim.config import SimConfig
 from ..sim.execute import GraspOutcome, GripperConfig
 from .config import OptimizeConfig
@@ -83,15 +83,13 @@ class DeclutterSummary(BaseModel):
     per_episode: list[EpisodeSummary]
 
 
-class DeclutterManifest(RunManifest):
+class DeclutterManifest(StageManifest):
     """manifest.json of a declutter run: the model by lineage (None for the oracle), the method, the
     resolved configs (optimiser, simulator, gripper), the seeds and the summary. Attempts: attempts.jsonl."""
 
     kind: Literal["declutter"] = "declutter"
     schema_version: int = DECLUTTER_SCHEMA
-    graspnerf_version: str
     fingerprint: str = Field(description="sha256 over model, method, configs and seeds: skip-if-identical")
-    created_utc: str
     model: ModelLineage | None = Field(description="the grasp model; None for the oracle")
     method: DeclutterMethod
     views: Literal[1, 3]

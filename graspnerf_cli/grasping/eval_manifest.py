@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..common.run_manifest import RunManifest
+from ..common.run_manifest import StageManifest
 from .config import OptimizeConfig
 from .lineage import DatasetInfo, ModelLineage
 
@@ -55,15 +55,13 @@ class EvalSummary(BaseModel):
     seal_radius_mm: float | None = Field(None, description="the cup radius the seal rates were computed with")
 
 
-class EvalManifest(RunManifest):
+class EvalManifest(StageManifest):
     """manifest.json of an eval run: the model and dataset by reference and fingerprint, the
     method and objective, the resolved config, and the summary. Per-scene results: results.jsonl."""
 
     kind: Literal["eval"] = "eval"
     schema_version: int = EVAL_SCHEMA
-    graspnerf_version: str
     fingerprint: str = Field(description="sha256 over model, dataset, scenes and config: skip-if-identical")
-    created_utc: str
     model: ModelLineage
     dataset: DatasetInfo
     task_label: str = Field(description="Table 1 row: so, mo-A, mo-B, mo-C")

@@ -80,6 +80,14 @@ DEFAULT_CAMERAS: tuple[CameraSpec, CameraSpec, CameraSpec] = (
 )
 
 
+def _ordered_range(v: tuple[float, float], what: str, low: str, high: str) -> tuple[float, float]:
+    """``v`` = (min, max) in metres when ``low`` <= min <= max <= ``high``, else a ValueError naming ``what``."""
+    lo, hi = v
+    if not (float(low) <= lo <= hi <= float(high)):
+        raise ValueError(f"{what} range {lo}-{hi} m must satisfy {low} <= min <= max <= {high}")
+    return v
+
+
 class RandomObjects(OmitsAddedDefaults):
     """Set R's object distribution: bounding-box sides and heights uniform in these ranges (metres)."""
 
@@ -103,18 +111,12 @@ class RandomObjects(OmitsAddedDefaults):
     @field_validator("extent_m")
     @classmethod
     def _extent(cls, v: tuple[float, float]) -> tuple[float, float]:
-        lo, hi = v
-        if not (0.02 <= lo <= hi <= 0.30):
-            raise ValueError(f"footprint size range {lo}-{hi} m must satisfy 0.02 <= min <= max <= 0.30")
-        return v
+        return _ordered_range(v, "footprint size", "0.02", "0.30")
 
     @field_validator("height_m")
     @classmethod
     def _height(cls, v: tuple[float, float]) -> tuple[float, float]:
-        lo, hi = v
-        if not (0.005 <= lo <= hi <= 0.30):
-            raise ValueError(f"height range {lo}-{hi} m must satisfy 0.005 <= min <= max <= 0.30")
-        return v
+        return _ordered_range(v, "height", "0.005", "0.30")
 
 
 class SimConfig(OmitsAddedDefaults):

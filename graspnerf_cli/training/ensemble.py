@@ -16,7 +16,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..common.errors import ValidationError
-from ..common.run_manifest import RunManifest
+from ..common.run_manifest import StageManifest
 from ..common.runs import RunDir, recorded_path
 from ..model.ensemble import GraspEnsemble
 
@@ -31,14 +31,12 @@ class MemberLink(BaseModel):
     fingerprint: str = Field(description="its fingerprint when the ensemble was made, checked again on load")
 
 
-class EnsembleManifest(RunManifest):
+class EnsembleManifest(StageManifest):
     """The manifest of an ensemble run (`graspnerf ensemble`)."""
 
     kind: Literal["grasp_ensemble"] = "grasp_ensemble"
     schema_version: int = ENSEMBLE_SCHEMA
-    graspnerf_version: str
     fingerprint: str = Field(description="sha256 over the members' fingerprints, in order")
-    created_utc: str
     members: list[MemberLink] = Field(min_length=2, description="the grasp models whose Θ is averaged, in order")
 
 

@@ -15,7 +15,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..common.errors import ValidationError
-from ..common.run_manifest import DatasetLink, RunManifest
+from ..common.run_manifest import DatasetLink, StageManifest
 from ..common.runs import RunDir, recorded_path
 from ..model.config import ModelConfig
 from ..model.grasp_head import GraspSuccessModel
@@ -46,14 +46,12 @@ class HeldoutMetrics(BaseModel):
     random_top1: float = Field(description="what a candidate chosen at random would get: 1 / candidates")
 
 
-class GraspModelManifest(RunManifest):
+class GraspModelManifest(StageManifest):
     """The manifest of a grasp-model run (`graspnerf transfer`)."""
 
     kind: Literal["grasp_model"] = "grasp_model"
     schema_version: int = GRASP_MANIFEST_SCHEMA
-    graspnerf_version: str
     fingerprint: str = Field(description="sha256 over config, inputs' fingerprints and init: skip-if-identical")
-    created_utc: str
     backbone_mode: Literal["frozen", "finetuned", "joint"] = Field(
         description="'frozen': Ω, Φ from the backbone run, only Ψ trained; 'finetuned': Ω, Φ started from the "
         "backbone run and trained with Ψ; 'joint': the no-NeRF baseline"
