@@ -71,3 +71,17 @@ def test_schema_export_writes_every_model(tmp_path: Path) -> None:
     result = runner.invoke(app, ["schema", "check", "--out", str(tmp_path)])
     assert result.exit_code == 2
     assert "out of date" in result.output
+
+
+def test_importing_the_cli_loads_no_torch_timm_or_pybullet() -> None:
+    """The command line starts fast: torch, timm and pybullet load inside the commands that need them."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, typer, graspnerf_cli.cli as cli; typer.main.get_command(cli.app); "
+        "print(','.join(m for m in ('torch', 'timm', 'pybullet') if m in sys.modules))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "", f"importing graspnerf_cli.cli loaded {proc.stdout.strip()}"
