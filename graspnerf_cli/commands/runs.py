@@ -11,21 +11,13 @@ import typer
 
 from ..common.cli_support import console, err_console, handle_errors, print_json
 from ..common.errors import UsageError
+from ..common.run_kinds import BY_KIND, RUN_KINDS
 from . import options
 
 runs_app = typer.Typer(
     help="List the finished runs (pretrain, transfer, ensemble, train-baseline, evaluate, declutter).",
     no_args_is_help=True,
 )
-KINDS = {
-    "backbone": "nerf",
-    "grasp_model": "grasp",
-    "grasp_ensemble": "ensemble",
-    "pick_model": "pick",
-    "eval": "eval",
-    "declutter": "declutter",
-}
-"""Every run kind a stage writes (manifest.json's ``kind``) -> its name in the listing, in listing order."""
 PIPELINE_RUNS = (Path("quickstart-out/runs"), Path("general-out/runs"))
 """Where the pipelines put their runs: listed when no runs folder is given and ./runs does not exist."""
 
@@ -38,43 +30,12 @@ def _age(seconds: float) -> str:
 
 
 def _row(path: Path, root: Path, m: dict[str, Any], now: float) -> dict[str, Any] | None:
-    kind = KINDS.get(str(m.get("kind")))
+    kind = BY_KIND.get(str(m.get("kind")))
     if kind is None:
         return None
-    if kind == "nerf":
-        lineage = "data " + ", ".join(Path(d.get("path", "?")).name if "ref" not in d else d["ref"]
-                                      for d in m.get("datasets", []))  # fmt: skip
-        psnr = (m.get("metrics") or {}).get("heldout_psnr")
-        metric = {"name": "heldout_psnr_db", "value": psnr}
-    elif kind == "grasp":
-        bb = (m.get("backbone") or {}).get("path")
-        ds = m.get("dataset") or {}
-        lineage = f"backbone {Path(bb).name if bb else 'none'}, data {ds.get('ref', ds.get('path', '?'))}"
-        metric = {"name": "heldout_top1", "value": (m.get("heldout") or {}).get("top1")}
-    elif kind == "ensemble":
-        members = m.get("members") or []
-        names = ", ".join(Path(str(x.get("path", "?"))).name for x in members)
-        lineage = f"mean Θ of {len(members)} grasp models: {names}"
-        metric = {"name": "members", "value": len(members)}
-    elif kind == "declutter":
-        model = m.get("model") or {}
-        name = Path(model["path"]).name if model.get("path") else "oracle"
-        lineage = f"model {name}, set {m.get('object_set')}, {m.get('method')} {m.get('views')}v, {m.get('episodes')} episodes"
-        metric = {"name": "grasp_success_rate", "value": (m.get("summary") or {}).get("grasp_success_rate")}
-    elif kind == "pick":  # train-baseline transporter
-        ds = m.get("dataset") or {}
-        lineage = f"transporter, data {ds.get('ref', ds.get('path', '?'))}, {m.get('demos')} demos"
-        metric = {"name": "train_top1_mm", "value": m.get("train_top1_mm")}
-    else:
-        model = m.get("model") or {}
-        lineage = (
-            f"model {Path(model.get('path', '?')).name} ({model.get('head')} / {model.get('backbone')}), "
-            f"data {(m.get('dataset') or {}).get('ref')}, {m.get('method')} {m.get('views')}v"
-        )
-        steps = (m.get("summary") or {}).get("steps") or [{}]
-        metric = {"name": "best_success_mean_mm", "value": (steps[-1].get("best_success") or {}).get("mean_mm")}
+    lineage, metric = kind.entry(m)
     age = now - (path / "manifest.json").stat().st_mtime
-    return {"kind": kind, "name": str(path.relative_to(root)), "path": str(path), "lineage": lineage,
+    return {"kind": kind.listed_as, "name": str(path.relative_to(root)), "path": str(path), "lineage": lineage,
             "metric": metric, "age_s": round(age, 1)}  # fmt: skip
 
 
@@ -92,18 +53,15 @@ def list_runs(root: Path) -> list[dict[str, Any]]:
         row = _row(mf.parent, root, m, now) if isinstance(m, dict) else None
         if row is not None:
             rows.append(row)
-    order = list(KINDS.values())
+    order = [k.listed_as for k in RUN_KINDS]
     return sorted(rows, key=lambda r: (order.index(r["kind"]), r["name"]))
 
 
-def _fmt_metric(metric: dict[str, Any]) -> str:
-    v = metric["value"]
+def _fmt_metric(row: dict[str, Any]) -> str:
+    v = row["metric"]["value"]
     if v is None:
         return "n/a"
-    return {"heldout_psnr_db": f"{v:.2f} dB PSNR", "heldout_top1": f"top-1 {v:.1%}",
-            "best_success_mean_mm": f"{v:.1f} mm best-success",
-            "train_top1_mm": f"{v:.1f} mm argmax-to-demo (train)", "members": f"{v} members",
-            "grasp_success_rate": f"GSR {v:.1%}"}[metric["name"]]  # fmt: skip
+    return next(k.metric_text for k in RUN_KINDS if k.listed_as == row["kind"]).format(v)
 
 
 @runs_app.command("list")
@@ -140,7 +98,7 @@ def list_cmd(
     for col in ("kind", "name", "lineage", "key metric", "age"):
         table.add_column(col, justify="right" if col in ("key metric", "age") else "left")
     for r in rows:
-        table.add_row(r["kind"], r["name"], r["lineage"], _fmt_metric(r["metric"]), _age(r["age_s"]))
+        table.add_row(r["kind"], r["name"], r["lineage"], _fmt_metric(r), _age(r["age_s"]))
     console.print(table)
 
 

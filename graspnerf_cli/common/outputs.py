@@ -21,9 +21,10 @@ from pathlib import Path
 from .atomic import atomic_path
 from .errors import UsageError
 from .locks import LOCK_NAME
-from .runs import MANIFEST, RUN_MARKER, STAGE_OF_KIND
+from .run_kinds import BY_KIND
+from .runs import MANIFEST, RUN_MARKER
 
-OWNED_KINDS = frozenset(STAGE_OF_KIND) | {"dataset"}
+OWNED_KINDS = frozenset(BY_KIND) | {"dataset"}
 OWNED_NAMES = frozenset({RUN_MARKER, LOCK_NAME, ".verified-shards.json"})
 _VERSION = re.compile(r"v\d+")
 
@@ -43,7 +44,7 @@ def owner(folder: Path) -> str | None:
         return "a run folder"
     kind = _manifest_kind(folder)
     if kind in OWNED_KINDS:
-        return "a dataset version" if kind == "dataset" else f"a {STAGE_OF_KIND[kind]} run"
+        return "a dataset version" if kind == "dataset" else f"a {BY_KIND[kind].stage} run"
     try:
         versions = [c for c in folder.iterdir() if _VERSION.fullmatch(c.name) and c.is_dir()]
     except OSError:

@@ -37,6 +37,7 @@ from .errors import (
     storage_failure,
 )
 from .locks import LOCK_NAME, FolderLock
+from .run_kinds import stage_of
 from .run_manifest import RunManifest, schema_version_problem
 
 MANIFEST = "manifest.json"
@@ -60,16 +61,6 @@ METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
 # The finished items of a stage that continues where it stopped (evaluate: one line per scene; common/journal.py).
 JOURNAL = "results.partial.jsonl"
-
-STAGE_OF_KIND = {
-    "backbone": "pretrain",
-    "grasp_model": "transfer",
-    "grasp_ensemble": "ensemble",
-    "eval": "evaluate",
-    "declutter": "declutter",
-    "pick_model": "train-baseline",
-}
-"""A run's manifest ``kind`` -> the stage (command) that writes it."""
 
 
 class RunDir:
@@ -155,7 +146,7 @@ class RunDir:
             return
         found, expected = problem
         kind = data.get("kind") or model.expected_kind()
-        stage = STAGE_OF_KIND.get(kind, kind)
+        stage = stage_of(kind)
         rerun = f"re-run `graspnerf {stage} --force` into it (or into a new --out) to write schema version {expected}"
         if found is not None and found > expected:
             hint = f"it was written by a newer graspnerf: upgrade graspnerf to read it, or {rerun}"
@@ -181,7 +172,7 @@ class RunDir:
         """
         self._check_ours(kind)  # before creating anything: a refused folder is left untouched
         ensure_writable_dir(self.path)
-        self._lock = FolderLock(self.path, f"run folder (--out) of {STAGE_OF_KIND.get(kind, kind)}")
+        self._lock = FolderLock(self.path, f"run folder (--out) of {stage_of(kind)}")
         self._lock.acquire()
         try:
             return self._decide(fingerprint, kind, force=force, resume=resume)
@@ -219,7 +210,7 @@ class RunDir:
             if found == fingerprint:
                 return "resume"  # a stage with a journal continues on a plain re-run (its items are independent)
             raise UsageError(
-                f"{self.path} holds an unfinished {STAGE_OF_KIND.get(kind, kind)} run of another config or inputs "
+                f"{self.path} holds an unfinished {stage_of(kind)} run of another config or inputs "
                 f"({n} finished item(s) in {JOURNAL})",
                 hint="re-run with the options that started it to continue it, choose another --out, "
                 "or pass --force to start over",
@@ -249,7 +240,7 @@ class RunDir:
 
     def _check_ours(self, kind: str) -> None:
         """UsageError unless the folder is missing, empty, or a run of ``kind``."""
-        stage = STAGE_OF_KIND.get(kind, kind)
+        stage = stage_of(kind)
         if not self.path.exists():
             if self.path.is_symlink():
                 raise UsageError(f"--out {self.path} is a dangling symbolic link", hint="choose another --out")
@@ -276,7 +267,7 @@ class RunDir:
             return
         if marker is None and self._legacy_unfinished(names):
             return
-        what = f"a {STAGE_OF_KIND.get(marker, marker)} run" if marker else f"{len(names)} entries that are not a {stage} run"
+        what = f"a {stage_of(marker)} run" if marker else f"{len(names)} entries that are not a {stage} run"
         raise UsageError(
             f"--out {self.path} is not empty: it holds {what}; refusing to delete or overwrite it",
             hint="choose a new or empty folder for --out",
