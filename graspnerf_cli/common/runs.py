@@ -63,6 +63,16 @@ CHECKPOINTS = "checkpoints"
 JOURNAL = "results.partial.jsonl"
 
 
+class _InRun:
+    """A `RunDir` attribute that is the path of one entry of the run folder (``run.path / name``)."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __get__(self, run: Any, owner: type | None = None) -> Any:
+        return self if run is None else run.path / self.name
+
+
 class RunDir:
     """One run's folder. Nothing in it is visible half-written."""
 
@@ -70,25 +80,11 @@ class RunDir:
         self.path = Path(path)
         self._lock: FolderLock | None = None
 
-    @property
-    def manifest_path(self) -> Path:
-        return self.path / MANIFEST
-
-    @property
-    def weights_path(self) -> Path:
-        return self.path / WEIGHTS
-
-    @property
-    def metrics_path(self) -> Path:
-        return self.path / METRICS
-
-    @property
-    def checkpoint_dir(self) -> Path:
-        return self.path / CHECKPOINTS
-
-    @property
-    def journal_path(self) -> Path:
-        return self.path / JOURNAL
+    manifest_path = _InRun(MANIFEST)
+    weights_path = _InRun(WEIGHTS)
+    metrics_path = _InRun(METRICS)
+    checkpoint_dir = _InRun(CHECKPOINTS)
+    journal_path = _InRun(JOURNAL)
 
     def is_complete(self) -> bool:
         return self.manifest_path.is_file()
