@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch import nn
 
 from .. import FINGERPRINT_CODE_VERSION, __version__
 from ..common.atomic import fingerprint as json_fingerprint
@@ -33,48 +32,14 @@ from ..common.runs import run_path, runs_root
 from ..common.stage import StageResult, StageRun, run_stage
 from ..common.torch_utils import pick_device, seed_everything
 from ..data.store import check_name
-from ..model.config import RenderConfig
-from ..model.grasp_head import images_to_tensor
-from ..model.render import RenderOutput, render_rays, terminated_depth
+from ..model.render import RenderOutput, terminated_depth
 from ..model.visionnerf import VisionNeRF
 from ..model.vit_weights import VitInit, init_vit
 from . import ddp
 from .backbone_manifest import BackboneManifest, BackboneMetrics
 from .nerf_data import Views, box_rays, depth_cosines, heldout_split, load_views, psnr
+from .nerf_eval import EvalResult, HeldoutSet, RenderStep, clamped_z, source_inputs
 from .presets import PretrainConfig
-
-
-class RenderStep(nn.Module):
-    """One source image -> rendered target rays. A module so DDP sees the whole step as forward().
-
-    Fused models take the source views of one scene together: image (B, V, 3, H, W), K (B, V, 3, 3),
-    E (B, V, 4, 4)."""
-
-    def __init__(self, model: VisionNeRF, render: RenderConfig):
-        super().__init__()
-        self.model = model
-        self.render = render
-
-    def forward(self, image, K, E, origins, dirs, near, far, perturb: bool, generator=None) -> RenderOutput:
-        if self.model.cfg.fused:
-            B, V = image.shape[:2]
-            feats = self.model.encode(image.flatten(0, 1))
-            feats = feats.view(B, V, *feats.shape[1:])
-        else:
-            feats = self.model.encode(image)
-        return render_rays(self.model.field(feats, K, E), origins, dirs, near, far, self.render, perturb, generator)
-
-
-def source_inputs(views: Views, scene: int, sources: list[int], fused: bool, device) -> dict[str, torch.Tensor]:
-    """image, K, E of a scene's source cameras as RenderStep takes them: one view (single conditioning,
-    ``sources`` of length 1) or all of ``sources`` at once (fused)."""
-    src = list(sources)
-    image = images_to_tensor(views.rgb[scene, src], device)
-    K = torch.from_numpy(views.K[scene, src]).float().to(device)
-    E = torch.from_numpy(views.E[scene, src]).float().to(device)
-    if fused:
-        return {"image": image[None], "K": K[None], "E": E[None]}
-    return {"image": image, "K": K, "E": E}
 
 
 @dataclass
@@ -132,103 +97,6 @@ def _check_compatible(datasets, cfg: PretrainConfig) -> tuple[PretrainConfig, np
     return cfg, np.asarray(low, np.float64), np.asarray(high, np.float64)
 
 
-@dataclass
-class _EvalItem:
-    scene: int
-    target: int
-    rays: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]  # origins, dirs, near, far (R, ...)
-    rgb: torch.Tensor  # (R, 3) ground-truth colour
-    baseline_mse: float  # of the mean training image on these pixels
-    z: torch.Tensor  # (R,) ground-truth camera-frame z, clamped to the sampled interval
-    cos: torch.Tensor  # (R,) ray direction . optical axis
-    on_object: torch.Tensor  # (R,) bool: the pixel shows an object
-
-
-@dataclass
-class EvalResult:
-    """One held-out evaluation: PSNRs (dB) and novel-view depth errors (mm of camera-frame z)."""
-
-    novel_psnr: float | None = None
-    same_view_psnr: float | None = None
-    depth_mae_mm: float | None = None  # over all evaluated box pixels
-    object_depth_mae_mm: float | None = None  # over the evaluated pixels that show an object
-
-
-class _EvalSet:
-    """Fixed held-out (scene, source, target, pixels): the same pixels every evaluation, and for the baseline."""
-
-    def __init__(self, views: Views, idx: np.ndarray, cfg: PretrainConfig, low, high, mean_image: np.ndarray):
-        self.items: list[_EvalItem] = []
-        for i in idx[: cfg.eval_scenes]:
-            for t in range(views.rgb.shape[1]):
-                o, d, near, far, hit = box_rays(views.K[i, t], views.E[i, t], low, high, views.image_size)
-                pix = np.flatnonzero(hit.numpy())
-                rng = np.random.default_rng([cfg.seed, 7, int(i), t])
-                pix = np.sort(rng.choice(pix, size=min(cfg.eval_pixels, len(pix)), replace=False))
-                gt = views.rgb[i, t].reshape(-1, 3)[pix].astype(np.float32) / 255.0
-                base = mean_image[t].reshape(-1, 3)[pix]
-                rays = (o[pix].float(), d[pix].float(), near[pix].float(), far[pix].float())
-                cos = depth_cosines(views.E[i, t], d[pix])
-                z = _clamped_z(views.depth[i, t].reshape(-1)[pix], cos, near[pix], far[pix])
-                on_obj = torch.from_numpy(views.objects[i, t].reshape(-1)[pix].copy())
-                self.items.append(
-                    _EvalItem(
-                        int(i), t, rays, torch.from_numpy(gt), float(((base - gt) ** 2).mean()), z, cos.float(), on_obj
-                    )
-                )
-        self.baseline_psnr = float(np.mean([psnr(it.baseline_mse) for it in self.items])) if self.items else None
-
-    @torch.no_grad()
-    def evaluate(self, step_module: RenderStep, views: Views, device, precision: Precision) -> EvalResult:
-        """Novel-view PSNR (source != target), same-view PSNR, each the mean over images; novel-view depth
-        MAE over all evaluated pixels and over those on objects (pooled over images).
-
-        Single conditioning renders each target from every camera in turn; fused conditioning renders it
-        from all the other cameras together (novel) and from all cameras, the target's included (same)."""
-        if not self.items:
-            return EvalResult()
-        fused = step_module.model.cfg.fused
-        was_training = step_module.training
-        step_module.eval()
-        novel, same = [], []
-        err_all, err_obj = [], []
-        n_views = views.rgb.shape[1]
-        for it in self.items:
-            if fused:
-                others = [v for v in range(n_views) if v != it.target]
-                conditions = ([others] if others else []) + [list(range(n_views))]
-            else:
-                conditions = [[s] for s in range(n_views)]
-            for sources in conditions:
-                is_novel = it.target not in sources
-                src = source_inputs(views, it.scene, sources, fused, device)
-                o, d, near, far = (r[None].to(device) for r in it.rays)
-                with precision.autocast(device):
-                    out = step_module(**src, origins=o, dirs=d, near=near, far=far, perturb=False)
-                mse = float(((out.rgb_fine[0].float().cpu() - it.rgb) ** 2).mean())
-                (novel if is_novel else same).append(psnr(mse))
-                if is_novel:
-                    z = terminated_depth(out.depth.float(), out.acc.float(), far)[0].cpu() * it.cos
-                    err = (z - it.z).abs()
-                    err_all.append(err)
-                    err_obj.append(err[it.on_object])
-        step_module.train(was_training)
-        all_cat, obj_cat = torch.cat(err_all) if err_all else None, torch.cat(err_obj) if err_obj else None
-        return EvalResult(
-            novel_psnr=float(np.mean(novel)) if novel else None,
-            same_view_psnr=float(np.mean(same)),
-            depth_mae_mm=float(all_cat.mean()) * 1000.0 if all_cat is not None and all_cat.numel() else None,
-            object_depth_mae_mm=float(obj_cat.mean()) * 1000.0 if obj_cat is not None and obj_cat.numel() else None,
-        )
-
-
-def _clamped_z(depth: np.ndarray, cos: torch.Tensor, near: torch.Tensor, far: torch.Tensor) -> torch.Tensor:
-    """The shard's camera-frame z of some pixels, clamped to the z range their rays sample ([near, far]
-    of ray length x cos): a surface beyond the workspace box is seen as the box's far side."""
-    z = torch.as_tensor(np.asarray(depth, dtype=np.float64), dtype=cos.dtype)
-    return torch.minimum(torch.maximum(z, near.to(cos.dtype) * cos), far.to(cos.dtype) * cos).float()
-
-
 def depth_l1(out: RenderOutput, target: dict[str, torch.Tensor]) -> torch.Tensor:
     """Mean L1 (m of camera-frame z) of the coarse and of the fine expected depth against the target,
     summed as the colour loss sums its two MSEs. target: z, cos, far, each (B, R)."""
@@ -284,7 +152,7 @@ def _draw(views: Views, train_idx: np.ndarray, cfg: PretrainConfig, step: int, r
     depth_target = None
     if cfg.depth_weight > 0:
         cos = depth_cosines(views.E[i, t], d[pix])
-        z = _clamped_z(views.depth[i, t].reshape(-1)[pix], cos, near[pix], far[pix])
+        z = clamped_z(views.depth[i, t].reshape(-1)[pix], cos, near[pix], far[pix])
         depth_target = {"z": z[None].to(device), "cos": cos.float()[None].to(device), "far": batch["far"]}
     return batch, gt, gen, depth_target
 
@@ -339,6 +207,54 @@ def pretrain(req: PretrainRequest) -> StageResult:
         ddp.shutdown(info)
 
 
+@dataclass
+class _Setup:
+    """What the training body takes from the stage, fixed before the run folder is decided."""
+
+    req: PretrainRequest
+    cfg: PretrainConfig
+    device: torch.device
+    info: ddp.DistInfo
+    precision: Precision
+    datasets: list
+    val_datasets: list
+    inputs: list[DatasetLink]
+    val_inputs: list[DatasetLink]
+    low: np.ndarray
+    high: np.ndarray
+    model: VisionNeRF
+    vit: VitInit
+    vit_warnings: list  # of the ViT's initialisation, logged when training starts
+    fp: str
+
+    @property
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.low - self.cfg.render.box_margin, self.high + self.cfg.render.box_margin
+
+
+@dataclass
+class _Data:
+    """The training and held-out scenes of a run."""
+
+    views: Views
+    train_idx: np.ndarray
+    val_views: Views
+    val_idx: np.ndarray
+    heldout: str
+    evalset: HeldoutSet | None  # on the main process only
+
+
+@dataclass
+class _Window:
+    """The last log_every steps' (loss, PSNR) and depth L1 (mm), which a metrics line averages."""
+
+    size: int
+    steps: list[tuple[float, float]] = field(default_factory=list)
+    depth: list[float] = field(default_factory=list)
+    last_eval: EvalResult = field(default_factory=EvalResult)
+    rays_per_s: float = 0.0
+
+
 def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) -> StageResult:
     datasets = _open(req.data, "--data")
     val_datasets = _open(req.val_data, "--val-data")
@@ -353,8 +269,6 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
     cfg, low, high = _check_compatible(datasets + val_datasets, req.config)
     precision = resolve_precision(cfg.precision, device)
     cfg = cfg.model_copy(update={"precision": precision.name})  # the fingerprint and manifest say what ran
-    box_low = low - cfg.render.box_margin
-    box_high = high + cfg.render.box_margin
     inputs, val_inputs = [DatasetLink.of(d) for d in datasets], [DatasetLink.of(d) for d in val_datasets]
     seed_everything(cfg.seed)
     model = VisionNeRF(cfg.model)
@@ -362,159 +276,183 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
         warnings.simplefilter("always")
         vit = init_vit(model.encoder, cfg.model, file=req.vit_weights, pretrained=req.vit_pretrained)
     fp = run_fingerprint(inputs, val_inputs, cfg, vit)
-
-    def train(sr: StageRun) -> BackboneManifest:
-        run, status = sr.run, sr.action
-        views = load_views(datasets)
-        if val_datasets:
-            train_idx = np.arange(len(views))
-            val_views = load_views(val_datasets)
-            val_idx, heldout = np.arange(len(val_views)), "all scenes of --val-data"
-        else:
-            train_idx, val_idx = heldout_split(views, cfg.val_scenes)
-            val_views, heldout = views, f"the last whole episodes of the training data ({len(val_idx)} scenes)"
-        mean_image = views.rgb[train_idx].astype(np.float32).mean(axis=0) / 255.0  # (V, H, W, 3) per camera
-        evalset = _EvalSet(val_views, val_idx, cfg, box_low, box_high, mean_image) if info.is_main else None
-
-        model.to(device).train()
-        step_module = RenderStep(model, cfg.render)
-        trained = ddp.wrap(step_module, info, device)
-        enc_params = [p for p in model.encoder.parameters() if p.requires_grad]
-        opt = torch.optim.Adam([{"params": enc_params, "lr": 0.0}, {"params": list(model.mlp.parameters()), "lr": 0.0}])
-
-        def restore(ckpt: dict[str, Any]) -> int:
-            model.load_state_dict(ckpt["model"])
-            opt.load_state_dict(ckpt["optimizer"])
-            return int(ckpt["step"])
-
-        start, _ = sr.resume_from(restore, cfg.steps)
-
-        window: list[tuple[float, float]] = []
-        depth_window: list[float] = []
-        last_eval = EvalResult()
-        rays_per_s = 0.0
-        t_loop = time.perf_counter()
-        t_last = t_loop
-        with TrainingProgress(cfg.steps, "pretrain", plain=req.plain) as progress:
-            if info.is_main:
-                for w in caught:
-                    progress.log(f"warning: {w.message}")
-                progress.log(f"{status} run in {run.path}: {len(train_idx)} train scenes, held out: {heldout}")
-                progress.log(precision.log_line("pretrain"))
-            for step in range(start, cfg.steps):
-                _set_lr(opt, cfg, step)
-                batch, gt, gen, depth_target = _draw(views, train_idx, cfg, step, info.rank, box_low, box_high, device)
-                with precision.autocast(device):
-                    out = trained(**batch, perturb=True, generator=gen)
-                mse_c = F.mse_loss(out.rgb_coarse.float(), gt)
-                mse_f = F.mse_loss(out.rgb_fine.float(), gt)
-                loss = mse_c + mse_f
-                if depth_target is not None:
-                    l1 = depth_l1(out, depth_target)
-                    loss = loss + cfg.depth_weight * l1
-                    depth_window.append(float(ddp.mean_over_ranks(l1.detach(), info)) / 2 * 1000.0)  # mm per render
-                    depth_window = depth_window[-cfg.log_every :]
-                mean_loss = ddp.mean_over_ranks(loss.detach(), info)
-                if not torch.isfinite(mean_loss):
-                    last = run.latest_checkpoint_path()
-                    raise TrainingDivergedError(
-                        f"pretrain loss became {mean_loss.item()} at step {step}",
-                        hint=f"last good checkpoint: {last}; lower --lr-omega/--lr-phi, then --resume"
-                        if last is not None
-                        else "no checkpoint was written yet; lower --lr-omega/--lr-phi and run again",
-                    )
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                window.append((float(mean_loss), psnr(float(ddp.mean_over_ranks(mse_f.detach(), info)))))
-                window = window[-cfg.log_every :]
-                done = step + 1
-                if done % cfg.log_every == 0 or done == cfg.steps:
-                    now = time.perf_counter()
-                    n_steps = len(window)
-                    rays_per_s = n_steps * cfg.rays_per_step * info.world_size / max(now - t_last, 1e-9)
-                    t_last = now
-                    rec = dict(
-                        step=done,
-                        loss=float(np.mean([w[0] for w in window])),
-                        psnr=float(np.mean([w[1] for w in window])),
-                        lr_omega=opt.param_groups[0]["lr"],
-                        lr_phi=opt.param_groups[1]["lr"],
-                        rays_per_s=rays_per_s,
-                    )
-                    if depth_window:
-                        rec["depth_l1_mm"] = float(np.mean(depth_window))
-                    if info.is_main:
-                        run.log_metrics(rec)
-                    progress.update(done, loss=rec["loss"], psnr=rec["psnr"], rays_s=round(rays_per_s))
-                if evalset is not None and (done % cfg.eval_every == 0 or done == cfg.steps):
-                    last_eval = evalset.evaluate(step_module, val_views, device, precision)
-                    if last_eval.novel_psnr is not None:
-                        run.log_metrics(
-                            dict(
-                                step=done,
-                                heldout_psnr=last_eval.novel_psnr,
-                                heldout_same_view_psnr=last_eval.same_view_psnr,
-                                baseline_psnr=evalset.baseline_psnr,
-                                heldout_depth_mae_mm=last_eval.depth_mae_mm,
-                                heldout_object_depth_mae_mm=last_eval.object_depth_mae_mm,
-                            )
-                        )
-                        obj_mae = last_eval.object_depth_mae_mm
-                        progress.log(
-                            f"step {done}: held-out PSNR {last_eval.novel_psnr:.2f} dB "
-                            f"(same view {last_eval.same_view_psnr:.2f}), mean-image baseline "
-                            f"{evalset.baseline_psnr:.2f} dB; depth MAE {last_eval.depth_mae_mm:.1f} mm "
-                            f"(objects {'n/a' if obj_mae is None else f'{obj_mae:.1f}'} mm)"
-                        )
-                if info.is_main and (done % cfg.checkpoint_every == 0 or done == cfg.steps):
-                    run.save_checkpoint(
-                        done,
-                        {"step": done, "model": model.state_dict(), "optimizer": opt.state_dict(), "fingerprint": fp},
-                    )
-        seconds = time.perf_counter() - t_loop
-        metrics = BackboneMetrics(
-            steps=cfg.steps,
-            final_loss=float(np.mean([w[0] for w in window])) if window else float("nan"),
-            train_psnr=float(np.mean([w[1] for w in window])) if window else float("nan"),
-            heldout_psnr=last_eval.novel_psnr,
-            heldout_same_view_psnr=last_eval.same_view_psnr,
-            heldout_depth_mae_mm=last_eval.depth_mae_mm,
-            heldout_object_depth_mae_mm=last_eval.object_depth_mae_mm,
-            baseline_psnr=evalset.baseline_psnr if evalset is not None else None,
-            heldout_scenes=min(len(val_idx), cfg.eval_scenes),
-            train_scenes=len(train_idx),
-            seconds=seconds,
-            rays_per_s=rays_per_s,
-        )
-        manifest = BackboneManifest(
-            fingerprint=fp,
-            datasets=inputs,
-            val_datasets=val_inputs,
-            heldout=heldout,
-            workspace_low=tuple(float(v) for v in low),
-            workspace_high=tuple(float(v) for v in high),
-            config=cfg,
-            code_version=__version__,
-            vit_init=vit,
-            world_size=info.world_size,
-            device=str(device),
-            metrics=metrics,
-        )
-        sr.finish(manifest, model.state_dict(), metadata={"fingerprint": fp, "kind": "backbone"})
-        ddp.barrier(info)
-        return manifest
-
+    setup = _Setup(
+        req, cfg, device, info, precision, datasets, val_datasets, inputs, val_inputs, low, high, model, vit, caught, fp
+    )
     return run_stage(
         req.out or default_out([d.ref for d in datasets], req.preset_name or cfg.preset),
         fp,
         kind="backbone",
         manifest=BackboneManifest,
         done="trained",
-        body=train,
+        body=lambda sr: _train(sr, setup),
         describe=summary,
         force=req.force,
         resume=req.resume,
         main=info.is_main,
         share=lambda action: ddp.broadcast_object(action, info),  # every process follows the main one's decision
+    )
+
+
+def _data(s: _Setup) -> _Data:
+    cfg = s.cfg
+    views = load_views(s.datasets)
+    if s.val_datasets:
+        train_idx = np.arange(len(views))
+        val_views = load_views(s.val_datasets)
+        val_idx, heldout = np.arange(len(val_views)), "all scenes of --val-data"
+    else:
+        train_idx, val_idx = heldout_split(views, cfg.val_scenes)
+        val_views, heldout = views, f"the last whole episodes of the training data ({len(val_idx)} scenes)"
+    mean_image = views.rgb[train_idx].astype(np.float32).mean(axis=0) / 255.0  # (V, H, W, 3) per camera
+    evalset = HeldoutSet(val_views, val_idx, cfg, *s.box, mean_image) if s.info.is_main else None
+    return _Data(views, train_idx, val_views, val_idx, heldout, evalset)
+
+
+def _train(sr: StageRun, s: _Setup) -> BackboneManifest:
+    run, status = sr.run, sr.action
+    cfg, info, device, model = s.cfg, s.info, s.device, s.model
+    data = _data(s)
+    model.to(device).train()
+    step_module = RenderStep(model, cfg.render)
+    trained = ddp.wrap(step_module, info, device)
+    enc_params = [p for p in model.encoder.parameters() if p.requires_grad]
+    opt = torch.optim.Adam([{"params": enc_params, "lr": 0.0}, {"params": list(model.mlp.parameters()), "lr": 0.0}])
+
+    def restore(ckpt: dict[str, Any]) -> int:
+        model.load_state_dict(ckpt["model"])
+        opt.load_state_dict(ckpt["optimizer"])
+        return int(ckpt["step"])
+
+    start, _ = sr.resume_from(restore, cfg.steps)
+    window = _Window(cfg.log_every)
+    t_loop = time.perf_counter()
+    t_last = t_loop
+    with TrainingProgress(cfg.steps, "pretrain", plain=s.req.plain) as progress:
+        if info.is_main:
+            for w in s.vit_warnings:
+                progress.log(f"warning: {w.message}")
+            progress.log(f"{status} run in {run.path}: {len(data.train_idx)} train scenes, held out: {data.heldout}")
+            progress.log(s.precision.log_line("pretrain"))
+        for step in range(start, cfg.steps):
+            _step(s, trained, opt, data, step, run, window)
+            done = step + 1
+            if done % cfg.log_every == 0 or done == cfg.steps:
+                t_last = _log_window(s, opt, done, window, t_last, run, progress)
+            if data.evalset is not None and (done % cfg.eval_every == 0 or done == cfg.steps):
+                window.last_eval = _evaluate(s, data, step_module, done, run, progress)
+            if info.is_main and (done % cfg.checkpoint_every == 0 or done == cfg.steps):
+                state = {"step": done, "model": model.state_dict(), "optimizer": opt.state_dict(), "fingerprint": s.fp}
+                run.save_checkpoint(done, state)
+    manifest = _manifest(s, data, window, time.perf_counter() - t_loop)
+    sr.finish(manifest, model.state_dict(), metadata={"fingerprint": s.fp, "kind": "backbone"})
+    ddp.barrier(info)
+    return manifest
+
+
+def _step(s: _Setup, trained, opt: torch.optim.Optimizer, data: _Data, step: int, run, window: _Window) -> None:
+    """One optimiser step on this process's batch; a non-finite loss (mean over processes) ends the run."""
+    cfg, info, device = s.cfg, s.info, s.device
+    _set_lr(opt, cfg, step)
+    batch, gt, gen, depth_target = _draw(data.views, data.train_idx, cfg, step, info.rank, *s.box, device)
+    with s.precision.autocast(device):
+        out = trained(**batch, perturb=True, generator=gen)
+    mse_c = F.mse_loss(out.rgb_coarse.float(), gt)
+    mse_f = F.mse_loss(out.rgb_fine.float(), gt)
+    loss = mse_c + mse_f
+    if depth_target is not None:
+        l1 = depth_l1(out, depth_target)
+        loss = loss + cfg.depth_weight * l1
+        window.depth.append(float(ddp.mean_over_ranks(l1.detach(), info)) / 2 * 1000.0)  # mm per render
+        window.depth = window.depth[-window.size :]
+    mean_loss = ddp.mean_over_ranks(loss.detach(), info)
+    if not torch.isfinite(mean_loss):
+        last = run.latest_checkpoint_path()
+        raise TrainingDivergedError(
+            f"pretrain loss became {mean_loss.item()} at step {step}",
+            hint=f"last good checkpoint: {last}; lower --lr-omega/--lr-phi, then --resume"
+            if last is not None
+            else "no checkpoint was written yet; lower --lr-omega/--lr-phi and run again",
+        )
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    window.steps.append((float(mean_loss), psnr(float(ddp.mean_over_ranks(mse_f.detach(), info)))))
+    window.steps = window.steps[-window.size :]
+
+
+def _log_window(s: _Setup, opt, done: int, window: _Window, t_last: float, run, progress) -> float:
+    """A metrics line of the window's means (on the main process) and the progress; returns its time."""
+    now = time.perf_counter()
+    window.rays_per_s = len(window.steps) * s.cfg.rays_per_step * s.info.world_size / max(now - t_last, 1e-9)
+    rec = dict(
+        step=done,
+        loss=float(np.mean([w[0] for w in window.steps])),
+        psnr=float(np.mean([w[1] for w in window.steps])),
+        lr_omega=opt.param_groups[0]["lr"],
+        lr_phi=opt.param_groups[1]["lr"],
+        rays_per_s=window.rays_per_s,
+    )
+    if window.depth:
+        rec["depth_l1_mm"] = float(np.mean(window.depth))
+    if s.info.is_main:
+        run.log_metrics(rec)
+    progress.update(done, loss=rec["loss"], psnr=rec["psnr"], rays_s=round(window.rays_per_s))
+    return now
+
+
+def _evaluate(s: _Setup, data: _Data, step_module: RenderStep, done: int, run, progress) -> EvalResult:
+    """The held-out evaluation after step ``done``: a metrics line and a log line."""
+    evalset = data.evalset
+    result = evalset.evaluate(step_module, data.val_views, s.device, s.precision)
+    if result.novel_psnr is not None:
+        run.log_metrics(
+            dict(
+                step=done,
+                heldout_psnr=result.novel_psnr,
+                heldout_same_view_psnr=result.same_view_psnr,
+                baseline_psnr=evalset.baseline_psnr,
+                heldout_depth_mae_mm=result.depth_mae_mm,
+                heldout_object_depth_mae_mm=result.object_depth_mae_mm,
+            )
+        )
+        obj_mae = result.object_depth_mae_mm
+        progress.log(
+            f"step {done}: held-out PSNR {result.novel_psnr:.2f} dB "
+            f"(same view {result.same_view_psnr:.2f}), mean-image baseline "
+            f"{evalset.baseline_psnr:.2f} dB; depth MAE {result.depth_mae_mm:.1f} mm "
+            f"(objects {'n/a' if obj_mae is None else f'{obj_mae:.1f}'} mm)"
+        )
+    return result
+
+
+def _manifest(s: _Setup, data: _Data, window: _Window, seconds: float) -> BackboneManifest:
+    cfg, last_eval, steps = s.cfg, window.last_eval, window.steps
+    metrics = BackboneMetrics(
+        steps=cfg.steps,
+        final_loss=float(np.mean([w[0] for w in steps])) if steps else float("nan"),
+        train_psnr=float(np.mean([w[1] for w in steps])) if steps else float("nan"),
+        heldout_psnr=last_eval.novel_psnr,
+        heldout_same_view_psnr=last_eval.same_view_psnr,
+        heldout_depth_mae_mm=last_eval.depth_mae_mm,
+        heldout_object_depth_mae_mm=last_eval.object_depth_mae_mm,
+        baseline_psnr=data.evalset.baseline_psnr if data.evalset is not None else None,
+        heldout_scenes=min(len(data.val_idx), cfg.eval_scenes),
+        train_scenes=len(data.train_idx),
+        seconds=seconds,
+        rays_per_s=window.rays_per_s,
+    )
+    return BackboneManifest(
+        fingerprint=s.fp,
+        datasets=s.inputs,
+        val_datasets=s.val_inputs,
+        heldout=data.heldout,
+        workspace_low=tuple(float(v) for v in s.low),
+        workspace_high=tuple(float(v) for v in s.high),
+        config=cfg,
+        code_version=__version__,
+        vit_init=s.vit,
+        world_size=s.info.world_size,
+        device=str(s.device),
+        metrics=metrics,
     )
