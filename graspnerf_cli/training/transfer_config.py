@@ -8,12 +8,18 @@ with ``--override key=value``; the resolved config is stored in the run's manife
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ..common.atomic import fingerprint as json_fingerprint
+from ..common.errors import UsageError, ValidationError
 from ..common.overrides import resolve_preset
+from ..model.config import ModelConfig
 from ..model.grasp_head import GraspHeadConfig
+
+if TYPE_CHECKING:
+    from ..model.vit_weights import VitInit
 
 PresetName = Literal["smoke", "cpu", "paper"]
 
@@ -219,3 +225,60 @@ def resolve_transfer_config(
         TransferConfig, PRESETS, preset, base=base, config_file=config_file, overrides=overrides,
         what="transfer", example="epochs=10",
     )  # fmt: skip
+
+
+def check_backbone_agrees(model: ModelConfig, joint_model: dict[str, Any], backbone: Path) -> None:
+    """A preset's joint_model (its Ω, Φ shapes) must describe the backbone run's model, or the preset's
+    other choices were made for another network."""
+    have = model.model_dump(mode="json")
+    for key, value in joint_model.items():
+        if key not in have:
+            raise UsageError(f"joint_model key '{key}' is not a model field", hint=f"use one of {', '.join(have)}")
+        want = list(value) if isinstance(value, tuple) else value
+        if have[key] != want:
+            raise UsageError(
+                f"the preset's joint_model.{key}={value!r} does not match backbone {backbone} ({key}={have[key]!r})",
+                hint="pretrain with the matching pretrain preset (cpu-fused for transfer --preset cpu-fused), "
+                "or use --backbone none",
+            )
+
+
+def joint_model_config(
+    preset: str, image_size: tuple[int, int], overrides: dict[str, Any] | None = None
+) -> ModelConfig:
+    """Ω, Φ shapes for the no-NeRF baseline: those the pretrain preset of the same name would use,
+    with the transfer config's ``joint_model`` overrides, at the dataset's image size."""
+    from .presets import resolve_config
+
+    data = {**resolve_config(preset).model.model_dump(), **(overrides or {})}
+    data["image_size"] = tuple(image_size)
+    try:
+        return ModelConfig.model_validate(data)
+    except Exception as exc:  # pydantic: image size not divisible by 16
+        raise ValidationError(
+            f"no-NeRF model (joint_model {overrides or {}}) at image size {image_size}: {exc}"
+        ) from exc
+
+
+def grasp_model_fingerprint(
+    cfg: TransferConfig,
+    backbone: str | None,
+    vit_init: VitInit | None,
+    model: ModelConfig,
+    data: str,
+    val_data: str | None,
+) -> str:
+    """A grasp-model run's skip key: its config as fingerprints see it, the backbone run's fingerprint, the
+    ViT init, Ω's and Φ's shapes and the training (and --val-data) datasets' fingerprints. No code version:
+    a release keeps every trained model's fingerprint."""
+    return json_fingerprint(
+        {
+            "kind": "grasp_model",
+            "config": cfg.fingerprint_dump(),
+            "backbone": backbone,
+            "vit_init": vit_init.model_dump(mode="json") if vit_init else None,
+            "model": model.model_dump(mode="json"),
+            "data": data,
+            "val_data": val_data,
+        }
+    )
