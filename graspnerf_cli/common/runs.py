@@ -22,14 +22,12 @@ from pydantic import ValidationError as PydanticValidationError
 from .atomic import (
     atomic_path,
     ensure_writable_dir,
-    sha256_file,
     write_bytes_atomic,
     write_json_atomic,
     write_text_atomic,
 )
 from .errors import (
     CheckpointError,
-    DataCorruptionError,
     StorageError,
     UsageError,
     ValidationError,
@@ -39,6 +37,7 @@ from .errors import (
 from .locks import LOCK_NAME, FolderLock
 from .run_kinds import stage_of
 from .run_manifest import RunManifest, schema_version_problem
+from .weights import HASH_SUFFIX, check_hash, hash_path, load_safetensors, safetensors_bytes, write_hash
 
 MANIFEST = "manifest.json"
 RUNS_ENV = "GRASPNERF_RUNS"
@@ -56,7 +55,6 @@ RUN_MARKER = ".graspnerf-run.json"  # written when a stage starts a fresh run: {
 # writing and renaming it leaves one behind, in a folder that held nothing else (it was just cleared).
 _MARKER_TMP = re.compile(r"\." + re.escape(RUN_MARKER) + r"\.[A-Za-z0-9_]+\.tmp")
 WEIGHTS = "weights.safetensors"
-HASH_SUFFIX = ".sha256"  # beside weights and each checkpoint: the sha256 of its bytes, checked on load
 METRICS = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
 # The finished items of a stage that continues where it stopped (evaluate: one line per scene; common/journal.py).
@@ -386,31 +384,6 @@ class RunDir:
         write_text_atomic(self.manifest_path, manifest.model_dump_json(indent=2) + "\n")
 
 
-def hash_path(path: Path) -> Path:
-    return path.with_name(path.name + HASH_SUFFIX)
-
-
-def write_hash(path: Path) -> None:
-    """Record the sha256 of a weights or checkpoint file beside it (after the file itself is in place)."""
-    write_text_atomic(hash_path(path), sha256_file(path) + "\n")
-
-
-def check_hash(path: Path, hint: str) -> None:
-    """A file whose recorded sha256 (`write_hash`) differs from its bytes is corrupt data (exit 3). Files
-    written before hashes were recorded have none and are read as they are."""
-    recorded = hash_path(path)
-    if not recorded.is_file() or not path.is_file():
-        return
-    try:
-        want = recorded.read_text(encoding="utf-8").strip()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataCorruptionError(f"cannot read {recorded}: {exc}", hint=hint) from exc
-    if sha256_file(path) != want:
-        raise DataCorruptionError(
-            f"{path} does not match the sha256 recorded when it was written ({recorded.name})", hint=hint
-        )
-
-
 def resume_checkpoint(
     run: RunDir,
     fingerprint: str,
@@ -463,47 +436,3 @@ def run_path(base: Path, name: str) -> Path:
     if name in ("", ".", "..") or "/" in name or "\\" in name or "\0" in name or len(name) > 255:
         raise UsageError(f"cannot build an output folder name from {name[:80]!r}", hint="pass --out explicitly")
     return Path(base) / name
-
-
-def safetensors_bytes(tensors: dict[str, Any], metadata: dict[str, str] | None = None) -> bytes:
-    """The safetensors file of ``tensors``, byte-reproducible: safetensors writes its JSON header (the
-    metadata in particular) in hash-map order, so the header is rewritten with sorted keys, padded with
-    spaces to a multiple of 8 bytes as the format asks. Tensor offsets are relative to the data, so they
-    do not change."""
-    import struct
-
-    from safetensors.torch import save
-
-    raw = save(tensors, metadata=dict(sorted((metadata or {}).items())) or None)
-    (n,) = struct.unpack("<Q", raw[:8])
-    header = json.loads(raw[8 : 8 + n])
-    text = json.dumps(header, sort_keys=True, separators=(",", ":")).encode("utf-8")
-    text += b" " * (-len(text) % 8)
-    return struct.pack("<Q", len(text)) + text + raw[8 + n :]
-
-
-def load_safetensors(path: Path) -> dict[str, Any]:
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
-
-    try:
-        tensors = load_file(str(path))
-    except FileNotFoundError as exc:
-        raise UsageError(f"weights file {path} does not exist") from exc
-    except (SafetensorError, OSError) as exc:
-        raise ValidationError(f"weights file {path} is corrupt: {exc}") from exc
-    check_finite(tensors, f"weights file {path}")
-    return tensors
-
-
-def check_finite(tensors: dict[str, Any], where: str) -> None:
-    """DataCorruptionError (exit 3) naming the first floating-point tensor that holds NaN or an infinity:
-    a model with such weights gives NaN scores (or crashes in grid_sample) instead of failing."""
-    import torch
-
-    for name, t in tensors.items():
-        if torch.is_tensor(t) and t.is_floating_point() and not bool(torch.isfinite(t).all()):
-            raise DataCorruptionError(
-                f"{where}: tensor {name!r} holds NaN or infinite values",
-                hint="the file was damaged or written by a diverged run; re-run the stage that wrote it",
-            )
