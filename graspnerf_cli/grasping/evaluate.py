@@ -288,27 +288,13 @@ class _EvalJob:
     _state: Any = field(default=None, init=False)  # the journal a resumed run continues (`_kept`)
 
     def run(self, sr: StageRun) -> EvalManifest:
-        import torch
-
         from ..inference.load import load_grasp_model
         from ..training import ddp
 
         ds, info_ds, chosen, cfg, dev, info, log = (
             self.ds, self.info_ds, self.chosen, self.cfg, self.dev, self.info, self.log
         )  # fmt: skip
-        out = sr.run.path
-        # Ground truth first: a dataset without top faces fails before any optimisation.
-        quads = {}
-        for i in chosen:
-            q = scene_quads(ds[i])
-            if q.shape[0] == 0:
-                raise ValidationError(
-                    f"dataset {info_ds.ref} scene {i} has no ground-truth top faces",
-                    hint="evaluate needs a labelled test dataset written by gen-scenes",
-                )
-            quads[i] = q
-        if info_ds.split != "test" and info.is_main:
-            log(f"evaluate: note: {info_ds.ref} is a '{info_ds.split}' split; the paper evaluates on test splits")
+        quads = self._ground_truth()
         model, _ = load_grasp_model(Path(self.model_dir), dev)
         check_views(cfg, ds[chosen[0]].rgb.shape[0], f"dataset {info_ds.ref}")
         # One process keeps every finished scene in the journal and continues after the last one on a re-run;
@@ -326,9 +312,44 @@ class _EvalJob:
             if not mine:
                 log(f"evaluate: rank {info.rank} is idle: {len(chosen)} scenes for {info.world_size} ranks")
         t0 = time.perf_counter()
+        results = self._optimise(model, mine, quads, journal, len(kept))
+        gathered = ddp.gather_objects(results, info)
+        if not info.is_main:
+            ddp.barrier(info)
+            return sr.run.load_manifest(EvalManifest)  # type: ignore[return-value]
+        manifest = self._manifest(sr, gathered, kept, t0)
+        sr.finish(manifest)
+        sr.run.journal_path.unlink(missing_ok=True)  # the run is complete: results.jsonl holds every scene
+        ddp.barrier(info)
+        return manifest
+
+    def _ground_truth(self) -> dict[int, Any]:
+        """Every chosen scene's top faces, first: a dataset without them fails before any optimisation."""
+        quads = {}
+        for i in self.chosen:
+            q = scene_quads(self.ds[i])
+            if q.shape[0] == 0:
+                raise ValidationError(
+                    f"dataset {self.info_ds.ref} scene {i} has no ground-truth top faces",
+                    hint="evaluate needs a labelled test dataset written by gen-scenes",
+                )
+            quads[i] = q
+        if self.info_ds.split != "test" and self.info.is_main:
+            self.log(
+                f"evaluate: note: {self.info_ds.ref} is a '{self.info_ds.split}' split; "
+                "the paper evaluates on test splits"
+            )
+        return quads
+
+    def _optimise(
+        self, model: Any, mine: list[int], quads: dict[int, Any], journal: Journal | None, done: int
+    ) -> list[tuple[SceneResult, float]]:
+        """Optimise on this process's scenes, each finished one journaled (one process); (result, seconds) each."""
+        import torch
+
+        ds, cfg, dev, log = self.ds, self.cfg, self.dev, self.log
         results: list[tuple[SceneResult, float]] = []
         last = cfg.record[-1]
-        done = len(kept)
         try:
             with TrainingProgress(len(mine), "evaluate", plain=not self.progress or None) as bar:
                 say = log if bar.plain else bar.log
@@ -364,16 +385,17 @@ class _EvalJob:
                 journal.close()
                 state = read_journal(journal.path, "eval")  # what is on disk, whenever the signal came
                 kept_now = len(state.entries) if state else 0
-                log(f"evaluate: interrupted; {kept_now} of {len(chosen)} scenes kept in {journal.path}")
+                log(f"evaluate: interrupted; {kept_now} of {len(self.chosen)} scenes kept in {journal.path}")
             raise
         finally:
             if journal is not None:
                 journal.close()
-        gathered = ddp.gather_objects(results, info)
-        if not info.is_main:
-            ddp.barrier(info)
-            return sr.run.load_manifest(EvalManifest)  # type: ignore[return-value]
-        order = {s: k for k, s in enumerate(chosen)}
+        return results
+
+    def _manifest(self, sr: StageRun, gathered: list, kept: dict, t0: float) -> EvalManifest:
+        """results.jsonl and timings in scene order (the kept scenes as the journal wrote them), and the manifest."""
+        cfg, out = self.cfg, sr.run.path
+        order = {s: k for k, s in enumerate(self.chosen)}
         lines = {r.scene: (r.model_dump_json(), sec) for part in gathered for r, sec in part}
         lines.update({i: (raw, sec) for i, (_, raw, sec) in kept.items()})  # kept scenes: the journal's bytes
         scene_results = {r.scene: r for part in gathered for r, _ in part} | {i: r for i, (r, _, _) in kept.items()}
@@ -384,28 +406,24 @@ class _EvalJob:
         )
         write_text_atomic(out / RESULTS_FILE, "".join(lines[i][0] + "\n" for i in ordered))
         ordered_results = [scene_results[i] for i in ordered]
-        manifest = EvalManifest(
+        return EvalManifest(
             graspnerf_version=__version__,
             fingerprint=sr.fingerprint,
             created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
             model=self.lineage,
-            dataset=info_ds,
-            task_label=info_ds.label,
+            dataset=self.info_ds,
+            task_label=self.info_ds.label,
             method=cfg.method,
             views=cfg.views,
             preset=self.preset,
             config=cfg,
-            scenes=chosen,
+            scenes=self.chosen,
             summary=summarise(ordered_results, cfg, seconds),
-            device=str(dev),
+            device=str(self.dev),
             precision_reason=self.precision.reason,
-            world_size=info.world_size,
+            world_size=self.info.world_size,
             wall_time_s=time.perf_counter() - t0,
         )
-        sr.finish(manifest)
-        sr.run.journal_path.unlink(missing_ok=True)  # the run is complete: results.jsonl holds every scene
-        ddp.barrier(info)
-        return manifest
 
     def _kept(self, sr: StageRun) -> dict[int, tuple[SceneResult, str, float]]:
         """The scenes a resumed run keeps from its journal, by index: (result, its exact line, seconds).
