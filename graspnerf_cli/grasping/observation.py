@@ -276,6 +276,37 @@ def load_observation(
     Several image files need the camera file's ``images`` names unless ``assume_order`` (the order
     given is the cameras'); images of another size than K's are refused unless ``rescale_k`` (K is
     scaled to them). Then the checks of `observation_checks` run on the images as given."""
+    images, cam_path = _observation_files(files)
+    data = _read_cameras(cam_path)
+    rgb, images = _observation_rgb(images, data, cam_path, assume_order)
+    v = rgb.shape[0]
+    _check_pose_fields(data, cam_path)
+    K = _intrinsics(data, v, cam_path)
+    _check_intrinsics(K, cam_path)
+    K = check_k_for_images(
+        K, rgb.shape[1:3], str(cam_path), k_sizes=_k_sizes(data, v, cam_path), rescale_k=rescale_k, log=log
+    )
+    E = _world_to_camera(_check_shape("poses", data["poses"], (v, 4, 4), cam_path), data["extrinsics"], cam_path)
+    if "distortion" in data:
+        rgb = _undistort(rgb, K, data["distortion"], cam_path, log)
+    ws = _workspace(data, cam_path)
+    if ws is not None:
+        check_sees_workspace(K, E, rgb.shape[1:3], ws, convention=data["extrinsics"])
+        names = [f.name for f in images] or [f"view {i + 1}" for i in range(v)]
+        check_views_agree(rgb, K, E, ws, names, log=log)
+    if image_size is not None and tuple(rgb.shape[1:3]) != tuple(image_size):
+        H, W = rgb.shape[1:3]
+        rgb, K = _resize(rgb, K, image_size)
+        if log is not None:
+            log(
+                f"observation: resized {v} image(s) from {W}x{H} to the model's {image_size[1]}x{image_size[0]} px, K scaled to match"
+            )
+    sources = tuple(str(f) for f in images) or (str(cam_path),)
+    return Observation(rgb=rgb, intrinsics=K, extrinsics=E, workspace=ws, sources=sources)
+
+
+def _observation_files(files: list[Path]) -> tuple[list[Path], Path]:
+    """The image files and the one camera file of ``--observation``."""
     files = expand_observation(files)
     for f in files:
         if not f.is_file():
@@ -292,8 +323,14 @@ def load_observation(
             f"--observation needs exactly one camera file (.json or .npz), got {len(cams)}",
             hint="give K and extrinsics for every image",
         )
-    cam_path = cams[0]
-    data = _read_cameras(cam_path)
+    return images, cams[0]
+
+
+def _observation_rgb(
+    images: list[Path], data: dict, cam_path: Path, assume_order: bool
+) -> tuple[np.ndarray, list[Path]]:
+    """(V, H, W, 3) uint8 from the image files, in the camera file's order ('images'), or its 'rgb' array;
+    and the image files in that order."""
     if images and "images" in data:
         images = _order_images(images, data["images"], cam_path)
     elif len(images) > 1 and not assume_order:
@@ -315,7 +352,11 @@ def load_observation(
             raise ValidationError(f"{cam_path}: field 'rgb' must be (V, H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
     else:
         raise UsageError("--observation gave no images", hint="add PNG/JPG files or an 'rgb' array to the .npz")
-    v = rgb.shape[0]
+    return rgb, images
+
+
+def _check_pose_fields(data: dict, cam_path: Path) -> None:
+    """'extrinsics' (the convention's name) and 'poses' (the matrices) are both there."""
     if "extrinsics" in data and not isinstance(data["extrinsics"], str):
         raise ValidationError(
             f"{cam_path}: field 'extrinsics' must be \"world_to_camera\" or \"camera_to_world\"; the matrices go in 'poses'",
@@ -327,57 +368,49 @@ def load_observation(
     ):
         if key not in data:
             raise ValidationError(f"{cam_path}: field '{key}' is missing", hint=hint)
-    K = _intrinsics(data, v, cam_path)
-    _check_intrinsics(K, cam_path)
-    K = check_k_for_images(
-        K, rgb.shape[1:3], str(cam_path), k_sizes=_k_sizes(data, v, cam_path), rescale_k=rescale_k, log=log
-    )
-    E = _world_to_camera(_check_shape("poses", data["poses"], (v, 4, 4), cam_path), data["extrinsics"], cam_path)
-    if "distortion" in data:
-        import cv2
 
-        try:
-            D = np.asarray(data["distortion"], dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValidationError(f"{cam_path}: field 'distortion' must be a list of numbers per camera") from exc
-        if D.ndim == 1 and D.size % v == 0:
-            D = D.reshape(v, -1)
-        if D.ndim != 2 or D.shape[0] != v or D.shape[1] not in OPENCV_DISTORTION_SIZES:
-            raise ValidationError(
-                f"{cam_path}: field 'distortion' has shape {list(D.shape)}, expected [{v}, N]",
-                hint="N = 4, 5, 8, 12 or 14 OpenCV coefficients per camera (k1 k2 p1 p2 [k3 ...])",
-            )
-        if not np.all(np.isfinite(D)):
-            raise ValidationError(f"{cam_path}: field 'distortion' holds NaN or infinite values")
-        rgb = np.stack([cv2.undistort(rgb[i], K[i], D[i]) for i in range(v)])
-        if log is not None:
-            log(f"observation: undistorted {v} image(s) with the camera file's distortion coefficients")
-    ws = None
-    if "workspace" in data:
-        w = np.asarray(data["workspace"], dtype=np.float64)
-        if w.shape != (2, 3) or not np.all(np.isfinite(w)) or not np.all(w[1] > w[0]):
-            raise ValidationError(f"{cam_path}: field 'workspace' must be finite with low < high in x, y and z")
-        ext = w[1] - w[0]
-        if ext.max() > MAX_WORKSPACE_M or ext.min() < MIN_WORKSPACE_M:
-            raise ValidationError(
-                f"{cam_path}: workspace extent {ext.round(4).tolist()} m is not a tabletop box "
-                f"({MIN_WORKSPACE_M}-{MAX_WORKSPACE_M} m per side)",
-                hint="the workspace is in metres, in the world frame",
-            )
-        ws = (w[0], w[1])
-    if ws is not None:
-        check_sees_workspace(K, E, rgb.shape[1:3], ws, convention=data["extrinsics"])
-        names = [f.name for f in images] or [f"view {i + 1}" for i in range(v)]
-        check_views_agree(rgb, K, E, ws, names, log=log)
-    if image_size is not None and tuple(rgb.shape[1:3]) != tuple(image_size):
-        H, W = rgb.shape[1:3]
-        rgb, K = _resize(rgb, K, image_size)
-        if log is not None:
-            log(
-                f"observation: resized {v} image(s) from {W}x{H} to the model's {image_size[1]}x{image_size[0]} px, K scaled to match"
-            )
-    sources = tuple(str(f) for f in images) or (str(cam_path),)
-    return Observation(rgb=rgb, intrinsics=K, extrinsics=E, workspace=ws, sources=sources)
+
+def _undistort(
+    rgb: np.ndarray, K: np.ndarray, distortion: object, cam_path: Path, log: Callable[[str], None] | None
+) -> np.ndarray:
+    """The images undistorted with the camera file's OpenCV coefficients (one row per camera)."""
+    import cv2
+
+    v = rgb.shape[0]
+    try:
+        D = np.asarray(distortion, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"{cam_path}: field 'distortion' must be a list of numbers per camera") from exc
+    if D.ndim == 1 and D.size % v == 0:
+        D = D.reshape(v, -1)
+    if D.ndim != 2 or D.shape[0] != v or D.shape[1] not in OPENCV_DISTORTION_SIZES:
+        raise ValidationError(
+            f"{cam_path}: field 'distortion' has shape {list(D.shape)}, expected [{v}, N]",
+            hint="N = 4, 5, 8, 12 or 14 OpenCV coefficients per camera (k1 k2 p1 p2 [k3 ...])",
+        )
+    if not np.all(np.isfinite(D)):
+        raise ValidationError(f"{cam_path}: field 'distortion' holds NaN or infinite values")
+    rgb = np.stack([cv2.undistort(rgb[i], K[i], D[i]) for i in range(v)])
+    if log is not None:
+        log(f"observation: undistorted {v} image(s) with the camera file's distortion coefficients")
+    return rgb
+
+
+def _workspace(data: dict, cam_path: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """The camera file's workspace box (low, high), checked to be a tabletop box; None when it gives none."""
+    if "workspace" not in data:
+        return None
+    w = np.asarray(data["workspace"], dtype=np.float64)
+    if w.shape != (2, 3) or not np.all(np.isfinite(w)) or not np.all(w[1] > w[0]):
+        raise ValidationError(f"{cam_path}: field 'workspace' must be finite with low < high in x, y and z")
+    ext = w[1] - w[0]
+    if ext.max() > MAX_WORKSPACE_M or ext.min() < MIN_WORKSPACE_M:
+        raise ValidationError(
+            f"{cam_path}: workspace extent {ext.round(4).tolist()} m is not a tabletop box "
+            f"({MIN_WORKSPACE_M}-{MAX_WORKSPACE_M} m per side)",
+            hint="the workspace is in metres, in the world frame",
+        )
+    return w[0], w[1]
 
 
 def _k_sizes(data: dict, v: int, path: Path) -> list[tuple[int, int]] | None:
