@@ -119,18 +119,7 @@ def _train(
     """The pick model's heightmaps, loop, weights and manifest (a fresh or resumed run)."""
     run, fp = sr.run, sr.fingerprint
     t0 = time.perf_counter()
-    colors, heights, labels = [], [], []
-    for i in range(n):
-        scene = ds[i]
-        if scene.grasp_object < 0:
-            raise ValidationError(
-                f"dataset {ds.ref}: scene {i} has no demonstrated grasp",
-                hint="train-baseline needs scenes with demonstrated grasps (gen-scenes writes them)",
-            )
-        hm = scene_heightmap(scene, model.grid, cfg.views)
-        colors.append(hm.color)
-        heights.append(hm.height)
-        labels.append(label_cell(model.grid, scene.grasp_x))
+    colors, heights, labels = _heightmaps(ds, model.grid, n, cfg)
     link = DatasetLink.of(ds)
     ws = ds.workspace
     fuse_s = time.perf_counter() - t0
@@ -156,26 +145,8 @@ def _train(
             bar.log(f"resuming from step {step}")
         model.train()
         while step < cfg.steps:
-            rng = np.random.default_rng([cfg.seed, step])
-            idx = rng.integers(0, n, size=cfg.batch)
-            xs, ys = [], []
-            for i in idx:
-                c, h, (r, k) = se2_augment(colors[i], heights[i], labels[i], cfg, rng)
-                xs.append(input_from(c, h, cfg))
-                ys.append(r * cols + k)
-            x = torch.as_tensor(np.stack(xs), device=dev)
-            y = torch.as_tensor(ys, device=dev, dtype=torch.long)
-            logits = model.net(x).flatten(1)
-            lo = F.cross_entropy(logits, y)
-            if not torch.isfinite(lo):
-                raise TrainingDivergedError(
-                    f"pick loss became {lo.item()} at step {step}", hint="lower --override lr=... and --resume"
-                )
-            optim.zero_grad(set_to_none=True)
-            lo.backward()
-            optim.step()
+            loss = _step(model, optim, (colors, heights, labels), cfg, step, dev)
             step += 1
-            loss = float(lo.item())
             run.log_metrics({"step": step, "loss": loss})
             bar.update(step, loss=loss)
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
@@ -190,13 +161,7 @@ def _train(
                         "wall_time_s": time.perf_counter() - t0,
                     },
                 )
-    model.eval()
-    with torch.no_grad():
-        errs = []
-        for i in range(n):
-            x = torch.as_tensor(input_from(colors[i], heights[i], cfg)[None], device=dev)
-            best = int(model.net(x).flatten(1).argmax(1).item())
-            errs.append(float(cells_to_mm(model.grid, np.array(best), np.array(labels[i][0] * cols + labels[i][1]))))
+    errs = _argmax_errors_mm(model, (colors, heights, labels), cfg, dev)
     if not math.isfinite(loss):
         loss = next((float(r["loss"]) for r in reversed(run.read_metrics()) if "loss" in r), float("nan"))
     manifest = PickModelManifest(
@@ -216,6 +181,62 @@ def _train(
         device=str(dev),
     )
     return sr.finish(manifest, model.net.state_dict(), metadata={"kind": PICK_KIND, "fingerprint": fp})  # type: ignore[return-value]
+
+
+def _heightmaps(ds: Any, grid: Any, n: int, cfg: PickConfig) -> tuple[list, list, list]:
+    """The first n scenes' fused heightmaps (colour, height) and demonstrated cells; each needs a grasp."""
+    colors, heights, labels = [], [], []
+    for i in range(n):
+        scene = ds[i]
+        if scene.grasp_object < 0:
+            raise ValidationError(
+                f"dataset {ds.ref}: scene {i} has no demonstrated grasp",
+                hint="train-baseline needs scenes with demonstrated grasps (gen-scenes writes them)",
+            )
+        hm = scene_heightmap(scene, grid, cfg.views)
+        colors.append(hm.color)
+        heights.append(hm.height)
+        labels.append(label_cell(grid, scene.grasp_x))
+    return colors, heights, labels
+
+
+def _step(model: PickModel, optim: torch.optim.Optimizer, maps: tuple, cfg: PickConfig, step: int, dev) -> float:
+    """One optimiser step on a batch of SE(2)-augmented heightmaps drawn by (seed, step); returns its loss."""
+    colors, heights, labels = maps
+    cols = model.grid.shape[1]
+    rng = np.random.default_rng([cfg.seed, step])
+    idx = rng.integers(0, len(colors), size=cfg.batch)
+    xs, ys = [], []
+    for i in idx:
+        c, h, (r, k) = se2_augment(colors[i], heights[i], labels[i], cfg, rng)
+        xs.append(input_from(c, h, cfg))
+        ys.append(r * cols + k)
+    x = torch.as_tensor(np.stack(xs), device=dev)
+    y = torch.as_tensor(ys, device=dev, dtype=torch.long)
+    logits = model.net(x).flatten(1)
+    lo = F.cross_entropy(logits, y)
+    if not torch.isfinite(lo):
+        raise TrainingDivergedError(
+            f"pick loss became {lo.item()} at step {step}", hint="lower --override lr=... and --resume"
+        )
+    optim.zero_grad(set_to_none=True)
+    lo.backward()
+    optim.step()
+    return float(lo.item())
+
+
+def _argmax_errors_mm(model: PickModel, maps: tuple, cfg: PickConfig, dev) -> list[float]:
+    """Per training heightmap, the x-y distance (mm) of the network's argmax cell to the demonstrated one."""
+    colors, heights, labels = maps
+    cols = model.grid.shape[1]
+    model.eval()
+    with torch.no_grad():
+        errs = []
+        for i in range(len(colors)):
+            x = torch.as_tensor(input_from(colors[i], heights[i], cfg)[None], device=dev)
+            best = int(model.net(x).flatten(1).argmax(1).item())
+            errs.append(float(cells_to_mm(model.grid, np.array(best), np.array(labels[i][0] * cols + labels[i][1]))))
+    return errs
 
 
 def load_pick_model(run_dir: Path, device: torch.device | str = "cpu") -> tuple[PickModel, PickModelManifest]:
