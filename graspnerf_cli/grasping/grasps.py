@@ -45,26 +45,13 @@ def optimize_grasps(
         raise UsageError("--png draws one scene", hint="give --observation, or --data with --scenes N")
     lineage = read_lineage(model_dir)
     model_link = {"path": lineage.path, "fingerprint": lineage.fingerprint}
+    obs = None
     if observation:
         obs = load_observation(
             list(observation), image_size=_model_image_size(Path(model_dir)), log=log,
             assume_order=assume_order, rescale_k=rescale_k,
         )  # fmt: skip
-        check_views(cfg, obs.views, "--observation")
-        if obs.workspace is None:
-            raise UsageError(
-                "the camera file gives no workspace", hint='add "workspace": {"low": [...], "high": [...]} to it'
-            )
-        source: dict = {"observation": list(obs.sources)}
-        # The images' bytes and the calibration decide the result, not the file names.
-        key = {
-            "rgb": hashlib.sha256(obs.rgb.tobytes()).hexdigest(),
-            "intrinsics": obs.intrinsics.tolist(),
-            "extrinsics": obs.extrinsics.tolist(),
-            "workspace": [w.tolist() for w in obs.workspace],
-        }
-    else:
-        obs = None
+        source, key = _observation_key(obs, cfg)
     ds = open_dataset(data_ref, store=store, verify_bytes=True) if data_ref is not None else None
     try:
         if ds is not None:
@@ -84,20 +71,7 @@ def optimize_grasps(
             _overlay(png, obs, ds, chosen if ds is not None else None, output)
             return output, "skip"
         model, _ = load_grasp_model(Path(model_dir), pick_device(device))
-        results = []
-        if obs is not None:
-            res = optimize_observation(
-                model, obs.rgb, obs.intrinsics, obs.extrinsics, obs.workspace, cfg, seed=cfg.seed
-            )
-            results.append(scene_grasps(None, res, cfg))
-        else:
-            for n, i in enumerate(chosen, 1):
-                sc = ds[i]
-                res = optimize_observation(
-                    model, sc.rgb, sc.intrinsics, sc.extrinsics, ds.workspace, cfg, seed=cfg.seed + i, depth=sc.depth
-                )
-                results.append(scene_grasps(i, res, cfg))
-                log(f"optimize: scene {n}/{len(chosen)} (#{i}) best x = {results[-1].best.x}")
+        results = _optimise(model, obs, ds, chosen if ds is not None else [], cfg, log)
         output = GraspsOutput(fingerprint=fp, model=model_link, source=source, config=cfg, scenes=results)
         _overlay(png, obs, ds, chosen if ds is not None else None, output)
     finally:
@@ -106,6 +80,39 @@ def optimize_grasps(
     if out is not None:
         write_output(out, output)
     return output, "fresh"
+
+
+def _observation_key(obs, cfg: OptimizeConfig) -> tuple[dict, dict]:
+    """An observation's source (its files) and what its fingerprint covers: the images' bytes and the
+    calibration decide the result, not the file names. It needs the objective's views and a workspace."""
+    check_views(cfg, obs.views, "--observation")
+    if obs.workspace is None:
+        raise UsageError(
+            "the camera file gives no workspace", hint='add "workspace": {"low": [...], "high": [...]} to it'
+        )
+    key = {
+        "rgb": hashlib.sha256(obs.rgb.tobytes()).hexdigest(),
+        "intrinsics": obs.intrinsics.tolist(),
+        "extrinsics": obs.extrinsics.tolist(),
+        "workspace": [w.tolist() for w in obs.workspace],
+    }
+    return {"observation": list(obs.sources)}, key
+
+
+def _optimise(model, obs, ds, chosen: list[int], cfg: OptimizeConfig, log: Callable[[str], None]) -> list:
+    """The grasps of the observation, or of each chosen dataset scene (seed + scene index)."""
+    if obs is not None:
+        res = optimize_observation(model, obs.rgb, obs.intrinsics, obs.extrinsics, obs.workspace, cfg, seed=cfg.seed)
+        return [scene_grasps(None, res, cfg)]
+    results = []
+    for n, i in enumerate(chosen, 1):
+        sc = ds[i]
+        res = optimize_observation(
+            model, sc.rgb, sc.intrinsics, sc.extrinsics, ds.workspace, cfg, seed=cfg.seed + i, depth=sc.depth
+        )
+        results.append(scene_grasps(i, res, cfg))
+        log(f"optimize: scene {n}/{len(chosen)} (#{i}) best x = {results[-1].best.x}")
+    return results
 
 
 def _overlay(png: Path | None, obs, ds, chosen: list[int] | None, output: GraspsOutput) -> None:
