@@ -265,21 +265,7 @@ def draw_figure(
 
     fig, axes = plt.subplots(1, 3, figsize=(17, 5.8), gridspec_kw={"width_ratios": [1.25, 1, 1]})
     ax0, ax1, ax2 = axes
-    grasp_mark = {"marker": "X", "s": 110, "c": "magenta", "edgecolors": "black", "linewidths": 0.8, "zorder": 5}
-    ax0.imshow(rgb)
-    for quad in faces:
-        uv = project_points(np.asarray(quad, dtype=np.float64), K, E)
-        ax0.add_patch(Polygon(uv, closed=True, fill=False, edgecolor="cyan", linewidth=1.2))
-    handles0 = [Line2D([], [], color="cyan", lw=2, label="top face (ground truth)")]
-    if grasp_x is not None:
-        uv = project_points(np.asarray(grasp_x, dtype=np.float64)[None], K, E)[0]
-        ax0.scatter([uv[0]], [uv[1]], **grasp_mark)
-        handles0.append(
-            Line2D([], [], marker="X", ms=10, mfc="magenta", mec="black", ls="none", label="demonstrated grasp")
-        )
-    ax0.legend(handles=handles0, loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=2, fontsize=8, frameon=False)
-    ax0.set_title("scene (front camera image)")
-    ax0.set_axis_off()
+    _draw_scene_panel(ax0, rgb, K, E, faces, grasp_x)
 
     # Top views are drawn as the front camera sees the table (it looks from +x towards the robot):
     # y grows to the right and x grows downwards, so the three panels line up.
@@ -309,7 +295,7 @@ def draw_figure(
             ax.add_patch(Polygon(yx, closed=True, fill=False, edgecolor=edge, linewidth=1.4))
         handles = [Line2D([], [], color=edge, lw=2, label="top face (ground truth)")]
         if grasp_x is not None:
-            ax.scatter([grasp_x[1]], [grasp_x[0]], **grasp_mark)
+            ax.scatter([grasp_x[1]], [grasp_x[0]], **GRASP_MARK)
             handles.append(
                 Line2D([], [], marker="X", ms=10, mfc="magenta", mec="black", ls="none", label="demonstrated grasp")
             )
@@ -325,6 +311,32 @@ def draw_figure(
         ax.set_ylabel("x (m, away from the robot)")
     fig.suptitle(f"{title}\n{THETA_NOTE}")
     _save_png(fig, path)
+
+
+GRASP_MARK = {"marker": "X", "s": 110, "c": "magenta", "edgecolors": "black", "linewidths": 0.8, "zorder": 5}
+
+
+def _draw_scene_panel(
+    ax: Any, rgb: np.ndarray, K: np.ndarray, E: np.ndarray, faces: list[np.ndarray], grasp_x: np.ndarray | None
+) -> None:
+    """The front camera's image with the top faces outlined and the demonstrated grasp, and their legend."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Polygon
+
+    ax.imshow(rgb)
+    for quad in faces:
+        uv = project_points(np.asarray(quad, dtype=np.float64), K, E)
+        ax.add_patch(Polygon(uv, closed=True, fill=False, edgecolor="cyan", linewidth=1.2))
+    handles = [Line2D([], [], color="cyan", lw=2, label="top face (ground truth)")]
+    if grasp_x is not None:
+        uv = project_points(np.asarray(grasp_x, dtype=np.float64)[None], K, E)[0]
+        ax.scatter([uv[0]], [uv[1]], **GRASP_MARK)
+        handles.append(
+            Line2D([], [], marker="X", ms=10, mfc="magenta", mec="black", ls="none", label="demonstrated grasp")
+        )
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=2, fontsize=8, frameon=False)
+    ax.set_title("scene (front camera image)")
+    ax.set_axis_off()
 
 
 def heatmap_summary(result: HeatmapResult, faces: list[np.ndarray]) -> dict[str, Any]:
