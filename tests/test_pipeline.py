@@ -29,7 +29,10 @@ def _stages(log: str) -> dict[str, str]:
 def test_quickstart_smoke_then_rerun_skips(tmp_path: Path) -> None:
     _run(tmp_path)
     report = (tmp_path / "report.md").read_text()
-    assert report.startswith("### Table 1") and "**best-success**" in report and "**lowest-from-5**" in report
+    header, _, body = report.partition("\n")
+    assert header.startswith("Report written ") and " at commit " in header  # provenance first
+    assert "### Table 1" in body and "**best-success**" in body and "**lowest-from-5**" in body
+    assert "smoke: not a result" in body  # the quickstart's smoke-preset tables say what they are
     from graspnerf_cli.reporting.seal import TITLE as SEAL_TITLE
 
     table1, _, seals = report.partition(SEAL_TITLE)
