@@ -97,6 +97,17 @@ def test_runs_list_json_and_the_env_var(tmp_path, monkeypatch) -> None:
     assert res.exit_code == 2 and "GRASPNERF_RUNS" in res.stderr
 
 
+def test_runs_list_skips_a_manifest_that_is_not_utf8(tmp_path, monkeypatch) -> None:
+    _fake_runs(tmp_path)
+    bad = tmp_path / "grasp" / "x"
+    bad.mkdir(parents=True)
+    (bad / "manifest.json").write_bytes(b"\xff\xfe{")
+    monkeypatch.setenv("GRASPNERF_RUNS", str(tmp_path))
+    res = runner.invoke(app, ["runs", "list", "--json"])
+    assert res.exit_code == 0, res.output
+    assert "grasp/x" not in [r["name"] for r in json.loads(res.stdout)]
+
+
 def test_runs_list_finds_the_pipelines_runs(tmp_path, monkeypatch) -> None:
     monkeypatch.delenv("GRASPNERF_RUNS", raising=False)
     monkeypatch.chdir(tmp_path)

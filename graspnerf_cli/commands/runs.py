@@ -48,8 +48,8 @@ def list_runs(root: Path) -> list[dict[str, Any]]:
             continue
         try:
             m = json.loads(mf.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
-            continue
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            continue  # not a manifest graspnerf wrote (unreadable, not UTF-8, not JSON): not a run to list
         row = _row(mf.parent, root, m, now) if isinstance(m, dict) else None
         if row is not None:
             rows.append(row)
