@@ -78,19 +78,11 @@ def declutter(
     log: Callable[[str], None] = print,
 ) -> StageResult:
     """Run ``episodes`` clutter-removal episodes; returns a `StageResult` ("done" or "skipped"; common/stage.py)."""
-    import pydantic
-
-    from ..data.manifest import MAX_EPISODES
     from ..data.seeds import episode_seed
     from ..sim import Simulator
     from ..sim.tasks import sample_episode
 
-    if episodes < 1 or episodes > MAX_EPISODES:
-        raise UsageError(f"--episodes must be in 1..{MAX_EPISODES}, got {episodes}")
-    if max_failures < 1:
-        raise UsageError(f"--max-failures must be at least 1, got {max_failures}")
-    if not 0 <= seed < 1 << 40:
-        raise UsageError(f"--seed must be in [0, 2^40), got {seed}")
+    _check_counts(episodes, max_failures, seed)
     oracle = method == "oracle"
     views = cfg.views
     if oracle:
@@ -99,32 +91,19 @@ def declutter(
         raise UsageError(f"--method {method} needs --model", hint="pass a grasp model run, or --method oracle")
     else:
         cfg = cfg.model_copy(update={"method": method})
-    try:
-        sim_cfg = SimConfig.for_set(object_set, image_size=tuple(image_size))
-    except pydantic.ValidationError as exc:
-        raise UsageError(f"--image-size/--set: {exc.errors()[0]['msg']}") from exc
+    sim_cfg = _sim_config(object_set, image_size)
     gripper = gripper or GripperConfig()
     lineage = None if oracle else read_lineage(Path(model_dir))
     seeds = [episode_seed("test", seed, e) for e in range(episodes)]
-    out = (
-        Path(out)
-        if out is not None
-        else default_declutter_dir(model_dir if not oracle else None, object_set, method, views)
-    )
+    out = default_declutter_dir(None if oracle else model_dir, object_set, method, views) if out is None else Path(out)
     fp = fingerprint(
         {
-            "schema": DECLUTTER_SCHEMA,
-            "model": None if lineage is None else lineage.fingerprint,
-            "method": method,
-            "views": views,
-            "set": object_set,
-            "episode_seeds": seeds,
-            "max_failures": max_failures,
-            "config": None if cfg is None else cfg.model_dump(mode="json"),
-            "sim": sim_cfg.model_dump(mode="json"),
+            "schema": DECLUTTER_SCHEMA, "model": None if lineage is None else lineage.fingerprint, "method": method,
+            "views": views, "set": object_set, "episode_seeds": seeds, "max_failures": max_failures,
+            "config": None if cfg is None else cfg.model_dump(mode="json"), "sim": sim_cfg.model_dump(mode="json"),
             "gripper": gripper.model_dump(mode="json"),
         }
-    )
+    )  # fmt: skip
     with Simulator(sim_cfg) as sim:
         choose, dev = _chooser(model_dir, cfg, sim, device)  # a model that does not fit fails here
 
@@ -132,8 +111,7 @@ def declutter(
             d = np.asarray((0.0, 0.0, -1.0) if cfg is None else cfg.direction, dtype=np.float64)
             d = d / np.linalg.norm(d)
             t_run = time.perf_counter()
-            records: list[AttemptRecord] = []
-            per_episode: list[EpisodeSummary] = []
+            records, per_episode = [], []
             for e, ep_seed in enumerate(seeds):
                 placements = sample_episode(sim_cfg, ep_seed, e)[0].placements
                 ep_records, ep_summary = _run_episode(
@@ -143,41 +121,42 @@ def declutter(
                 per_episode.append(ep_summary)
             write_text_atomic(sr.run.path / ATTEMPTS_FILE, "".join(r.model_dump_json() + "\n" for r in records))
             manifest = DeclutterManifest(
-                graspnerf_version=__version__,
-                fingerprint=fp,
-                created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                model=lineage,
-                method=method,
-                views=views,
-                preset=preset,
-                task_label=TASK_LABELS[object_set],
-                object_set=object_set,
-                seed=seed,
-                episodes=episodes,
-                episode_seeds=seeds,
-                max_failures=max_failures,
-                config=cfg,
-                sim=sim_cfg,
-                gripper=gripper,
-                summary=summarise(records, per_episode),
-                device=dev,
+                graspnerf_version=__version__, fingerprint=fp,
+                created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"), model=lineage, method=method,
+                views=views, preset=preset, task_label=TASK_LABELS[object_set], object_set=object_set, seed=seed,
+                episodes=episodes, episode_seeds=seeds, max_failures=max_failures, config=cfg, sim=sim_cfg,
+                gripper=gripper, summary=summarise(records, per_episode), device=dev,
                 wall_time_s=time.perf_counter() - t_run,
-            )
+            )  # fmt: skip
             return sr.finish(manifest)  # type: ignore[return-value]
 
+        def skipped(run) -> None:
+            log(f"declutter: {run} is up to date (same model, method, config and seeds); skipped (--force redoes it)")
+
         return run_stage(
-            out,
-            fp,
-            kind="declutter",
-            manifest=DeclutterManifest,
-            done="done",
-            body=work,
-            describe=manifest_doc,
-            force=force,
-            on_skip=lambda run: log(
-                f"declutter: {run} is up to date (same model, method, config and seeds); skipped (--force redoes it)"
-            ),
-        )
+            out, fp, kind="declutter", manifest=DeclutterManifest, done="done", body=work, describe=manifest_doc,
+            force=force, on_skip=skipped,
+        )  # fmt: skip
+
+
+def _sim_config(object_set: str, image_size: tuple[int, int]) -> SimConfig:
+    import pydantic
+
+    try:
+        return SimConfig.for_set(object_set, image_size=tuple(image_size))
+    except pydantic.ValidationError as exc:
+        raise UsageError(f"--image-size/--set: {exc.errors()[0]['msg']}") from exc
+
+
+def _check_counts(episodes: int, max_failures: int, seed: int) -> None:
+    from ..data.manifest import MAX_EPISODES
+
+    if episodes < 1 or episodes > MAX_EPISODES:
+        raise UsageError(f"--episodes must be in 1..{MAX_EPISODES}, got {episodes}")
+    if max_failures < 1:
+        raise UsageError(f"--max-failures must be at least 1, got {max_failures}")
+    if not 0 <= seed < 1 << 40:
+        raise UsageError(f"--seed must be in [0, 2^40), got {seed}")
 
 
 def _chooser(model_dir, cfg, sim, device: str):
