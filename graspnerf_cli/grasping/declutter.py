@@ -207,14 +207,14 @@ def _run_episode(sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failu
     while scene.bodies and failures < max_failures:
         t0 = time.perf_counter()
         rgb = scene.render_rgb()
-        quads = scene.all_top_faces()
+        faces = scene.object_top_faces()  # per object for the seal, joined for the errors
+        quads = np.concatenate(faces, axis=0)
         att_seed = None if cfg is None else cfg.seed + ATTEMPT_SEED_STRIDE * e + attempt
         x, score = choose(scene, rgb, att_seed)
         err = float(translation_error(x[None], quads)[0] * MM)
         flat = quads.copy()
         flat[..., 2] = 0.0
         xy_err = float(translation_error(np.array([[x[0], x[1], 0.0]]), flat)[0] * MM)
-        faces = [scene.top_faces(b) for b in scene.bodies]
         sealed = bool(seals(x[None], faces, gripper.cup_radius, reach=(gripper.overshoot, gripper.pregrasp))[0])
         t1 = time.perf_counter()
         left = len(scene.bodies)

@@ -102,9 +102,13 @@ class PhysicsScene:
         rot = np.asarray(p.getMatrixFromQuaternion(orn.tolist())).reshape(3, 3)
         return local @ rot.T + pos
 
+    def object_top_faces(self) -> list[np.ndarray]:
+        """One (F, 4, 3) array of top-face quads per object still in the scene, in ``bodies`` order."""
+        return [self.top_faces(b) for b in self.bodies]
+
     def all_top_faces(self) -> np.ndarray:
         """(Q, 4, 3) the top faces of every object still in the scene; (0, 4, 3) when it is empty."""
-        quads = [self.top_faces(b) for b in self.bodies]
+        quads = self.object_top_faces()
         return np.concatenate(quads, axis=0) if quads else np.zeros((0, 4, 3))
 
     # -- images -----------------------------------------------------------------------------------

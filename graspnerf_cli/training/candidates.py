@@ -170,15 +170,14 @@ def sample_candidates(
             side = np.where(rng.random(k_other) < 0.5, -1.0, 1.0)
             unit = np.asarray(direction, dtype=np.float64) / np.linalg.norm(direction)
             neg[n_candidates - 1 - k_other :] = np.clip(anchors + (side * dist)[:, None] * unit, low, high)
+    every = faces if other_faces is None or len(other_faces) == 0 else np.concatenate([faces, other_faces])
+    end = n_candidates - 1 - k  # the placed negatives fill the slots before the near ones, from the back
     if beside_negatives > 0:
-        end = n_candidates - 1 - k
         kb = min(beside_negatives, end)
-        every = faces if other_faces is None or len(other_faces) == 0 else np.concatenate([faces, other_faces])
         neg[end - kb : end] = beside_faces(every, kb, beside_distance, low, high, rng, above=beside_above)
+        end -= kb
     if hole_negatives > 0:
-        end = n_candidates - 1 - k - (min(beside_negatives, n_candidates - 1 - k) if beside_negatives > 0 else 0)
         kh = min(hole_negatives, end)
-        every = faces if other_faces is None or len(other_faces) == 0 else np.concatenate([faces, other_faces])
         pts, ok = over_holes(faces, every, kh, low, high, rng, above=hole_above)
         slots = neg[end - kh : end]
         slots[ok] = pts[ok]
@@ -207,6 +206,9 @@ def over_holes(
     top = float(q[..., 2].mean())
     out = np.zeros((n, 3))
     ok = np.zeros(n, dtype=bool)
+    # The quads are disjoint: when their area is their bounding box's, no draw can miss them.
+    if triangle_areas(face_triangles(q)).sum() >= np.prod(hi_xy - lo_xy) * (1 - 1e-9):
+        return out, ok
     for _ in range(tries):
         todo = np.flatnonzero(~ok)
         if len(todo) == 0:
