@@ -77,7 +77,7 @@ def _edit_manifest(store: Path, edit) -> Path:
 
 def test_manifest_of_a_newer_schema_is_rejected(copy_store):
     _edit_manifest(copy_store, lambda m: m.update(schema_version=SHARD_SCHEMA_VERSION + 1))
-    with pytest.raises(ValidationError, match=r"manifest.json: schema version 2 but this graspnerf reads 1"):
+    with pytest.raises(ValidationError, match=r"manifest.json has schema version 2, but this graspnerf reads schema version 1"):
         open_dataset("multi-B-train", copy_store)
 
 

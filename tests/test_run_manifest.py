@@ -59,7 +59,7 @@ def test_grasp_model_of_another_schema_version_exits_2(smoke_grasp_model, single
                  "--steps", "2", "--record", "2", "--out", tmp_path / "ev")  # fmt: skip
     assert res.exit_code == 2, res.output
     out = " ".join(res.output.split())
-    assert f"schema_version {version}" in out and "reads schema_version 1" in out and fix in out
+    assert f"schema version {version}," in out and "reads schema version 1" in out and fix in out
     assert "graspnerf transfer --force" in out
 
 
@@ -69,5 +69,5 @@ def test_backbone_of_another_schema_version_exits_2(smoke_backbone, single_datas
                  "--out", tmp_path / "g")  # fmt: skip
     assert res.exit_code == 2, res.output
     out = " ".join(res.output.split())
-    assert "backbone manifest has schema_version 2" in out and "reads schema_version 1" in out
+    assert "backbone manifest has schema version 2," in out and "reads schema version 1" in out
     assert "graspnerf pretrain --force" in out

@@ -2,10 +2,10 @@
 one `DatasetLink` type by which a run names a dataset it read (lineage).
 
 A manifest class declares ``kind: Literal[...]`` and ``schema_version: int = <ITS VERSION>``; the
-field's default is the version this code writes and the only one it reads. `RunDir.load_manifest`
-checks it before validating anything else, so a run written by an older or newer graspnerf fails
-with one message that names both versions and the fix (as LeRobot's version check does), instead of
-a field error somewhere inside.
+field's default is the version this code writes. `RunDir.load_manifest` checks it before validating
+anything else with `common/versions.check_version` (LeRobot's policy: an older minor is read with a
+warning, another major fails with one message that names both versions and the fix), instead of a
+field error somewhere inside.
 """
 
 from __future__ import annotations
@@ -55,15 +55,6 @@ class StageManifest(RunManifest):
     graspnerf_version: str
     fingerprint: str
     created_utc: str
-
-
-def schema_version_problem(data: dict[str, Any], model: type[RunManifest]) -> tuple[int | None, int] | None:
-    """(found, expected) when ``data``'s schema_version is not the one ``model`` reads, else None."""
-    expected = model.expected_schema_version()
-    found = data.get("schema_version")
-    if found == expected and type(found) is int:
-        return None
-    return (found if type(found) is int else None), expected
 
 
 class DatasetLink(BaseModel):

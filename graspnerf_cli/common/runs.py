@@ -36,7 +36,8 @@ from .errors import (
 )
 from .locks import LOCK_NAME, FolderLock
 from .run_kinds import stage_of
-from .run_manifest import RunManifest, schema_version_problem
+from .run_manifest import RunManifest
+from .versions import check_version
 from .weights import HASH_SUFFIX, check_hash, hash_path, load_safetensors, safetensors_bytes, write_hash
 
 MANIFEST = "manifest.json"
@@ -135,21 +136,12 @@ class RunDir:
         return data
 
     def _check_schema_version(self, data: dict[str, Any], model: type[RunManifest]) -> None:
-        problem = schema_version_problem(data, model)
-        if problem is None:
-            return
-        found, expected = problem
         kind = data.get("kind") or model.expected_kind()
-        stage = stage_of(kind)
-        rerun = f"re-run `graspnerf {stage} --force` into it (or into a new --out) to write schema version {expected}"
-        if found is not None and found > expected:
-            hint = f"it was written by a newer graspnerf: upgrade graspnerf to read it, or {rerun}"
-        else:
-            hint = f"it was written by an older graspnerf: {rerun}"
-        raise ValidationError(
-            f"{self.manifest_path}: {kind} manifest has schema_version {found if found is not None else 'missing'}, "
-            f"but this graspnerf reads schema_version {expected}",
-            hint=hint,
+        check_version(
+            data.get("schema_version"),
+            model.expected_schema_version(),
+            what=f"{self.manifest_path}: {kind} manifest",
+            rerun=f"re-run `graspnerf {stage_of(kind)} --force` into it (or into a new --out)",
         )
 
     def prepare(self, fingerprint: str, *, kind: str, force: bool, resume: bool) -> str:

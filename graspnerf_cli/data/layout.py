@@ -105,6 +105,13 @@ ATTR_INDEX = "shard_index"
 ATTR_START = "scene_start"
 ATTR_COUNT = "scene_count"
 ATTR_IMAGE_SIZE = "image_size"
+REGENERATE = "regenerate the dataset with this version of graspnerf"
+"""The fix for a dataset or shard of another schema version."""
+
+
+def shard_version(attr: object) -> object:
+    """A shard's ``schema_version`` attribute as a Python int (h5py gives a numpy integer), or as read."""
+    return int(attr) if isinstance(attr, np.integer) else attr
 
 
 def shard_name(index: int) -> str:

@@ -11,12 +11,14 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..common.atomic import fingerprint
 from ..common.errors import ValidationError
+from ..common.versions import check_version
 from ..sim import SimConfig
 from .layout import (
     IMAGE_COMPRESSION,
     IMAGE_COMPRESSION_LEVEL,
     NAME_MAX,
     NAME_PATTERN,
+    REGENERATE,
     SHARD_PATTERN,
     SHARD_SCHEMA_VERSION,
 )
@@ -185,11 +187,8 @@ def load_manifest(path: Path) -> DatasetManifest:
             f"{path}: field schema_version must be an integer, got {json.dumps(version)[:40]}",
             hint="the manifest is malformed",
         )
-    if "schema_version" in raw and version != SHARD_SCHEMA_VERSION:
-        raise ValidationError(
-            f"{path}: schema version {version} but this graspnerf reads {SHARD_SCHEMA_VERSION}",
-            hint="regenerate the dataset with this version of graspnerf",
-        )
+    if "schema_version" in raw:
+        check_version(version, SHARD_SCHEMA_VERSION, what=str(path), rerun=REGENERATE)
     try:
         return DatasetManifest.model_validate(raw)
     except pydantic.ValidationError as exc:

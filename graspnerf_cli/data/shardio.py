@@ -16,6 +16,7 @@ import numpy as np
 
 from ..common.atomic import atomic_path
 from ..common.errors import StorageError, storage_failure
+from ..common.versions import version_problem
 from .layout import (
     ATTR_COUNT,
     ATTR_FINGERPRINT,
@@ -28,6 +29,7 @@ from .layout import (
     IMAGE_COMPRESSION,
     IMAGE_COMPRESSION_LEVEL,
     SHARD_SCHEMA_VERSION,
+    shard_version,
 )
 
 
@@ -179,8 +181,8 @@ def _structure_problems(h5: h5py.File, scenes: int, image_size: tuple[int, int])
     schema = h5.attrs.get(ATTR_SCHEMA)
     if schema is None:
         problems.append(f"attribute {ATTR_SCHEMA} missing")
-    elif int(schema) != SHARD_SCHEMA_VERSION:
-        problems.append(f"schema version {int(schema)}, expected {SHARD_SCHEMA_VERSION}")
+    elif wrong := version_problem(shard_version(schema), SHARD_SCHEMA_VERSION):
+        problems.append(wrong)
     count = h5.attrs.get(ATTR_COUNT)
     if count is None or int(count) != scenes:
         problems.append(f"attribute {ATTR_COUNT} is {count}, manifest says {scenes}")
