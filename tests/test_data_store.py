@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from graspnerf_cli.common.atomic import sha256_file
-from graspnerf_cli.common.errors import UsageError
+from graspnerf_cli.common.errors import UsageError, ValidationError
 from graspnerf_cli.data import episode_seed, generate_dataset, open_dataset, resolve_ref
 from graspnerf_cli.data.manifest import MAX_EPISODES
 
@@ -183,3 +183,16 @@ def test_a_shard_without_its_hash_note_is_generated_again(tmp_path, make_generat
     done = generate_dataset(cfg, tmp_path)
     assert done.resumed_shards == 0
     assert _hashes(done.ref.path) == _hashes(generate_dataset(cfg, tmp_path / "fresh").ref.path)
+
+
+def test_a_version_slot_that_is_a_link_is_named_as_one(tmp_path, make_generation_config):
+    cfg = make_generation_config("single", 1)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (tmp_path / "store" / cfg.name).mkdir(parents=True)
+    (tmp_path / "store" / cfg.name / "v1").symlink_to(elsewhere)
+    with pytest.raises(ValidationError, match="v1 is a symbolic link, where this version's folder goes") as exc:
+        generate_dataset(cfg, tmp_path / "store")
+    assert "remove the link" in exc.value.hint
+    assert list(elsewhere.iterdir()) == []
+    assert sorted(p.name for p in (tmp_path / "store" / cfg.name).iterdir() if not p.name.startswith(".")) == ["v1"]

@@ -149,3 +149,15 @@ def test_extrinsics_convention_and_units_are_named(smoke_grasp_model, scene) -> 
     doc["poses"] = mm.tolist()
     _write_cams(scene, doc)
     _refused(_optimize(smoke_grasp_model, scene), "does not see the workspace", "poses (units: metres)")
+
+
+def test_one_focal_length_ten_percent_long_says_by_how_much(smoke_grasp_model, scene) -> None:
+    doc = _cams(scene)
+    K = np.asarray(doc["intrinsics"])
+    K[1, 0, 0] *= 1.1
+    K[1, 1, 1] *= 1.1
+    doc["intrinsics"] = K.tolist()
+    _write_cams(scene, doc)
+    line = _refused(_optimize(smoke_grasp_model, scene), "camera 2 does not see the workspace", "intrinsics (K")
+    assert "with camera 2's focal lengths" in line and "too long" in line
+    assert " 0 px" not in line and " 0.0 px" not in line

@@ -377,6 +377,12 @@ def _finish(store: Path, cfg: GenerationConfig, k: int, folder: Path) -> Dataset
     os.chmod(folder / MANIFEST_NAME, 0o644)
     (folder / PENDING_CONFIG).unlink(missing_ok=True)  # after the manifest: _pending_config reads either
     final = version_dir(store, cfg.name, k)
+    if final.is_symlink():  # before exists(): a link to a folder would read as a version written beside us
+        shutil.rmtree(folder)
+        raise ValidationError(
+            f"{final} is a symbolic link, where this version's folder goes",
+            hint="remove the link (a dataset version is a plain folder) and run gen-scenes again",
+        )
     if final.exists():  # another process finished the same version number first
         shutil.rmtree(folder)
         raise ValidationError(f"{final} appeared while writing it", hint="do not run two gen-scenes at once")

@@ -186,7 +186,10 @@ def check_sees_workspace(
         if behind:
             what = f"{behind} of the workspace's 8 corners lie behind it"
         elif outside:
-            what = f"a workspace corner projects {outside:.0f} px outside its {w}x{h} px image"
+            what = (
+                f"a workspace corner projects {outside:.1f} px beyond its {w}x{h} px image's "
+                f"{IMAGE_TOLERANCE:.0%} margin"
+            )
         else:
             what = f"the workspace spans only {span:.1%} of its image"
         other = {"world_to_camera": "camera_to_world", "camera_to_world": "world_to_camera"}.get(convention or "")
@@ -201,6 +204,9 @@ def check_sees_workspace(
                 "with K in another camera order every camera sees it",
                 "intrinsics (the camera order of K and poses)",
             )
+        elif (s := _focal_fix(K, E, image_size, corners, i)) is not None:
+            fix = f"with camera {i + 1}'s focal lengths {s:.1%} of these every camera sees it (too long?)"
+            field = "intrinsics (K, the focal lengths)"
         elif _all_see(K, _scale_translation(E, 1e-3), image_size, corners) or span < MIN_WORKSPACE_SPAN:
             fix, field = "the poses' translations look like millimetres", "poses (units: metres)"
         else:
@@ -212,6 +218,18 @@ def check_sees_workspace(
             f"camera {i + 1} does not see the workspace: {what}; {fix}",
             hint=f"check field {field} (docs/OBSERVATION.md)",
         )
+
+
+def _focal_fix(K: np.ndarray, E: np.ndarray, size: tuple[int, int], corners: np.ndarray, i: int) -> float | None:
+    """The shrink of camera i's focal lengths nearest 1 (of FOCAL_SCALES) with which every camera sees the
+    workspace, or None."""
+    for s in sorted((s for s in FOCAL_SCALES if s < 1), reverse=True):
+        k = K.copy()
+        k[i, 0, 0] *= s
+        k[i, 1, 1] *= s
+        if _all_see(k, E, size, corners):
+            return float(s)
+    return None
 
 
 def _scale_translation(E: np.ndarray, s: float) -> np.ndarray:
