@@ -128,3 +128,15 @@ def test_every_stage_returns_a_stage_result(smoke_backbone, smoke_grasp_model, m
         again = call()
         assert again.skipped and again.doc["status"] == "skipped", stage
         assert again.manifest == first.manifest and again.run == first.run
+
+
+def test_a_checkpoint_temporary_left_by_a_kill_is_removed_by_the_next_checkpoint(tmp_path):
+    run = RunDir(tmp_path / "run")
+    run.checkpoint_dir.mkdir(parents=True)
+    leftover = run.checkpoint_dir / ".ckpt-00000010.pt.abc123.tmp"
+    leftover.write_bytes(b"half a checkpoint")
+    other = run.checkpoint_dir / "notes.txt"
+    other.write_text("not ours")
+    path = run.save_checkpoint(20, {"step": 20})
+    assert not leftover.exists() and other.exists()
+    assert run.latest_checkpoint_path() == path and run.load_checkpoint()["step"] == 20

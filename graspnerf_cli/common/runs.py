@@ -313,6 +313,8 @@ class RunDir:
                     hint="free disk space or choose another --out; the previous checkpoint is kept",
                 ) from exc
         write_hash(path)
+        for stale in self.checkpoint_dir.glob(".ckpt-*.tmp"):  # a killed writer's; the folder lock is ours
+            stale.unlink(missing_ok=True)
         for old in self.checkpoint_paths()[:-keep]:
             old.unlink(missing_ok=True)
             hash_path(old).unlink(missing_ok=True)
