@@ -19,8 +19,8 @@ from peak import matmul_peak  # bench/ is on sys.path when a script here runs
 from torch import nn
 
 from graspnerf_cli.model import VisionNeRF
+from graspnerf_cli.presets import resolve
 from graspnerf_cli.training.nerf_data import box_rays
-from graspnerf_cli.training.presets import resolve_config
 from graspnerf_cli.training.pretrain import RenderStep
 
 
@@ -94,7 +94,7 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--points", type=int, default=None, help="Φ batch; default rays_per_step * samples per ray")
     args = ap.parse_args()
-    cfg = resolve_config(args.preset)
+    cfg = resolve("pretrain", args.preset)
     torch.manual_seed(0)
     model = VisionNeRF(cfg.model)
     points = args.points or cfg.rays_per_step * (cfg.render.n_coarse + cfg.render.n_fine)

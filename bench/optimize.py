@@ -38,12 +38,11 @@ from graspnerf_cli.grasping.predict import optimize_observation
 def random_model(image_size: tuple[int, int]):
     from graspnerf_cli.model import ModelConfig, VisionNeRF
     from graspnerf_cli.model.grasp_head import GraspSuccessModel
-    from graspnerf_cli.training.presets import resolve_config
-    from graspnerf_cli.training.transfer_config import resolve_transfer_config
+    from graspnerf_cli.presets import resolve
 
     torch.manual_seed(0)
-    cfg = ModelConfig.model_validate({**resolve_config("cpu").model.model_dump(), "image_size": image_size})
-    model = GraspSuccessModel(VisionNeRF(cfg), resolve_transfer_config("cpu").head).eval()
+    cfg = ModelConfig.model_validate({**resolve("pretrain", "cpu").model.model_dump(), "image_size": image_size})
+    model = GraspSuccessModel(VisionNeRF(cfg), resolve("transfer", "cpu").head).eval()
     for p in model.parameters():
         p.requires_grad_(False)
     model.backbone_frozen = True

@@ -24,7 +24,7 @@ from graspnerf_cli.grasping.predict import optimize_observation
 from graspnerf_cli.inference.load import load_grasp_model
 from graspnerf_cli.model.ensemble import GraspEnsemble
 from graspnerf_cli.models import resolve_model
-from graspnerf_cli.presets import build_config
+from graspnerf_cli.presets import resolve
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "scene0"
 
@@ -37,7 +37,7 @@ def main() -> None:
     model, _ = load_grasp_model(resolve_model("general"))
     ensemble = GraspEnsemble([model] * a.members).eval()
     obs = load_observation([EXAMPLE], image_size=tuple(model.nerf.cfg.image_size))
-    cfg = build_config("optimize", "cpu")
+    cfg = resolve("optimize", "cpu")
     times: dict[str, list[float]] = {"shipped": [], "ensemble": []}
     for _ in range(a.repeats):
         for name, m in (("shipped", model), ("ensemble", ensemble)):

@@ -25,8 +25,7 @@ from graspnerf_cli.common.precision import native_bf16
 from graspnerf_cli.model import ModelConfig, VisionNeRF
 from graspnerf_cli.model.encoding import encoded_dim
 from graspnerf_cli.model.grasp_head import GraspSuccessModel, images_to_tensor
-from graspnerf_cli.training.presets import resolve_config
-from graspnerf_cli.training.transfer_config import resolve_transfer_config
+from graspnerf_cli.presets import resolve
 
 
 def mlp_flops_per_step(cfg: ModelConfig, model: GraspSuccessModel, points: int) -> float:
@@ -42,9 +41,9 @@ def mlp_flops_per_step(cfg: ModelConfig, model: GraspSuccessModel, points: int) 
 
 def setup(preset: str, image_size: tuple[int, int], frozen: bool, seed: int = 0):
     torch.manual_seed(seed)
-    pcfg = resolve_config(preset)
+    pcfg = resolve("pretrain", preset)
     cfg = ModelConfig.model_validate({**pcfg.model.model_dump(), "image_size": image_size})
-    tcfg = resolve_transfer_config(preset)
+    tcfg = resolve("transfer", preset)
     model = GraspSuccessModel(VisionNeRF(cfg), tcfg.head)
     if frozen:
         model.freeze_backbone()

@@ -1,26 +1,30 @@
-"""Every named preset of every stage, in one registry (after nerfstudio's ``method_configs``).
+"""Every preset of every stage, complete, in one registry (after nerfstudio's ``method_configs``).
 
-``PRESETS[stage][name]`` is a `Preset`: a base preset of the stage's own config module (``smoke``,
-``cpu``, ``paper``: `training/presets.py`, `training/transfer_config.py`, `grasping/config.py`,
-`baselines/pick_config.py` hold their values) plus the fields a derived preset sets over it. The
-quickstart's ``quick`` presets live here (they were JSON and flags written by
-`pipelines/quickstart.sh`). ``--preset NAME`` of a stage command takes any name registered for its
-stage; `build` gives the complete, validated config, and tests/test_presets.py builds every one.
+``PRESETS[stage][name]`` is a `Preset`: the base presets ``smoke``, ``cpu`` and ``paper`` hold every value
+they set (the tables below, a column each), and a derived preset names its base and the fields it sets
+over it. The config classes are the schema and stay in their modules (``pretrain``: PretrainConfig,
+``transfer``: TransferConfig, ``optimize``: OptimizeConfig, for optimize, evaluate and declutter,
+``train-baseline``: PickConfig); the VisionNeRF's shapes of the base presets are
+`training/model_sizes.py`'s, which the transfer trainer reads too.
+
+`resolve` gives any preset's complete, validated config, the one layering for every stage: base preset <
+the preset's values < ``--config`` file < ``--override`` items < the command's flags. ``--preset NAME``
+of a stage command takes any name registered for its stage, and tests/test_presets.py resolves every one.
 
 A derived preset's config records its base in ``preset`` (``quick`` pretrains from ``smoke`` with
 more steps), so a run made with ``--preset quick`` is the run the quickstart made before, to the byte.
-
-Stages: ``pretrain`` (PretrainConfig), ``transfer`` (TransferConfig), ``optimize`` (OptimizeConfig,
-for optimize, evaluate and declutter), ``train-baseline`` (PickConfig).
+The quickstart's ``quick`` presets were JSON and flags written by `pipelines/quickstart.sh`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from .common.errors import UsageError
+from .common.overrides import FIX_HINT, layered, validate_config
+from .training.model_sizes import MODEL_SIZES
 
 STAGES = ("pretrain", "transfer", "optimize", "train-baseline")
 BASE_PRESETS = ("smoke", "cpu", "paper")
@@ -28,7 +32,8 @@ BASE_PRESETS = ("smoke", "cpu", "paper")
 
 @dataclass(frozen=True)
 class Preset:
-    """A named, complete config of one stage: the base preset and the fields set over it."""
+    """A named, complete config of one stage: its base preset and the fields it sets over it (a base
+    preset: every field it sets)."""
 
     stage: str
     name: str
@@ -36,46 +41,21 @@ class Preset:
     base: str
     values: dict[str, Any] = field(default_factory=dict)
 
-    def build(self, *, config_file: Path | None = None, overrides: list[str] | None = None, **flags: Any) -> Any:
-        """The stage's config: base preset < these values < ``config_file`` < ``overrides`` < ``flags``."""
-        return _BUILDERS[self.stage](self, config_file, overrides, flags)
 
+def _columns(table: dict[str, tuple[Any, ...]]) -> dict[str, dict[str, Any]]:
+    """A base-preset table, a row per (dotted) field and a column per base preset, as each preset's
+    values; ``...`` leaves the field at the config's default."""
+    out: dict[str, dict[str, Any]] = {name: {} for name in BASE_PRESETS}
+    for key, row in table.items():
+        *groups, leaf = key.split(".")
+        for name, value in zip(BASE_PRESETS, row, strict=True):
+            if value is not ...:
+                node = out[name]
+                for group in groups:
+                    node = node.setdefault(group, {})
+                node[leaf] = value
+    return out
 
-def _pretrain(p: Preset, config_file, overrides, flags):
-    from .training.presets import resolve_config
-
-    return resolve_config(p.base, config_file, flags, items=overrides, base=p.values)
-
-
-def _transfer(p: Preset, config_file, overrides, flags):
-    from .training.transfer_config import resolve_transfer_config
-
-    if flags:
-        overrides = [*(overrides or []), *(f"{k}={_json(v)}" for k, v in flags.items() if v is not None)]
-    return resolve_transfer_config(p.base, overrides, config_file=config_file, base=p.values)
-
-
-def _optimize(p: Preset, config_file, overrides, flags):
-    from .grasping.config import resolve_optimize_config
-
-    return resolve_optimize_config(p.base, config_file=config_file, overrides=overrides, base=p.values, **flags)
-
-
-def _pick(p: Preset, config_file, overrides, flags):
-    from .baselines.pick_config import resolve_pick_config
-
-    if flags:
-        overrides = [*(overrides or []), *(f"{k}={_json(v)}" for k, v in flags.items() if v is not None)]
-    return resolve_pick_config(p.base, overrides, config_file=config_file, base=p.values)
-
-
-def _json(value: Any) -> str:
-    import json
-
-    return json.dumps(value)
-
-
-_BUILDERS = {"pretrain": _pretrain, "transfer": _transfer, "optimize": _optimize, "train-baseline": _pick}
 
 _BASE_TEXT = {
     "smoke": "seconds: proves the wiring (tests, CI), not the learning",
@@ -83,9 +63,79 @@ _BASE_TEXT = {
     "paper": "the paper's sizes and schedules (a GPU)",
 }
 
+# Pretraining. cpu: a 2-core CPU (its wall time: docs/MODEL.md). paper: 8000 epochs of 500 scenes at batch size 1.
+_PRETRAIN = _columns(
+    {
+        #                    smoke  cpu     paper
+        "render.n_coarse": (8, 24, 64),
+        "render.n_fine": (8, 24, 64),
+        "steps": (6, 2500, 8000 * 500),
+        "rays_per_step": (64, 256, 1024),
+        "lr_omega": (..., 1e-4, 1e-4),
+        # Φ gets a NeRF-typical 5e-4 on a CPU: 1e-5 barely moves Φ in 2500 steps
+        "lr_phi": (..., 5e-4, 1e-5),
+        # the paper's 10 000-step warm-up is longer than the whole CPU run
+        "warmup_steps": (2, 100, 10000),
+        # a short run ends on a cosine decay: at a constant rate the held-out PSNR swung by 1.5 dB between evaluations
+        "lr_decay": (..., "cosine", ...),
+        "val_scenes": (5, 50, 50),
+        "eval_scenes": (2, 20, 50),
+        "eval_pixels": (64, 256, 2048),
+        "eval_every": (3, 1250, 20000),
+        "checkpoint_every": (2, 250, 5000),
+        "log_every": (1, ..., 100),
+    }
+)
+_PRETRAIN = {name: {"model": MODEL_SIZES[name], **values} for name, values in _PRETRAIN.items()}
 
-def _bases(stage: str) -> dict[str, Preset]:
-    return {n: Preset(stage, n, _BASE_TEXT[n], n) for n in BASE_PRESETS}
+# Transfer. Ψ's width is not given by the paper; unset = Φ's width. A narrower Ψ makes the frozen step
+# (Φ forward + Ψ forward/backward) cheaper on a CPU. Timings: docs/RESULTS.md, not here.
+_TRANSFER = _columns(
+    {
+        #                            smoke  cpu          paper
+        "epochs": (2, 12, 250),  # cpu: 12 epochs of 100 scenes, 1200 frozen steps
+        "obs_per_step": (3, 3, 3),
+        "eval_every_epochs": (1, 4, 10),
+        "checkpoint_every_steps": (2, 200, 1000),
+        "head.width": (16, 128, ...),
+        "feature_cache_dtype": (..., "bfloat16", ...),
+    }
+)
+
+# Evaluation. paper: the paper's numbers. cpu: 2^11 candidates with successive halving after steps 2, 4, 6
+# and 8: a third of the Θ evaluations of 2^11 without it, at the same errors (docs/RESULTS.md), then the
+# polish: a ±4 mm line search along d through the best five (1.5 % more evaluations; lower summed error on
+# both validation sets and on the test scenes for the general and the set-B models). Halving and polish are
+# gradient ascent's (OptimizeConfig's ``gradient_ascent`` group): the other methods take the rest.
+_OPTIMIZE = _columns(
+    {
+        #                             smoke  cpu           paper
+        "candidates": (256, 2048, ...),
+        "chunk": (256, ..., ...),
+        "gradient_ascent.halving": (..., (2, 4, 6, 8), ...),
+        "gradient_ascent.polish_mm": (..., 4.0, ...),
+    }
+)
+
+# The Transporter's pick network. cpu: 1000 steps of 2 heightmaps at 128x128 (its wall time: docs/RESULTS.md).
+# paper: Ravens trains its attention stream (ResNet43-8s: down to 1/8, 64..512 channels) with Adam 1e-4;
+# here 1/8 resolution, 64..512 channels, 2 blocks per level, 15 M parameters.
+_PICK = _columns(
+    {
+        #                       smoke  cpu  paper
+        "width": (8, ..., 64),
+        "levels": (2, ..., 3),
+        "blocks": (..., ..., 2),
+        "steps": (3, ..., 20000),
+        "batch": (2, ..., 8),
+        "lr": (..., ..., 1e-4),
+        "checkpoint_every": (2, ..., 1000),
+    }
+)
+
+
+def _bases(stage: str, values: dict[str, dict[str, Any]]) -> dict[str, Preset]:
+    return {n: Preset(stage, n, _BASE_TEXT[n], n, values[n]) for n in BASE_PRESETS}
 
 
 # `cpu-fused` over the cpu transfer preset; `cpu-general` is the same Θ trained for fewer epochs of a larger set.
@@ -114,7 +164,7 @@ _FUSED_MODEL: dict[str, Any] = dict(_CPU_FUSED["joint_model"])
 
 PRESETS: dict[str, dict[str, Preset]] = {
     "pretrain": {
-        **_bases("pretrain"),
+        **_bases("pretrain", _PRETRAIN),
         "cpu-fused": Preset(
             "pretrain",
             "cpu-fused",
@@ -151,7 +201,7 @@ PRESETS: dict[str, dict[str, Preset]] = {
         ),
     },
     "transfer": {
-        **_bases("transfer"),
+        **_bases("transfer", _TRANSFER),
         "quick": Preset(
             "transfer",
             "quick",
@@ -199,7 +249,7 @@ PRESETS: dict[str, dict[str, Preset]] = {
         ),
     },
     "optimize": {
-        **_bases("optimize"),
+        **_bases("optimize", _OPTIMIZE),
         "quick": Preset(
             "optimize",
             "quick",
@@ -208,7 +258,7 @@ PRESETS: dict[str, dict[str, Preset]] = {
             {"candidates": 4096},
         ),
     },
-    "train-baseline": _bases("train-baseline"),
+    "train-baseline": _bases("train-baseline", _PICK),
 }
 
 
@@ -225,9 +275,50 @@ def get_preset(stage: str, name: str) -> Preset:
     return presets[name]
 
 
-def build_config(stage: str, name: str, **kwargs: Any) -> Any:
-    """``get_preset(stage, name).build(**kwargs)``."""
-    return get_preset(stage, name).build(**kwargs)
+class _Words(NamedTuple):
+    what: str  # a config's name in its error messages
+    example: str  # the --override example of a malformed item's hint
+    records_preset: bool  # the config has a ``preset`` field: the base it started from
+
+
+_WORDS = {
+    "pretrain": _Words("pretrain", "steps=100", True),
+    "transfer": _Words("transfer", "epochs=10", True),
+    "optimize": _Words("optimize", "top_k=10", False),
+    "train-baseline": _Words("pick", "steps=100", True),
+}
+
+
+def resolve(
+    stage: str, preset: str, config_file: Path | None = None, overrides: list[str] | None = None, **flags: Any
+) -> Any:
+    """The complete config of ``stage``'s ``preset``: the base preset < the preset's values < ``config_file``
+    < ``overrides`` (``key=value`` items) < ``flags`` (fields by dotted name, e.g. ``model.mlp_width``, from
+    a command's own options; None: not given). A bad preset, key or value is a UsageError (exit 2)."""
+    p = get_preset(stage, preset)
+    words = _WORDS[stage]
+    layers = [{"preset": p.base}] if words.records_preset else []
+    layers += [PRESETS[stage][p.base].values] + ([p.values] if p.name != p.base else [])
+    data = layered(
+        layers, config_file=config_file, overrides=overrides, flags=flags, what=words.what, example=words.example
+    )
+    return _validate(stage, data)
+
+
+def _validate(stage: str, data: dict[str, Any]) -> Any:
+    """``data`` as ``stage``'s config class (imported here: the config modules load torch). optimize's
+    errors name the command's flags (`make_config`), the others' the config field."""
+    if stage == "optimize":
+        from .grasping.config import make_config
+
+        return make_config(**data)
+    if stage == "pretrain":
+        from .training.presets import PretrainConfig as schema
+    elif stage == "transfer":
+        from .training.transfer_config import TransferConfig as schema
+    else:
+        from .baselines.pick_config import PickConfig as schema
+    return validate_config(schema, data, _WORDS[stage].what, FIX_HINT)
 
 
 def _stage(stage: str) -> dict[str, Preset]:

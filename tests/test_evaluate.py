@@ -27,11 +27,11 @@ FAST = ["--preset", "smoke", "--candidates", "64", "--steps", "4", "--record", "
 @pytest.fixture(scope="module")
 def grasp_run(single_dataset, tmp_path_factory) -> Path:
     """A no-NeRF grasp model (Ω, Φ, Ψ trained jointly for one smoke epoch) on `single-train`."""
+    from graspnerf_cli.presets import resolve
     from graspnerf_cli.training.transfer import TransferRequest, run_transfer
-    from graspnerf_cli.training.transfer_config import resolve_transfer_config
 
     out = tmp_path_factory.mktemp("grasp") / "model"
-    cfg = resolve_transfer_config("smoke", ["epochs=1", "heldout_max_scenes=1", "candidates=64"])
+    cfg = resolve("transfer", "smoke", overrides=["epochs=1", "heldout_max_scenes=1", "candidates=64"])
     run_transfer(TransferRequest(data=str(single_dataset.path), backbone=None, config=cfg, out=out, device="cpu",
                                  plain=True))  # fmt: skip
     return out

@@ -13,11 +13,9 @@ from typer.testing import CliRunner
 
 from graspnerf_cli.cli import app
 from graspnerf_cli.inference.load import load_backbone, load_grasp_model
-from graspnerf_cli.presets import build_config
-from graspnerf_cli.training.presets import resolve_config
+from graspnerf_cli.presets import resolve
 from graspnerf_cli.training.pretrain import _choose_views
 from graspnerf_cli.training.transfer import first_episodes
-from graspnerf_cli.training.transfer_config import resolve_transfer_config
 
 runner = CliRunner()
 FUSED = ["--override", "model.vit_name=none", "--override", "model.conditioning=fused", "--precision", "fp32"]
@@ -51,7 +49,7 @@ class _FakeViews:
 
 @pytest.mark.parametrize("source_views, expected", [(0, 2), (1, 1)])
 def test_leave_one_out_never_conditions_on_the_target(source_views, expected):
-    cfg = resolve_config("smoke", items=["model.vit_name=none", "model.conditioning=fused"]).model_copy(
+    cfg = resolve("pretrain", "smoke", overrides=["model.vit_name=none", "model.conditioning=fused"]).model_copy(
         update={"source_views": source_views}
     )
     views, train = _FakeViews(10, 3), np.arange(10)
@@ -68,7 +66,7 @@ def test_leave_one_out_never_conditions_on_the_target(source_views, expected):
 
 def test_single_conditioning_draw_is_unchanged():
     """A single-view run keeps its stream: one source and the target from one draw of two integers."""
-    cfg = resolve_config("smoke")
+    cfg = resolve("pretrain", "smoke")
     views, train = _FakeViews(10, 3), np.arange(10)
     for step in range(20):
         _, i, sources, t = _choose_views(views, train, cfg, step, rank=0)
@@ -81,13 +79,13 @@ def test_source_views_needs_a_fused_model():
     from graspnerf_cli.common.errors import UsageError
 
     with pytest.raises(UsageError, match="fused only"):
-        resolve_config("smoke", items=["source_views=1"])
+        resolve("pretrain", "smoke", overrides=["source_views=1"])
 
 
 def test_cpu_fused_pretrain_preset_is_the_transfer_presets_network():
     """`transfer --preset cpu-fused --backbone RUN` needs the backbone to be the network it was tuned for."""
-    pre = build_config("pretrain", "cpu-fused")
-    tr = build_config("transfer", "cpu-fused")
+    pre = resolve("pretrain", "cpu-fused")
+    tr = resolve("transfer", "cpu-fused")
     assert pre.model.fused and not pre.model.has_vit
     for key, value in tr.joint_model.items():
         assert getattr(pre.model, key) == value
@@ -179,7 +177,7 @@ def test_first_episodes_keeps_whole_episodes_in_order():
 
 
 def test_train_episodes_trains_on_the_first_episodes_only(multi_dataset, single_dataset, tmp_path):
-    assert resolve_transfer_config("smoke", ["train_episodes=1"]).train_episodes == 1
+    assert resolve("transfer", "smoke", overrides=["train_episodes=1"]).train_episodes == 1
     run = tmp_path / "g"
     res = _invoke(
         "transfer", "--backbone", "none", "--data", multi_dataset.path, "--val-data", single_dataset.path,
@@ -218,7 +216,7 @@ def test_rays_per_step_has_an_upper_bound():
     from graspnerf_cli.common.errors import UsageError
 
     with pytest.raises(UsageError, match="rays_per_step"):
-        resolve_config("smoke", items=["rays_per_step=1000000000"])
+        resolve("pretrain", "smoke", overrides=["rays_per_step=1000000000"])
 
 
 def test_render_checks_the_datasets_bytes(fused_backbone, multi_dataset, tmp_path):

@@ -263,13 +263,13 @@ def test_near_negatives_around_other_faces_are_above_or_below_them():
 
 def test_near_negatives_config_is_validated():
     from graspnerf_cli.common.errors import UsageError
-    from graspnerf_cli.training.transfer_config import resolve_transfer_config
+    from graspnerf_cli.presets import resolve
 
-    assert resolve_transfer_config("cpu", ["near_negatives=64"]).near_negatives == 64
+    assert resolve("transfer", "cpu", overrides=["near_negatives=64"]).near_negatives == 64
     with pytest.raises(UsageError, match="near_negatives"):
-        resolve_transfer_config("cpu", ["near_negatives=2048"])
+        resolve("transfer", "cpu", overrides=["near_negatives=2048"])
     with pytest.raises(UsageError, match="near_distance"):
-        resolve_transfer_config("cpu", ["near_distance=[0.02, 0.01]"])
+        resolve("transfer", "cpu", overrides=["near_distance=[0.02, 0.01]"])
 
 
 def _u_faces(z: float = 0.06) -> np.ndarray:
@@ -330,29 +330,29 @@ def test_beside_negatives_above_the_faces_reach_the_air_over_a_hole_and_stay_out
 
 def test_beside_negatives_are_validated_and_left_out_of_the_fingerprint_at_zero():
     from graspnerf_cli.common.errors import UsageError
-    from graspnerf_cli.training.transfer_config import resolve_transfer_config
+    from graspnerf_cli.presets import resolve
 
-    cfg = resolve_transfer_config("cpu", [])
+    cfg = resolve("transfer", "cpu")
     assert "beside_negatives" not in cfg.fingerprint_dump() and "beside_distance" not in cfg.fingerprint_dump()
-    on = resolve_transfer_config("cpu", ["beside_negatives=128"])
+    on = resolve("transfer", "cpu", overrides=["beside_negatives=128"])
     assert on.fingerprint_dump()["beside_negatives"] == 128
     assert "beside_above" not in on.fingerprint_dump()
-    assert resolve_transfer_config("cpu", ["beside_above=0.04"]).fingerprint_dump()["beside_above"] == 0.04
+    assert resolve("transfer", "cpu", overrides=["beside_above=0.04"]).fingerprint_dump()["beside_above"] == 0.04
     assert {k: v for k, v in on.fingerprint_dump().items() if k != "beside_negatives"} == cfg.fingerprint_dump()
     with pytest.raises(UsageError, match="beside_negatives"):
-        resolve_transfer_config("cpu", ["near_negatives=1000", "beside_negatives=1048"])
+        resolve("transfer", "cpu", overrides=["near_negatives=1000", "beside_negatives=1048"])
     with pytest.raises(UsageError, match="beside_distance"):
-        resolve_transfer_config("cpu", ["beside_distance=[0.03, 0.01]"])
+        resolve("transfer", "cpu", overrides=["beside_distance=[0.03, 0.01]"])
 
 
 def test_cosine_lr_schedule_falls_from_lr_to_zero_and_is_left_out_of_the_fingerprint_when_constant(
     multi_dataset, tmp_path
 ):
+    from graspnerf_cli.presets import resolve
     from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer
-    from graspnerf_cli.training.transfer_config import resolve_transfer_config
 
-    assert "lr_schedule" not in resolve_transfer_config("smoke", []).fingerprint_dump()
-    cfg = resolve_transfer_config("smoke", ["epochs=1", "lr_schedule=cosine", "lr=0.002"])
+    assert "lr_schedule" not in resolve("transfer", "smoke").fingerprint_dump()
+    cfg = resolve("transfer", "smoke", overrides=["epochs=1", "lr_schedule=cosine", "lr=0.002"])
     assert cfg.fingerprint_dump()["lr_schedule"] == "cosine"
     tr = TransferTrainer(
         TransferRequest(data=str(multi_dataset.path), backbone=None, config=cfg, out=tmp_path / "c", plain=True)
@@ -388,16 +388,16 @@ def test_on_top_faces_is_above_or_below_a_face_within_the_margin():
 
 def test_mined_negatives_climb_theta_stay_in_the_workspace_and_grasps_among_them_are_masked(multi_dataset, tmp_path):
     from graspnerf_cli.common.errors import UsageError
+    from graspnerf_cli.presets import resolve
     from graspnerf_cli.training.candidates import on_top_faces
     from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer
-    from graspnerf_cli.training.transfer_config import resolve_transfer_config
 
-    plain = resolve_transfer_config("smoke", ["epochs=1", "candidates=64"])
+    plain = resolve("transfer", "smoke", overrides=["epochs=1", "candidates=64"])
     assert not {"mined_negatives", "mined_steps", "mined_lr", "mined_margin"} & set(plain.fingerprint_dump())
-    cfg = resolve_transfer_config("smoke", ["epochs=1", "candidates=64", "mined_negatives=16", "mined_steps=3"])
+    cfg = resolve("transfer", "smoke", overrides=["epochs=1", "candidates=64", "mined_negatives=16", "mined_steps=3"])
     assert cfg.fingerprint_dump()["mined_negatives"] == 16
     with pytest.raises(UsageError, match="mined_negatives"):
-        resolve_transfer_config("smoke", ["candidates=64", "near_negatives=40", "mined_negatives=24"])
+        resolve("transfer", "smoke", overrides=["candidates=64", "near_negatives=40", "mined_negatives=24"])
 
     def trainer(c, name):
         req = TransferRequest(data=str(multi_dataset.path), backbone=None, config=c, out=tmp_path / name, plain=True)

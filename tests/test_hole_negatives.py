@@ -65,13 +65,13 @@ def test_zero_hole_negatives_draws_what_was_drawn_before():
 
 def test_hole_negatives_config_is_fingerprint_neutral_and_validated():
     from graspnerf_cli.common.errors import UsageError
-    from graspnerf_cli.training.transfer_config import resolve_transfer_config
+    from graspnerf_cli.presets import resolve
 
-    plain = resolve_transfer_config("cpu", [])
+    plain = resolve("transfer", "cpu")
     assert not {"hole_negatives", "hole_above"} & set(plain.fingerprint_dump())
-    on = resolve_transfer_config("cpu", ["hole_negatives=128"])
+    on = resolve("transfer", "cpu", overrides=["hole_negatives=128"])
     assert on.fingerprint_dump()["hole_negatives"] == 128
     with pytest.raises(UsageError, match="hole_negatives"):
-        resolve_transfer_config("cpu", ["candidates=256", "near_negatives=128", "hole_negatives=128"])
+        resolve("transfer", "cpu", overrides=["candidates=256", "near_negatives=128", "hole_negatives=128"])
     with pytest.raises(UsageError, match="hole_above"):
-        resolve_transfer_config("cpu", ["hole_above=0"])
+        resolve("transfer", "cpu", overrides=["hole_above=0"])

@@ -12,10 +12,9 @@ from typer.testing import CliRunner
 from graspnerf_cli.cli import app
 from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.grasping import make_config
-from graspnerf_cli.grasping.config import resolve_optimize_config
 from graspnerf_cli.grasping.optimize import gradient_ascent, polish
 from graspnerf_cli.grasping.search_space import Box
-from graspnerf_cli.presets import build_config
+from graspnerf_cli.presets import resolve
 
 runner = CliRunner()
 WORKSPACE = (np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12]))
@@ -65,11 +64,11 @@ def test_polish_is_gradient_ascent_only_and_bounded() -> None:
         make_config(polish_mm=100.0, polish_step_mm=0.01)
     assert make_config(polish_mm=0.0).polish_points == 0 and make_config(polish_mm=2.0).polish_points == 17
     # The cpu preset polishes gradient ascent; not the baselines that share its budget, nor the paper.
-    assert resolve_optimize_config("cpu").polish_mm == 4.0 == build_config("optimize", "quick").polish_mm
-    assert resolve_optimize_config("cpu", method="random").polish_mm == 0.0
-    assert resolve_optimize_config("cpu", method="cem").polish_mm == 0.0
-    assert resolve_optimize_config("paper").polish_mm == 0.0
-    assert resolve_optimize_config("cpu", polish_mm=0.0).polish_mm == 0.0  # --polish-mm 0 turns it off
+    assert resolve("optimize", "cpu").polish_mm == 4.0 == resolve("optimize", "quick").polish_mm
+    assert resolve("optimize", "cpu", method="random").polish_mm == 0.0
+    assert resolve("optimize", "cpu", method="cem").polish_mm == 0.0
+    assert resolve("optimize", "paper").polish_mm == 0.0
+    assert resolve("optimize", "cpu", polish_mm=0.0).polish_mm == 0.0  # --polish-mm 0 turns it off
 
 
 def test_polish_for_the_random_baseline_exits_2(smoke_grasp_model, single_dataset) -> None:

@@ -134,22 +134,22 @@ def test_a_face_too_small_for_the_cup_keeps_its_centre():
 
 def test_positive_margin_config_is_fingerprint_neutral_and_validated():
     from graspnerf_cli.common.errors import UsageError
-    from graspnerf_cli.training.transfer_config import resolve_transfer_config
+    from graspnerf_cli.presets import resolve
 
-    plain = resolve_transfer_config("cpu", [])
+    plain = resolve("transfer", "cpu")
     assert plain.positive_margin == 0.0 and "positive_margin" not in plain.fingerprint_dump()
-    on = resolve_transfer_config("cpu", [f"positive_margin={R}"])
+    on = resolve("transfer", "cpu", overrides=[f"positive_margin={R}"])
     assert on.fingerprint_dump()["positive_margin"] == R
     assert {k: v for k, v in on.fingerprint_dump().items() if k != "positive_margin"} == plain.fingerprint_dump()
     with pytest.raises(UsageError, match="positive_margin"):
-        resolve_transfer_config("cpu", ["positive_margin=-0.001"])
+        resolve("transfer", "cpu", overrides=["positive_margin=-0.001"])
 
 
 def test_trainer_draws_its_positives_on_the_eroded_face(multi_dataset, tmp_path):
+    from graspnerf_cli.presets import resolve
     from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer
-    from graspnerf_cli.training.transfer_config import resolve_transfer_config
 
-    cfg = resolve_transfer_config("smoke", ["joint_model.vit_name=none", f"positive_margin={R}"])
+    cfg = resolve("transfer", "smoke", overrides=["joint_model.vit_name=none", f"positive_margin={R}"])
     tr = TransferTrainer(
         TransferRequest(data=str(multi_dataset.path), backbone=None, config=cfg, out=tmp_path / "m", plain=True)
     )

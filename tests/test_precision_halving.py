@@ -201,10 +201,11 @@ def test_torchrun_evaluate_matches_one_process_byte_for_byte(smoke_grasp_model, 
 
 
 def test_cpu_preset_halves_gradient_ascent_only_and_fits_short_runs() -> None:
-    from graspnerf_cli.presets import build_config
+    from graspnerf_cli.commands.options import optimiser_flags
+    from graspnerf_cli.presets import resolve
 
     def _config(preset, config, override, **flags):  # what optimize's --preset/--config/--override/flags build
-        return build_config("optimize", preset, config_file=config, overrides=override, **flags)
+        return resolve("optimize", preset, config_file=config, overrides=override, **optimiser_flags(flags))
 
     kw = dict(views=3, candidates=None, record=None, lr=None, decay=None, seed=None)
     assert _config("cpu", None, [], method="gradient", steps=None, **kw).halving == (2, 4, 6, 8)

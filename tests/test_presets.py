@@ -9,12 +9,12 @@ import json
 import pytest
 from grasp_fixtures import invoke
 
-from graspnerf_cli.baselines.pick_config import PickConfig, resolve_pick_config
+from graspnerf_cli.baselines.pick_config import PickConfig
 from graspnerf_cli.common.errors import UsageError
-from graspnerf_cli.grasping.config import OptimizeConfig, resolve_optimize_config
-from graspnerf_cli.presets import PRESETS, STAGES, build_config, get_preset
-from graspnerf_cli.training.presets import PretrainConfig, resolve_config
-from graspnerf_cli.training.transfer_config import TransferConfig, resolve_transfer_config
+from graspnerf_cli.grasping.config import OptimizeConfig
+from graspnerf_cli.presets import PRESETS, STAGES, get_preset, resolve
+from graspnerf_cli.training.presets import PretrainConfig
+from graspnerf_cli.training.transfer_config import TransferConfig
 
 CONFIG_TYPES = {
     "pretrain": PretrainConfig,
@@ -28,7 +28,7 @@ STAGE_COMMANDS = ["pretrain", "transfer", "train-baseline", "optimize", "evaluat
 @pytest.mark.parametrize(("stage", "name"), [(s, n) for s in PRESETS for n in PRESETS[s]])
 def test_every_preset_builds(stage: str, name: str) -> None:
     preset = get_preset(stage, name)
-    cfg = preset.build()
+    cfg = resolve(stage, name)
     assert isinstance(cfg, CONFIG_TYPES[stage])
     if hasattr(cfg, "preset"):
         assert cfg.preset == preset.base  # what the run records: the base it started from
@@ -47,44 +47,66 @@ def test_quick_presets_are_the_quickstart_flags(tmp_path) -> None:
     same fingerprints and manifests."""
     f = tmp_path / "pretrain-quick.json"
     f.write_text('{"eval_every": 1000, "eval_scenes": 4, "val_scenes": 4, "checkpoint_every": 100, "log_every": 10}')
-    assert build_config("pretrain", "quick") == resolve_config("smoke", f, {"steps": 1500, "rays_per_step": 256})
-    assert build_config("transfer", "quick") == resolve_transfer_config("smoke", ["epochs=40", "eval_every_epochs=40"])
+    assert resolve("pretrain", "quick") == resolve("pretrain", "smoke", f, steps=1500, rays_per_step=256)
+    assert resolve("transfer", "quick") == resolve("transfer", "smoke", overrides=["epochs=40", "eval_every_epochs=40"])
     joint = ["epochs=12", "eval_every_epochs=12", "joint_model.vit_name=none", "joint_model.local_dim=32",
              "joint_model.local_layers=4", "joint_model.mlp_width=128", "joint_model.mlp_blocks=3",
              "head.width=128", "candidates=1024", "near_negatives=256"]  # fmt: skip
-    assert build_config("transfer", "quick-nonerf") == resolve_transfer_config("smoke", joint)
-    assert build_config("optimize", "quick") == resolve_optimize_config("cpu", candidates=4096)
+    assert resolve("transfer", "quick-nonerf") == resolve("transfer", "smoke", overrides=joint)
+    assert resolve("optimize", "quick") == resolve("optimize", "cpu", candidates=4096)
 
 
 def test_cpu_general_is_cpu_fused_for_ten_epochs() -> None:
     """The general model's members were measured as cpu-fused with these two overrides: the preset is
     that config, so runs made either way share a fingerprint."""
-    fused = build_config("transfer", "cpu-fused", overrides=["epochs=10", "eval_every_epochs=10"])
-    assert build_config("transfer", "cpu-general") == fused
-    assert build_config("transfer", "cpu-general", overrides=["seed=2"]).seed == 2
+    fused = resolve("transfer", "cpu-fused", overrides=["epochs=10", "eval_every_epochs=10"])
+    assert resolve("transfer", "cpu-general") == fused
+    assert resolve("transfer", "cpu-general", overrides=["seed=2"]).seed == 2
+
+
+def test_the_method_rules_apply_on_every_construction_path() -> None:
+    """The cpu preset's halving and polish are gradient ascent's (its ``gradient_ascent`` group): the
+    config's validator applies them, however the config is built."""
+    cpu = PRESETS["optimize"]["cpu"].values
+    assert OptimizeConfig.model_validate(cpu).halving == (2, 4, 6, 8) == resolve("optimize", "cpu").halving
+    for method in ("cem", "random"):
+        direct = OptimizeConfig.model_validate({**cpu, "method": method})
+        assert (direct.halving, direct.polish_mm) == ((), 0.0)
+        assert direct == resolve("optimize", "cpu", method=method)
+    short = OptimizeConfig(**cpu, steps=5, record=(5,))  # a shorter run keeps the halving steps before its last
+    assert short.halving == (2, 4) and short.polish_mm == 4.0
+    assert OptimizeConfig(**cpu, halving=(), polish_mm=0.0).evaluations == OptimizeConfig(candidates=2048).evaluations
+
+
+def test_the_pretrain_presets_train_the_shapes_a_backbone_free_transfer_builds() -> None:
+    from graspnerf_cli.training.transfer_config import joint_model_config
+
+    for name in ("smoke", "cpu", "paper"):
+        model = resolve("pretrain", name).model
+        assert joint_model_config(name, model.image_size) == model
 
 
 def test_layers_apply_in_order(tmp_path) -> None:
     f = tmp_path / "c.json"
     f.write_text(json.dumps({"epochs": 3, "head": {"width": 24}}))
-    cfg = build_config("transfer", "smoke", config_file=f, overrides=["epochs=5"])
+    cfg = resolve("transfer", "smoke", config_file=f, overrides=["epochs=5"])
     assert cfg.epochs == 5 and cfg.head.width == 24
     y = tmp_path / "c.yaml"
     y.write_text("top_k: 7\nchunk: 128\n")
-    opt = build_config("optimize", "smoke", config_file=y, overrides=["direction=[0, 0, -1]"], candidates=64)
+    opt = resolve("optimize", "smoke", config_file=y, overrides=["direction=[0, 0, -1]"], candidates=64)
     assert (opt.top_k, opt.chunk, opt.candidates) == (7, 128, 64)
-    assert build_config("pretrain", "smoke", overrides=["steps=9"], steps=11).steps == 11  # flags win
-    assert resolve_pick_config("smoke", ["steps=4"]).steps == 4
+    assert resolve("pretrain", "smoke", overrides=["steps=9"], steps=11).steps == 11  # flags win
+    assert resolve("train-baseline", "smoke", overrides=["steps=4"]).steps == 4
 
 
 @pytest.mark.parametrize(
     ("build", "needle"),
     [
-        (lambda: build_config("transfer", "smoke", overrides=["head.widht=3"]), "width"),
-        (lambda: build_config("transfer", "smoke", overrides=["epoch=3"]), "epochs"),
-        (lambda: build_config("pretrain", "smoke", overrides=["stepz=3"]), "rays_per_step"),
-        (lambda: build_config("optimize", "smoke", overrides=["topk=3"]), "top_k"),
-        (lambda: build_config("train-baseline", "smoke", overrides=["stepz=3"]), "pixel_mm"),
+        (lambda: resolve("transfer", "smoke", overrides=["head.widht=3"]), "width"),
+        (lambda: resolve("transfer", "smoke", overrides=["epoch=3"]), "epochs"),
+        (lambda: resolve("pretrain", "smoke", overrides=["stepz=3"]), "rays_per_step"),
+        (lambda: resolve("optimize", "smoke", overrides=["topk=3"]), "top_k"),
+        (lambda: resolve("train-baseline", "smoke", overrides=["stepz=3"]), "pixel_mm"),
     ],
 )
 def test_unknown_keys_list_the_valid_ones(build, needle) -> None:

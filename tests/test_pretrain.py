@@ -153,14 +153,14 @@ def test_wrong_kind_manifest_and_shape_mismatch(smoke_run, multi_dataset, tmp_pa
 
 
 def test_learning_rate_warms_up_then_follows_the_schedule():
-    from graspnerf_cli.training.presets import resolve_config
+    from graspnerf_cli.presets import resolve
     from graspnerf_cli.training.pretrain import lr_factor
 
-    paper = resolve_config("paper")
+    paper = resolve("pretrain", "paper")
     assert lr_factor(paper, 0) == pytest.approx(1 / 10000)
     assert lr_factor(paper, 4999) == pytest.approx(0.5)
     assert lr_factor(paper, 10_000) == lr_factor(paper, paper.steps - 1) == 1.0  # the paper: constant after
-    cos = resolve_config("smoke", overrides={"steps": 102, "warmup_steps": 1, "lr_decay": "cosine"})
+    cos = resolve("pretrain", "smoke", steps=102, warmup_steps=1, lr_decay="cosine")
     assert lr_factor(cos, 0) == 1.0
     assert lr_factor(cos, 51) == pytest.approx(cos.lr_final_factor + (1 - cos.lr_final_factor) / 2)
     assert lr_factor(cos, 101) == pytest.approx(cos.lr_final_factor)

@@ -14,9 +14,9 @@ from graspnerf_cli.cli import app
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.model import RenderConfig, render_rays
 from graspnerf_cli.model.render import terminated_depth
+from graspnerf_cli.presets import resolve
 from graspnerf_cli.training.backbone_manifest import BackboneManifest
 from graspnerf_cli.training.nerf_data import box_rays, depth_cosines, load_views
-from graspnerf_cli.training.presets import resolve_config
 from graspnerf_cli.training.pretrain import _draw, depth_l1
 
 runner = CliRunner()
@@ -77,7 +77,7 @@ def test_depth_loss_has_gradients_and_decreases_with_steps(multi_dataset):
     from graspnerf_cli.training.pretrain import RenderStep
 
     torch.manual_seed(0)
-    cfg = resolve_config("smoke", overrides={"depth_weight": 1.0, "model.image_size": [64, 80], "rays_per_step": 64})
+    cfg = resolve("pretrain", "smoke", **{"depth_weight": 1.0, "model.image_size": [64, 80], "rays_per_step": 64})
     views = load_views([multi_dataset])
     low, high = multi_dataset.workspace
     model = VisionNeRF(cfg.model)

@@ -6,8 +6,8 @@ import numpy as np
 import torch
 
 from graspnerf_cli.model.rays import pixel_rays
+from graspnerf_cli.presets import resolve
 from graspnerf_cli.training.nerf_data import load_views
-from graspnerf_cli.training.presets import resolve_config
 from graspnerf_cli.training.pretrain import _choose_views, _draw
 
 
@@ -26,7 +26,7 @@ def test_object_ray_fraction_draws_that_share_from_object_pixels(multi_dataset) 
     low, high = multi_dataset.workspace.low, multi_dataset.workspace.high
     train = np.arange(len(views))
     for fraction in (0.0, 1.0):
-        cfg = resolve_config("smoke", overrides={"object_ray_fraction": fraction, "rays_per_step": 128})
+        cfg = resolve("pretrain", "smoke", object_ray_fraction=fraction, rays_per_step=128)
         on_objects = []
         for step in range(4):
             batch, *_ = _draw(views, train, cfg, step, 0, low, high, "cpu")

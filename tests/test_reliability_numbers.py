@@ -10,8 +10,7 @@ from grasp_fixtures import invoke
 
 from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.grasping.config import make_config
-from graspnerf_cli.training.presets import resolve_config
-from graspnerf_cli.training.transfer_config import resolve_transfer_config
+from graspnerf_cli.presets import resolve
 
 
 @pytest.mark.parametrize(
@@ -50,7 +49,7 @@ def test_optimize_cli_lr_inf_is_exit_2(tmp_path):
 )
 def test_transfer_config_rejects(override):
     with pytest.raises(UsageError, match="transfer config field"):
-        resolve_transfer_config("smoke", [override])
+        resolve("transfer", "smoke", overrides=[override])
 
 
 @pytest.mark.parametrize(
@@ -68,7 +67,7 @@ def test_pretrain_config_file_rejects_non_finite(tmp_path, data):
     f = tmp_path / "cfg.json"
     f.write_text(json.dumps(data))  # json writes Infinity / NaN, which json.loads accepts
     with pytest.raises(UsageError, match="pretrain config field"):
-        resolve_config("smoke", f)
+        resolve("pretrain", "smoke", f)
 
 
 def test_pretrain_lr_phi_infinity_fails_before_training(multi_dataset, tmp_path):
@@ -91,6 +90,6 @@ def test_divergence_without_checkpoint_does_not_point_at_resume(multi_dataset, t
 def test_valid_configs_are_unchanged():
     # The bounds reject nothing the presets use: their dumps (part of every fingerprint) are the same.
     for preset in ("smoke", "cpu", "paper"):
-        assert resolve_config(preset).preset == preset
-        assert resolve_transfer_config(preset).preset == preset
+        assert resolve("pretrain", preset).preset == preset
+        assert resolve("transfer", preset).preset == preset
     assert make_config().lr == 0.05

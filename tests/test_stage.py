@@ -12,7 +12,7 @@ from pydantic import BaseModel
 from graspnerf_cli.common.errors import CheckpointError
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.common.stage import StageResult, StageRun, run_stage
-from graspnerf_cli.presets import build_config
+from graspnerf_cli.presets import resolve
 
 
 class _Manifest(BaseModel):
@@ -91,18 +91,18 @@ def test_every_stage_returns_a_stage_result(smoke_backbone, smoke_grasp_model, m
     from graspnerf_cli.training.transfer import TransferRequest, run_transfer
 
     quiet = {"log": lambda msg: None}
-    cfg = build_config("pretrain", "smoke")
+    cfg = resolve("pretrain", "smoke")
     got = pretrain(PretrainRequest(data=[str(multi_dataset.path)], config=cfg, out=smoke_backbone, plain=True))
     assert isinstance(got, StageResult) and got.skipped and got.doc["status"] == "skipped"
     assert got.manifest == RunDir(smoke_backbone).load_manifest(type(got.manifest))
     req = TransferRequest(
-        data=str(single_dataset.path), backbone=smoke_backbone, config=build_config("transfer", "smoke"),
+        data=str(single_dataset.path), backbone=smoke_backbone, config=resolve("transfer", "smoke"),
         out=smoke_grasp_model, plain=True,
     )  # fmt: skip
     got = run_transfer(req)
     assert isinstance(got, StageResult) and got.skipped and got.run == smoke_grasp_model
 
-    opt = build_config("optimize", "smoke")
+    opt = resolve("optimize", "smoke")
     runs = {
         "evaluate": lambda: evaluate(
             smoke_grasp_model, str(single_dataset.path), tmp_path / "eval", opt, scenes=[0], **quiet
@@ -116,7 +116,7 @@ def test_every_stage_returns_a_stage_result(smoke_backbone, smoke_grasp_model, m
                 demos=2,
                 out=tmp_path / "pick",
                 plain=True,
-                config=build_config("train-baseline", "smoke", overrides=["steps=2", "checkpoint_every=2"]),
+                config=resolve("train-baseline", "smoke", overrides=["steps=2", "checkpoint_every=2"]),
             )
         ),  # fmt: skip
     }

@@ -16,8 +16,8 @@ from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.inference.load import load_backbone, load_grasp_model
+from graspnerf_cli.presets import resolve
 from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer, execute
-from graspnerf_cli.training.transfer_config import resolve_transfer_config
 
 
 def test_help():
@@ -76,7 +76,7 @@ def _count_encoder_calls(model) -> list[int]:
 
 
 def test_frozen_backbone_unchanged_and_encoder_runs_once_per_observation(smoke_backbone, multi_dataset, tmp_path):
-    cfg = resolve_transfer_config("smoke")
+    cfg = resolve("transfer", "smoke")
     tr = TransferTrainer(
         TransferRequest(
             data=str(multi_dataset.path), backbone=smoke_backbone, config=cfg, out=tmp_path / "run", plain=True
@@ -98,7 +98,7 @@ def test_frozen_backbone_unchanged_and_encoder_runs_once_per_observation(smoke_b
 
 
 def test_backbone_none_trains_all_jointly(multi_dataset, tmp_path):
-    cfg = resolve_transfer_config("smoke", ["epochs=1"])
+    cfg = resolve("transfer", "smoke", overrides=["epochs=1"])
     tr = TransferTrainer(
         TransferRequest(data=str(multi_dataset.path), backbone=None, config=cfg, out=tmp_path / "none", plain=True)
     )
@@ -121,8 +121,10 @@ def test_backbone_none_trains_all_jointly(multi_dataset, tmp_path):
 
 
 def test_backbone_none_without_vit_is_a_local_cnn_and_reloads(multi_dataset, smoke_backbone, tmp_path):
-    cfg = resolve_transfer_config(
-        "smoke", ["epochs=1", "joint_model.vit_name=none", "joint_model.local_layers=3", "near_negatives=16"]
+    cfg = resolve(
+        "transfer",
+        "smoke",
+        overrides=["epochs=1", "joint_model.vit_name=none", "joint_model.local_layers=3", "near_negatives=16"],
     )
     tr = TransferTrainer(
         TransferRequest(data=str(multi_dataset.path), backbone=None, config=cfg, out=tmp_path / "cnn", plain=True)
@@ -285,7 +287,7 @@ def test_heldout_split_keeps_whole_episodes():
 
 
 def test_mined_negatives_on_a_frozen_backbone_leave_it_unchanged(smoke_backbone, multi_dataset, tmp_path):
-    cfg = resolve_transfer_config("smoke", ["mined_negatives=64", "mined_steps=2"])
+    cfg = resolve("transfer", "smoke", overrides=["mined_negatives=64", "mined_steps=2"])
     req = TransferRequest(
         data=str(multi_dataset.path), backbone=smoke_backbone, config=cfg, out=tmp_path / "m", plain=True
     )

@@ -9,9 +9,9 @@ from grasp_fixtures import invoke
 
 from graspnerf_cli.data import generate_dataset, open_dataset
 from graspnerf_cli.grasping.lineage import read_lineage
+from graspnerf_cli.presets import resolve
 from graspnerf_cli.training.multi_data import ConcatDatasets
 from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer
-from graspnerf_cli.training.transfer_config import resolve_transfer_config
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +41,7 @@ def test_concatenation_keeps_scenes_and_separates_episodes(multi_dataset, r_data
 
 
 def test_one_dataset_in_a_list_is_the_single_dataset_run(smoke_backbone, multi_dataset):
-    cfg = resolve_transfer_config("smoke", [])
+    cfg = resolve("transfer", "smoke")
     a = TransferTrainer(
         TransferRequest(data=str(multi_dataset.path), backbone=smoke_backbone, config=cfg, device="cpu")
     )

@@ -13,13 +13,13 @@ import torch
 from grasp_fixtures import invoke, json_out
 
 from graspnerf_cli.baselines.heightmap import Grid, scene_heightmap
-from graspnerf_cli.baselines.pick_config import resolve_pick_config
 from graspnerf_cli.baselines.transporter import label_cell, peaks, se2_augment
 from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.grasping.eval_manifest import EvalManifest
 from graspnerf_cli.grasping.evaluate import read_results
 from graspnerf_cli.inference.load import load_grasp_model
+from graspnerf_cli.presets import resolve
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +71,7 @@ def test_peaks_suppress_neighbours():
 
 
 def test_se2_augmentation_moves_the_label_with_the_map(multi_dataset):
-    cfg = resolve_pick_config("cpu")
+    cfg = resolve("train-baseline", "cpu")
     grid = Grid.over(multi_dataset.workspace, cfg.pixel_mm / 1000)
     scene = multi_dataset[0]
     hm = scene_heightmap(scene, grid)

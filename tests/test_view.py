@@ -83,11 +83,11 @@ def test_view_data_writes_a_recording_rerun_can_read(single_dataset, tmp_path) -
 
 def test_view_eval_adds_candidates_and_trajectories(single_dataset, tmp_path) -> None:
     pytest.importorskip("rerun")
+    from graspnerf_cli.presets import resolve
     from graspnerf_cli.training.transfer import TransferRequest, run_transfer
-    from graspnerf_cli.training.transfer_config import resolve_transfer_config
 
     model = tmp_path / "model"
-    cfg = resolve_transfer_config("smoke", ["epochs=1", "heldout_max_scenes=1", "candidates=64"])
+    cfg = resolve("transfer", "smoke", overrides=["epochs=1", "heldout_max_scenes=1", "candidates=64"])
     run_transfer(TransferRequest(data=str(single_dataset.path), backbone=None, config=cfg, out=model, device="cpu",
                                  plain=True))  # fmt: skip
     ev = tmp_path / "eval"

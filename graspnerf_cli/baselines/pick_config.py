@@ -1,18 +1,16 @@
 """PickConfig: the Transporter-style pick network's shape, heightmap and training schedule.
 
-Presets: ``smoke`` proves the wiring in seconds; ``cpu`` (default) trains on a 2-core CPU in minutes;
-``paper`` is Ravens-sized (a deeper, wider hourglass, 20 000 steps), meant for a GPU. Every field can be
-overridden with ``--override key=value``; the resolved config is stored in the run's manifest.
+Presets (their values: graspnerf_cli/presets.py): ``smoke`` proves the wiring in seconds; ``cpu``
+(default) trains on a 2-core CPU in minutes; ``paper`` is Ravens-sized (a deeper, wider hourglass,
+20 000 steps), meant for a GPU. Every field can be overridden with ``--override key=value``; the
+resolved config is stored in the run's manifest.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
-
-from ..common.overrides import resolve_preset
 
 PresetName = Literal["smoke", "cpu", "paper"]
 
@@ -37,27 +35,3 @@ class PickConfig(BaseModel):
     checkpoint_every: int = Field(250, ge=1, description="checkpoint every this many steps (and at the end)")
     nms_mm: float = Field(10.0, ge=0, description="inference: the top five are at least this far apart (x-y), mm")
     seed: int = 0
-
-
-PRESETS: dict[str, dict[str, Any]] = {
-    "smoke": {"width": 8, "levels": 2, "steps": 3, "batch": 2, "checkpoint_every": 2},
-    # 1000 steps of 2 heightmaps at 128x128 (its wall time: docs/RESULTS.md).
-    "cpu": {},
-    # Ravens trains its attention stream (ResNet43-8s: down to 1/8, 64..512 channels) with Adam 1e-4.
-    # Here: 1/8 resolution, 64..512 channels, 2 blocks per level, 15 M parameters.
-    "paper": {"width": 64, "levels": 3, "blocks": 2, "steps": 20000, "batch": 8, "lr": 1e-4, "checkpoint_every": 1000},
-}
-
-
-def resolve_pick_config(
-    preset: str = "cpu",
-    overrides: list[str] | None = None,
-    *,
-    config_file: Path | None = None,
-    base: dict[str, Any] | None = None,
-) -> PickConfig:
-    """The preset's config < ``base`` < ``config_file`` < ``key=value`` overrides."""
-    return resolve_preset(
-        PickConfig, PRESETS, preset, base=base, config_file=config_file, overrides=overrides,
-        what="pick", example="steps=100",
-    )  # fmt: skip

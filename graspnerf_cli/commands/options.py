@@ -83,10 +83,10 @@ def stage_config(
     one warning) < --override < ``flags`` (the command's own options; None: not given)."""
     from ..common.cli_support import err_console
     from ..common.overrides import deprecated_set
-    from ..presets import build_config
+    from ..presets import resolve
 
     items = [*deprecated_set(set_, lambda m: err_console.print(m, highlight=False)), *override]
-    return build_config(stage, preset.value, config_file=config, overrides=items, **flags)
+    return resolve(stage, preset.value, config_file=config, overrides=items, **flags)
 
 
 def precision(help: str = PRECISION_HELP) -> Any:
@@ -185,7 +185,9 @@ def optimiser_options(*names: str, help: dict[str, str] | None = None, into: str
             for n in chosen:
                 annotation, factory, default_help = table[n]
                 default = factory((help or {}).get(n, default_help))
-                params.append(inspect.Parameter(n, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=annotation))
+                params.append(
+                    inspect.Parameter(n, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=annotation)
+                )
                 annotations[n] = annotation
 
         @functools.wraps(func)
@@ -204,13 +206,21 @@ def optimiser_options(*names: str, help: dict[str, str] | None = None, into: str
 
 def optimiser_flags(opt: dict[str, Any], **extra: Any) -> dict[str, Any]:
     """The OptimizeConfig fields that the options in ``opt`` (and ``extra``) set: enums to their
-    values, ``--views`` checked; --preset, --config and --override are not fields and stay out."""
+    values, ``--views`` checked, ``--record`` and ``--halving`` ('off': none) read as steps; --preset,
+    --config and --override are not fields and stay out."""
     from ..common.errors import UsageError
+    from ..grasping.config import parse_steps
 
     views = opt.get("views")
     if views is not None and views not in (1, 3):
         raise UsageError(f"--views {views} is not 1 or 3", hint="1: Θ(g, o_1); 3: Σ_i Θ(g, o_i)")
     flags = {k: v for k, v in {**opt, **extra}.items() if k not in ("preset", "config", "override")}
+    if isinstance(flags.get("record"), str):
+        flags["record"] = parse_steps(flags["record"])
+    halving = flags.get("halving")
+    if isinstance(halving, str):
+        off = halving.strip().lower() in ("off", "none", "")
+        flags["halving"] = () if off else parse_steps(halving, "--halving", "2,4,6,8")
     return {k: v.value if isinstance(v, Enum) else v for k, v in flags.items()}
 
 

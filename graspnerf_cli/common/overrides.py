@@ -6,7 +6,8 @@ stage's own flags), validated by the stage's pydantic config model.
   into nested groups (``head.width=64``).
 - `validate_config`: a bad value is a UsageError naming the field; an unknown key is a UsageError
   that lists the valid keys of its group.
-- `resolve_config`: all of it, for a stage's config model.
+- `layered`: all of it, the one layering of every stage; `graspnerf_cli/presets.py` (`resolve`) puts
+  a stage's preset under it, and `resolve_config` validates a config that has no presets.
 
 ``--set`` stays `gen-scenes --set B` (the object set); `transfer --set` and `train-baseline --set`
 are deprecated spellings of ``--override`` (`deprecated_set`).
@@ -29,6 +30,7 @@ OVERRIDE_HELP = (
     "KEY=VALUE over the preset and --config (repeatable); dotted keys reach into groups, e.g. head.width=64."
 )
 CONFIG_HELP = "JSON (or YAML) file of config fields over the preset; --override and flags go over it."
+FIX_HINT = f"fix the {OVERRIDE_FLAG} value or the --config file"
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -143,8 +145,7 @@ def validate_config(model: type[M], data: dict[str, Any], what: str, hint: str) 
         raise UsageError(f"{what} config field '{where}': {first['msg']}", hint=hint) from exc
 
 
-def resolve_config(
-    model: type[M],
+def layered(
     layers: Sequence[dict[str, Any]],
     *,
     config_file: Path | None = None,
@@ -152,11 +153,10 @@ def resolve_config(
     flags: dict[str, Any] | None = None,
     what: str,
     example: str,
-    hint: str = f"fix the {OVERRIDE_FLAG} value or the --config file",
-) -> M:
-    """``layers`` (the preset first) < ``config_file`` < ``overrides`` < ``flags``, validated as ``model``.
-
-    ``flags`` are a stage's own options by (dotted) field name; None values are options not given."""
+) -> dict[str, Any]:
+    """The config fields of ``layers`` (the preset first) < ``config_file`` < ``overrides`` < ``flags``:
+    the one layering of every stage. ``flags`` are a stage's own options by (dotted) field name; None
+    values are options not given."""
     data: dict[str, Any] = {}
     for layer in layers:
         data = merge(data, json.loads(json.dumps(layer)))  # a deep copy: presets are never changed
@@ -171,29 +171,22 @@ def resolve_config(
         for part in parents:
             node = node.setdefault(part, {})
         node[leaf] = value
-    return validate_config(model, data, what, hint)
+    return data
 
 
-def resolve_preset(
+def resolve_config(
     model: type[M],
-    presets: dict[str, dict[str, Any]],
-    preset: str,
+    layers: Sequence[dict[str, Any]],
     *,
-    base: dict[str, Any] | None = None,
     config_file: Path | None = None,
     overrides: Sequence[str] | None = None,
-    flags: dict[str, Any] | None = None,
     what: str,
     example: str,
 ) -> M:
-    """A stage's ``presets[preset]`` (recorded as the config's ``preset``) < ``base`` (a derived
-    preset's values) < ``config_file`` < ``overrides`` < ``flags``, validated as ``model``."""
-    if preset not in presets:
-        raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(presets)}")
-    layers = [{"preset": preset, **presets[preset]}, base or {}]
-    return resolve_config(
-        model, layers, config_file=config_file, overrides=overrides, flags=flags, what=what, example=example
-    )
+    """`layered` ``layers``, ``config_file`` and ``overrides``, validated as ``model`` (a config with no
+    presets: execute's gripper)."""
+    data = layered(layers, config_file=config_file, overrides=overrides, what=what, example=example)
+    return validate_config(model, data, what, FIX_HINT)
 
 
 def deprecated_set(items: Sequence[str] | None, warn: Any) -> list[str]:

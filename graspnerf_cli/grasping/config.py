@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, Literal
 
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from ..common.errors import UsageError
-from ..common.overrides import apply_overrides, config_keys, merge, read_config_file
+from ..common.overrides import config_keys
 
 Method = Literal["gradient", "random", "cem"]
+
+GRADIENT_ASCENT = "gradient_ascent"
+"""An input-only group of fields that apply with ``method: gradient`` alone (a preset's halving and polish)."""
 
 
 class OptimizeConfig(BaseModel):
@@ -49,6 +51,25 @@ class OptimizeConfig(BaseModel):
     precision: Literal["auto", "fp32", "bf16"] = Field(
         "auto", description="Θ's layers in bf16 autocast or fp32; auto = bf16 where the hardware runs it natively"
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _method_rules(cls, data: Any) -> Any:
+        """None: not given (the field's default). The ``gradient_ascent`` group's fields apply under the
+        values set outside it, and only to gradient ascent: the other methods share a preset's budget, not
+        its halving and polish; its halving keeps the steps before the run's last, so a run of fewer
+        ``steps`` keeps the rest of the preset."""
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        group = data.pop(GRADIENT_ASCENT, None) or {}
+        if data.get("method", cls.model_fields["method"].default) == "gradient":
+            steps = data.get("steps")
+            for key, value in group.items():
+                if key == "halving" and isinstance(steps, int) and isinstance(value, list | tuple):
+                    value = tuple(h for h in value if h < steps)
+                data.setdefault(key, value)
+        return {k: v for k, v in data.items() if v is not None}
 
     @field_validator("record")
     @classmethod
@@ -123,8 +144,13 @@ _FLAGS = {
 
 
 def make_config(**kwargs: object) -> OptimizeConfig:
-    """Build an OptimizeConfig from CLI values; a bad value becomes a UsageError naming the flag."""
-    kwargs = {k: v for k, v in kwargs.items() if v is not None}
+    """Build an OptimizeConfig from CLI values (None: not given); an unknown key is a UsageError that lists
+    the valid ones, a bad value one naming the flag."""
+    unknown = [k for k in kwargs if k not in OptimizeConfig.model_fields and k != GRADIENT_ASCENT]
+    if unknown:
+        raise UsageError(
+            f"unknown optimize config key '{unknown[0]}'", hint=f"valid keys: {', '.join(config_keys(OptimizeConfig))}"
+        )
     try:
         return OptimizeConfig(**kwargs)
     except pydantic.ValidationError as exc:
@@ -135,75 +161,9 @@ def make_config(**kwargs: object) -> OptimizeConfig:
         raise UsageError(what + msg, hint="see `graspnerf optimize --help`") from exc
 
 
-# Evaluation presets. `paper`: the paper's numbers. `cpu`: 2^11 candidates with successive halving
-# after steps 2, 4, 6 and 8: a third of the Θ evaluations of 2^11 without it, at the same errors
-# (measured in docs/RESULTS.md), then the polish: a ±4 mm line search along d through
-# the best five (1.5 % more evaluations; lower summed error on both validation sets and on the test
-# scenes for the general and the set-B models). Halving and polish apply to gradient
-# ascent only; the other methods take the rest of the preset. `smoke` proves the wiring quickly.
-# Flags override any of them.
-PRESETS: dict[str, dict[str, object]] = {
-    "smoke": {"candidates": 256, "chunk": 256},
-    "cpu": {"candidates": 2048, "halving": (2, 4, 6, 8), "polish_mm": 4.0},
-    "paper": {},
-}
-
-
-def preset_values(preset: str, method: str, steps: int | None = None) -> dict[str, object]:
-    """The preset's fields for ``method``: halving is gradient ascent's, so other methods drop it, and
-    a run of fewer ``steps`` keeps the preset's halving steps that still fall before its last step."""
-    values = dict(PRESETS[preset])
-    if method != "gradient":
-        values.pop("halving", None)
-        values.pop("polish_mm", None)
-    elif steps is not None and "halving" in values:
-        values["halving"] = tuple(h for h in values["halving"] if h < steps)  # type: ignore[union-attr]
-    return values
-
-
 def parse_steps(text: str, flag: str = "--record", example: str = "8,12,16") -> tuple[int, ...]:
     """'8,12,16' -> (8, 12, 16); a malformed list is a UsageError naming ``flag``."""
     try:
         return tuple(int(s) for s in text.split(",") if s.strip())
     except ValueError as exc:
         raise UsageError(f"invalid {flag} {text!r}: expected comma-separated steps, e.g. {example}") from exc
-
-
-def resolve_optimize_config(
-    preset: str,
-    *,
-    config_file: Path | None = None,
-    overrides: list[str] | None = None,
-    base: dict[str, Any] | None = None,
-    record: str | None = None,
-    halving: str | None = None,
-    **flags: Any,
-) -> OptimizeConfig:
-    """preset < ``base`` (a derived preset's values) < --config file < --override items < flags.
-
-    ``flags`` are OptimizeConfig fields from the command's own options (None: not given); ``record``
-    and ``halving`` are their comma-separated texts. The preset's halving is gradient ascent's, and a
-    run of fewer steps keeps only the halving steps before its last (`preset_values`), whichever layer
-    sets the method and the steps.
-    """
-    if preset not in PRESETS:
-        raise UsageError(f"unknown preset '{preset}'", hint=f"use one of {', '.join(PRESETS)}")
-    extra: dict[str, Any] = dict(base or {})
-    if config_file is not None:
-        extra = merge(extra, read_config_file(config_file, "optimize"))
-    apply_overrides(extra, overrides, "top_k=10")
-    unknown = [k for k in extra if k not in OptimizeConfig.model_fields]
-    if unknown:
-        raise UsageError(
-            f"unknown optimize config key '{unknown[0]}'", hint=f"valid keys: {', '.join(config_keys(OptimizeConfig))}"
-        )
-    given = {k: v for k, v in flags.items() if v is not None}
-    method = given.get("method", extra.get("method", "gradient"))
-    steps = given.get("steps", extra.get("steps"))
-    values = {**preset_values(preset, str(method), steps), **extra, **given}
-    if record is not None:
-        values["record"] = parse_steps(record)
-    if halving is not None:
-        off = halving.strip().lower() in ("off", "none", "")
-        values["halving"] = () if off else parse_steps(halving, "--halving", "2,4,6,8")
-    return make_config(**values)

@@ -1,13 +1,12 @@
-"""PretrainConfig and its presets (smoke | cpu | paper); any field can be overridden by --config, --override or flags."""
+"""PretrainConfig: the schema of a pretraining run's config. Its presets' values (smoke | cpu | paper and
+the derived ones) are graspnerf_cli/presets.py's; any field can be set by --config, --override or flags."""
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from ..common.overrides import resolve_preset
 from ..model.config import ModelConfig, RenderConfig
 
 PresetName = Literal["smoke", "cpu", "paper"]
@@ -87,81 +86,3 @@ class PretrainConfig(BaseModel):
             amp = data.pop("amp")
             data.setdefault("precision", "bf16" if amp == "bf16" else "fp32")
         return data
-
-
-_PRESETS: dict[str, dict[str, Any]] = {
-    # Proves the wiring in seconds: the first 4 ViT blocks only, a narrow Φ, few rays.
-    "smoke": dict(
-        model=dict(vit_blocks=(0, 1, 2, 3), reassemble_dim=16, global_dim=16, local_dim=8, mlp_width=32, mlp_blocks=2),
-        render=dict(n_coarse=8, n_fine=8),
-        steps=6,
-        rays_per_step=64,
-        warmup_steps=2,
-        val_scenes=5,
-        eval_scenes=2,
-        eval_pixels=64,
-        eval_every=3,
-        checkpoint_every=2,
-        log_every=1,
-    ),
-    # A 2-core CPU (its wall time: docs/MODEL.md). The paper's 10 000-step warm-up is
-    # longer than the whole CPU run, so it is scaled down, and Φ gets a NeRF-typical 5e-4 (1e-5 barely moves Φ in 2500 steps).
-    # A short run ends on a cosine decay: at a constant rate the held-out PSNR swung by 1.5 dB between evaluations.
-    "cpu": dict(
-        model=dict(reassemble_dim=64, global_dim=64, local_dim=32, mlp_width=256, mlp_blocks=4),
-        render=dict(n_coarse=24, n_fine=24),
-        steps=2500,
-        rays_per_step=256,
-        lr_omega=1e-4,
-        lr_phi=5e-4,
-        warmup_steps=100,
-        lr_decay="cosine",
-        val_scenes=50,
-        eval_scenes=20,
-        eval_pixels=256,
-        eval_every=1250,
-        checkpoint_every=250,
-    ),
-    # The paper: ViT-B/16, VisionNeRF widths, 8000 epochs of 500 scenes at batch size 1, 10 000 warm-up.
-    "paper": dict(
-        model=dict(
-            vit_name="vit_base_patch16_224",
-            reassemble_dim=256,
-            global_dim=256,
-            local_dim=64,
-            mlp_width=512,
-            mlp_blocks=6,
-        ),
-        render=dict(n_coarse=64, n_fine=64),
-        steps=8000 * 500,
-        rays_per_step=1024,
-        lr_omega=1e-4,
-        lr_phi=1e-5,
-        warmup_steps=10000,
-        val_scenes=50,
-        eval_scenes=50,
-        eval_pixels=2048,
-        eval_every=20000,
-        checkpoint_every=5000,
-        log_every=100,
-    ),
-}
-
-
-def resolve_config(
-    preset: str = "cpu",
-    config_file: Path | None = None,
-    overrides: dict[str, Any] | None = None,
-    *,
-    items: list[str] | None = None,
-    base: dict[str, Any] | None = None,
-) -> PretrainConfig:
-    """preset < ``base`` (a derived preset's values) < --config file < --override ``items`` < flags
-    (``overrides``: field -> value, dotted keys for groups: {"model.mlp_width": 512}; None = not given)."""
-    return resolve_preset(
-        PretrainConfig, _PRESETS, preset, base=base, config_file=config_file, overrides=items, flags=overrides,
-        what="pretrain", example="steps=100",
-    )  # fmt: skip
-
-
-resolve_pretrain_config = resolve_config  # the name the transfer stage imports

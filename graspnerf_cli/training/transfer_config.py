@@ -1,8 +1,9 @@
 """TransferConfig: how the grasp-success head Ψ is trained (paper section 3.1, "Training").
 
-Presets: ``smoke`` proves the wiring in seconds; ``cpu`` (default) trains on a 2-core CPU in
-minutes to an hour; ``paper`` is the paper's schedule (250 epochs). Every field can be overridden
-with ``--override key=value``; the resolved config is stored in the run's manifest.
+Presets (their values: graspnerf_cli/presets.py): ``smoke`` proves the wiring in seconds; ``cpu``
+(default) trains on a 2-core CPU in minutes to an hour; ``paper`` is the paper's schedule (250
+epochs). Every field can be overridden with ``--override key=value``; the resolved config is stored
+in the run's manifest.
 """
 
 from __future__ import annotations
@@ -14,9 +15,9 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import UsageError, ValidationError
-from ..common.overrides import resolve_preset
 from ..model.config import ModelConfig
 from ..model.grasp_head import GraspHeadConfig
+from .model_sizes import MODEL_SIZES
 
 if TYPE_CHECKING:
     from ..model.vit_weights import VitInit
@@ -189,44 +190,6 @@ class TransferConfig(BaseModel):
         return doc
 
 
-PRESETS: dict[str, dict[str, Any]] = {
-    # Ψ's width is not given by the paper; None = Φ's width. A narrower Ψ makes the frozen step
-    # (Φ forward + Ψ forward/backward) cheaper on a CPU. Timings: docs/RESULTS.md, not here.
-    "smoke": {
-        "epochs": 2,
-        "obs_per_step": 3,
-        "eval_every_epochs": 1,
-        "checkpoint_every_steps": 2,
-        "head": {"width": 16},
-    },
-    "cpu": {
-        # 12 epochs of 100 scenes: 1200 frozen steps.
-        "epochs": 12,
-        "obs_per_step": 3,
-        "eval_every_epochs": 4,
-        "checkpoint_every_steps": 200,
-        "head": {"width": 128},
-        "feature_cache_dtype": "bfloat16",
-    },
-    "paper": {"epochs": 250, "obs_per_step": 3, "eval_every_epochs": 10, "checkpoint_every_steps": 1000},
-}
-
-
-def resolve_transfer_config(
-    preset: str = "cpu",
-    overrides: list[str] | None = None,
-    *,
-    config_file: Path | None = None,
-    base: dict[str, Any] | None = None,
-) -> TransferConfig:
-    """The preset's config < ``base`` (a derived preset's values) < ``config_file`` < ``key=value``
-    overrides (dotted keys reach into ``head``, ``joint_model``)."""
-    return resolve_preset(
-        TransferConfig, PRESETS, preset, base=base, config_file=config_file, overrides=overrides,
-        what="transfer", example="epochs=10",
-    )  # fmt: skip
-
-
 def check_backbone_agrees(model: ModelConfig, joint_model: dict[str, Any], backbone: Path) -> None:
     """A preset's joint_model (its Ω, Φ shapes) must describe the backbone run's model, or the preset's
     other choices were made for another network."""
@@ -246,11 +209,9 @@ def check_backbone_agrees(model: ModelConfig, joint_model: dict[str, Any], backb
 def joint_model_config(
     preset: str, image_size: tuple[int, int], overrides: dict[str, Any] | None = None
 ) -> ModelConfig:
-    """Ω, Φ shapes for the no-NeRF baseline: those the pretrain preset of the same name would use,
-    with the transfer config's ``joint_model`` overrides, at the dataset's image size."""
-    from .presets import resolve_config
-
-    data = {**resolve_config(preset).model.model_dump(), **(overrides or {})}
+    """Ω, Φ shapes for the no-NeRF baseline: those the pretrain preset of the same name uses
+    (`MODEL_SIZES`), with the transfer config's ``joint_model`` overrides, at the dataset's image size."""
+    data = {**ModelConfig.model_validate(MODEL_SIZES[preset]).model_dump(), **(overrides or {})}
     data["image_size"] = tuple(image_size)
     try:
         return ModelConfig.model_validate(data)
