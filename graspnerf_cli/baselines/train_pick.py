@@ -10,9 +10,9 @@ so a resumed run takes the same steps as an uninterrupted one).
 from __future__ import annotations
 
 import datetime as _dt
-import math
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -22,12 +22,12 @@ import torch.nn.functional as F
 
 from .. import __version__
 from ..common.atomic import fingerprint as json_fingerprint
-from ..common.errors import TrainingDivergedError, UsageError, ValidationError
-from ..common.progress import TrainingProgress
+from ..common.errors import UsageError, ValidationError
 from ..common.run_manifest import DatasetLink
 from ..common.runs import RunDir, runs_root
-from ..common.stage import SKIPPED, StageResult, StageRun, run_stage
+from ..common.stage import SKIPPED, StageResult, StageRun
 from ..common.torch_utils import pick_device, seed_everything
+from ..common.trainer import Check, Evaluation, Finished, LoopSpec, run_training
 from ..model.load import load_state
 from .heightmap import check_has_depth, scene_heightmap
 from .pick_config import PickConfig
@@ -89,17 +89,8 @@ def train_pick(req: PickRequest) -> StageResult:
         )
         out = Path(req.out) if req.out is not None else default_out(ds.ref, cfg, req.demos)
         check_not_other_kind(RunDir(out))
-        return run_stage(
-            out,
-            fp,
-            kind=PICK_KIND,
-            manifest=PickModelManifest,
-            done="trained",
-            body=lambda sr: _train(sr, ds, grid_check, n, cfg, dev, req),
-            describe=summary,
-            force=req.force,
-            resume=req.resume,
-        )
+        body = partial(_PickBody, ds=ds, grid_check=grid_check, n=n, req=req, dev=dev)
+        return run_training(out, fp, req, body=body, kind=PICK_KIND, manifest=PickModelManifest, describe=summary)
 
 
 def summary(status: str, run: Path, m: PickModelManifest) -> dict[str, Any]:
@@ -113,74 +104,75 @@ def summary(status: str, run: Path, m: PickModelManifest) -> dict[str, Any]:
     return doc
 
 
-def _train(
-    sr: StageRun, ds: Any, model: PickModel, n: int, cfg: PickConfig, dev, req: PickRequest
-) -> PickModelManifest:
-    """The pick model's heightmaps, loop, weights and manifest (a fresh or resumed run)."""
-    run, fp = sr.run, sr.fingerprint
-    t0 = time.perf_counter()
-    colors, heights, labels = _heightmaps(ds, model.grid, n, cfg)
-    link = DatasetLink.of(ds)
-    ws = ds.workspace
-    fuse_s = time.perf_counter() - t0
-    seed_everything(cfg.seed)
-    model = PickModel(cfg, ws).to(dev)  # re-seeded: the initial weights depend on the seed only
-    optim = torch.optim.Adam(model.net.parameters(), lr=cfg.lr)
+class _PickBody:
+    """The pick stage as a `TrainerBody` (common/trainer.py): the heightmaps of the first n scenes, the
+    FCN and its Adam; each step's batch and augmentation are drawn from (seed, step)."""
 
-    def restore(ckpt: dict[str, Any]) -> int:
-        model.net.load_state_dict(ckpt["net"])
-        optim.load_state_dict(ckpt["optim"])
-        return int(ckpt["step"])
-
-    step, ckpt = sr.resume_from(restore, cfg.steps, kind=PICK_KIND)
-    if ckpt is not None:
-        t0 -= float(ckpt.get("wall_time_s", 0.0))
-    rows, cols = model.grid.shape
-    loss = float("nan")
-    with TrainingProgress(cfg.steps, "train-baseline transporter", plain=req.plain) as bar:
-        bar.log(
-            f"fused {n} heightmaps of {rows}x{cols} cells ({fuse_s:.1f} s); {count_parameters(model.net)} parameters"
+    def __init__(self, sr: StageRun, ds: Any, grid_check: PickModel, n: int, req: PickRequest, dev):
+        cfg = self.cfg = req.config
+        self.sr, self.n, self.dev = sr, n, dev
+        self.t0 = time.perf_counter()
+        self.maps = _heightmaps(ds, grid_check.grid, n, cfg)
+        self.link = DatasetLink.of(ds)
+        self.ws = ds.workspace
+        self.fuse_s = time.perf_counter() - self.t0
+        seed_everything(cfg.seed)
+        self.model = PickModel(cfg, self.ws).to(dev)  # re-seeded: the initial weights depend on the seed only
+        self.optim = torch.optim.Adam(self.model.net.parameters(), lr=cfg.lr)
+        self.spec = LoopSpec(
+            "train-baseline transporter", "pick", cfg.steps, cfg.checkpoint_every, kind=PICK_KIND, plain=req.plain
         )
-        if sr.resume:
-            bar.log(f"resuming from step {step}")
-        model.train()
-        while step < cfg.steps:
-            loss = _step(model, optim, (colors, heights, labels), cfg, step, dev)
-            step += 1
-            run.log_metrics({"step": step, "loss": loss})
-            bar.update(step, loss=loss)
-            if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                run.save_checkpoint(
-                    step,
-                    {
-                        "kind": PICK_KIND,
-                        "step": step,
-                        "net": model.net.state_dict(),
-                        "optim": optim.state_dict(),
-                        "fingerprint": fp,
-                        "wall_time_s": time.perf_counter() - t0,
-                    },
-                )
-    errs = _argmax_errors_mm(model, (colors, heights, labels), cfg, dev)
-    if not math.isfinite(loss):
-        loss = next((float(r["loss"]) for r in reversed(run.read_metrics()) if "loss" in r), float("nan"))
-    manifest = PickModelManifest(
-        graspnerf_version=__version__,
-        fingerprint=fp,
-        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        dataset=link,
-        demos=n,
-        workspace=(tuple(float(v) for v in ws.low), tuple(float(v) for v in ws.high)),
-        heightmap_shape=(rows, cols),
-        config=cfg,
-        parameters=count_parameters(model.net),
-        steps=step,
-        wall_time_s=time.perf_counter() - t0,
-        final_loss=loss,
-        train_top1_mm=float(np.mean(errs)),
-        device=str(dev),
-    )
-    return sr.finish(manifest, model.net.state_dict(), metadata={"kind": PICK_KIND, "fingerprint": fp})  # type: ignore[return-value]
+
+    def state(self) -> dict[str, Any]:
+        net, optim = self.model.net.state_dict(), self.optim.state_dict()
+        return {"net": net, "optim": optim, "wall_time_s": time.perf_counter() - self.t0}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        self.model.net.load_state_dict(state["net"])
+        self.optim.load_state_dict(state["optim"])
+
+    def begin(self, start: int, checkpoint: dict[str, Any] | None) -> list[str]:
+        if checkpoint is not None:
+            self.t0 -= float(checkpoint.get("wall_time_s", 0.0))
+        rows, cols = self.model.grid.shape
+        self.model.train()
+        params = count_parameters(self.model.net)
+        lines = [f"fused {self.n} heightmaps of {rows}x{cols} cells ({self.fuse_s:.1f} s); {params} parameters"]
+        return lines + ([f"resuming from step {start}"] if self.sr.resume else [])
+
+    def train_step(self, step: int, check: Check) -> float:
+        return _step(self.model, self.optim, self.maps, self.cfg, step, self.dev, check)
+
+    def metrics(self, done: int, loss: float) -> tuple[dict[str, Any], dict[str, Any]]:
+        return {"step": done, "loss": loss}, {"loss": loss}
+
+    def evaluate(self, done: int) -> Evaluation | None:
+        return None
+
+    def divergence_hint(self, last_checkpoint: Path | None) -> str:
+        return "lower --override lr=... and --resume"
+
+    def finish(self, steps: int, loss: float) -> Finished:
+        model, cfg, ws = self.model, self.cfg, self.ws
+        rows, cols = model.grid.shape
+        errs = _argmax_errors_mm(model, self.maps, cfg, self.dev)
+        manifest = PickModelManifest(
+            graspnerf_version=__version__,
+            fingerprint=self.sr.fingerprint,
+            created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            dataset=self.link,
+            demos=self.n,
+            workspace=(tuple(float(v) for v in ws.low), tuple(float(v) for v in ws.high)),
+            heightmap_shape=(rows, cols),
+            config=cfg,
+            parameters=count_parameters(model.net),
+            steps=steps,
+            wall_time_s=time.perf_counter() - self.t0,
+            final_loss=loss,
+            train_top1_mm=float(np.mean(errs)),
+            device=str(self.dev),
+        )
+        return Finished(manifest, model.net.state_dict(), {"kind": PICK_KIND, "fingerprint": self.sr.fingerprint})
 
 
 def _heightmaps(ds: Any, grid: Any, n: int, cfg: PickConfig) -> tuple[list, list, list]:
@@ -200,7 +192,7 @@ def _heightmaps(ds: Any, grid: Any, n: int, cfg: PickConfig) -> tuple[list, list
     return colors, heights, labels
 
 
-def _step(model: PickModel, optim: torch.optim.Optimizer, maps: tuple, cfg: PickConfig, step: int, dev) -> float:
+def _step(model: PickModel, optim: torch.optim.Optimizer, maps: tuple, cfg: PickConfig, step: int, dev, check) -> float:
     """One optimiser step on a batch of SE(2)-augmented heightmaps drawn by (seed, step); returns its loss."""
     colors, heights, labels = maps
     cols = model.grid.shape[1]
@@ -215,10 +207,7 @@ def _step(model: PickModel, optim: torch.optim.Optimizer, maps: tuple, cfg: Pick
     y = torch.as_tensor(ys, device=dev, dtype=torch.long)
     logits = model.net(x).flatten(1)
     lo = F.cross_entropy(logits, y)
-    if not torch.isfinite(lo):
-        raise TrainingDivergedError(
-            f"pick loss became {lo.item()} at step {step}", hint="lower --override lr=... and --resume"
-        )
+    check(lo, f"step {step}")
     optim.zero_grad(set_to_none=True)
     lo.backward()
     optim.step()

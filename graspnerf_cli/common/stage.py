@@ -8,7 +8,8 @@
     fresh / resume: body(StageRun) -> manifest; StageResult(done, or "resumed")
 and releases the folder lock however the stage ends. The body is the stage's own work: its loop, its
 outputs, and `StageRun.finish(manifest, weights=...)` (weights, then the manifest: written last).
-A training body resumes with `StageRun.resume_from(restore, total)` (common/runs.py: resume_checkpoint).
+A training stage's body runs in the loop of common/trainer.py, which resumes with
+`StageRun.resume_from(restore, total)` (common/runs.py: resume_checkpoint).
 
 Under DDP only the ``main`` process prepares the folder; ``share`` (a broadcast from it) gives every
 other process the same decision. Run kinds: backbone (pretrain), grasp_model (transfer), eval

@@ -24,13 +24,13 @@ import torch.nn.functional as F
 
 from .. import FINGERPRINT_CODE_VERSION, __version__
 from ..common.atomic import fingerprint as json_fingerprint
-from ..common.errors import TrainingDivergedError, UsageError, ValidationError
+from ..common.errors import UsageError, ValidationError
 from ..common.precision import Precision, resolve_precision
-from ..common.progress import TrainingProgress
 from ..common.run_manifest import DatasetLink
 from ..common.runs import run_path, runs_root
-from ..common.stage import StageResult, StageRun, run_stage
+from ..common.stage import StageResult, StageRun
 from ..common.torch_utils import pick_device, seed_everything
+from ..common.trainer import Check, Evaluation, Finished, LoopSpec, run_training
 from ..data.store import check_name
 from ..model.render import RenderOutput, terminated_depth
 from ..model.visionnerf import VisionNeRF
@@ -279,19 +279,21 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
     setup = _Setup(
         req, cfg, device, info, precision, datasets, val_datasets, inputs, val_inputs, low, high, model, vit, caught, fp
     )
-    return run_stage(
-        req.out or default_out([d.ref for d in datasets], req.preset_name or cfg.preset),
+    out = req.out or default_out([d.ref for d in datasets], req.preset_name or cfg.preset)
+    result = run_training(
+        out,
         fp,
+        req,
+        body=lambda sr: _PretrainBody(sr, setup),
         kind="backbone",
         manifest=BackboneManifest,
-        done="trained",
-        body=lambda sr: _train(sr, setup),
         describe=summary,
-        force=req.force,
-        resume=req.resume,
         main=info.is_main,
-        share=lambda action: ddp.broadcast_object(action, info),  # every process follows the main one's decision
+        share=lambda action: ddp.broadcast_object(action, info),
     )
+    if not result.skipped:
+        ddp.barrier(info)  # the main process has written the weights and manifest
+    return result
 
 
 def _data(s: _Setup) -> _Data:
@@ -309,121 +311,124 @@ def _data(s: _Setup) -> _Data:
     return _Data(views, train_idx, val_views, val_idx, heldout, evalset)
 
 
-def _train(sr: StageRun, s: _Setup) -> BackboneManifest:
-    run, status = sr.run, sr.action
-    cfg, info, device, model = s.cfg, s.info, s.device, s.model
-    data = _data(s)
-    model.to(device).train()
-    step_module = RenderStep(model, cfg.render)
-    trained = ddp.wrap(step_module, info, device)
-    enc_params = [p for p in model.encoder.parameters() if p.requires_grad]
-    opt = torch.optim.Adam([{"params": enc_params, "lr": 0.0}, {"params": list(model.mlp.parameters()), "lr": 0.0}])
+class _PretrainBody:
+    """The pretrain stage as a `TrainerBody` (common/trainer.py): Ω, Φ, Adam and the scenes of a run."""
 
-    def restore(ckpt: dict[str, Any]) -> int:
-        model.load_state_dict(ckpt["model"])
-        opt.load_state_dict(ckpt["optimizer"])
-        return int(ckpt["step"])
-
-    start, _ = sr.resume_from(restore, cfg.steps)
-    window = _Window(cfg.log_every)
-    t_loop = time.perf_counter()
-    t_last = t_loop
-    with TrainingProgress(cfg.steps, "pretrain", plain=s.req.plain) as progress:
-        if info.is_main:
-            for w in s.vit_warnings:
-                progress.log(f"warning: {w.message}")
-            progress.log(f"{status} run in {run.path}: {len(data.train_idx)} train scenes, held out: {data.heldout}")
-            progress.log(s.precision.log_line("pretrain"))
-        for step in range(start, cfg.steps):
-            _step(s, trained, opt, data, step, run, window)
-            done = step + 1
-            if done % cfg.log_every == 0 or done == cfg.steps:
-                t_last = _log_window(s, opt, done, window, t_last, run, progress)
-            if data.evalset is not None and (done % cfg.eval_every == 0 or done == cfg.steps):
-                window.last_eval = _evaluate(s, data, step_module, done, run, progress)
-            if info.is_main and (done % cfg.checkpoint_every == 0 or done == cfg.steps):
-                state = {"step": done, "model": model.state_dict(), "optimizer": opt.state_dict(), "fingerprint": s.fp}
-                run.save_checkpoint(done, state)
-    manifest = _manifest(s, data, window, time.perf_counter() - t_loop)
-    sr.finish(manifest, model.state_dict(), metadata={"fingerprint": s.fp, "kind": "backbone"})
-    ddp.barrier(info)
-    return manifest
-
-
-def _step(s: _Setup, trained, opt: torch.optim.Optimizer, data: _Data, step: int, run, window: _Window) -> None:
-    """One optimiser step on this process's batch; a non-finite loss (mean over processes) ends the run."""
-    cfg, info, device = s.cfg, s.info, s.device
-    _set_lr(opt, cfg, step)
-    batch, gt, gen, depth_target = _draw(data.views, data.train_idx, cfg, step, info.rank, *s.box, device)
-    with s.precision.autocast(device):
-        out = trained(**batch, perturb=True, generator=gen)
-    mse_c = F.mse_loss(out.rgb_coarse.float(), gt)
-    mse_f = F.mse_loss(out.rgb_fine.float(), gt)
-    loss = mse_c + mse_f
-    if depth_target is not None:
-        l1 = depth_l1(out, depth_target)
-        loss = loss + cfg.depth_weight * l1
-        window.depth.append(float(ddp.mean_over_ranks(l1.detach(), info)) / 2 * 1000.0)  # mm per render
-        window.depth = window.depth[-window.size :]
-    mean_loss = ddp.mean_over_ranks(loss.detach(), info)
-    if not torch.isfinite(mean_loss):
-        last = run.latest_checkpoint_path()
-        raise TrainingDivergedError(
-            f"pretrain loss became {mean_loss.item()} at step {step}",
-            hint=f"last good checkpoint: {last}; lower --lr-omega/--lr-phi, then --resume"
-            if last is not None
-            else "no checkpoint was written yet; lower --lr-omega/--lr-phi and run again",
+    def __init__(self, sr: StageRun, s: _Setup):
+        self.sr, self.s, cfg = sr, s, s.cfg
+        self.data = _data(s)
+        s.model.to(s.device).train()
+        self.step_module = RenderStep(s.model, cfg.render)
+        self.trained = ddp.wrap(self.step_module, s.info, s.device)
+        enc_params = [p for p in s.model.encoder.parameters() if p.requires_grad]
+        self.opt = torch.optim.Adam(
+            [{"params": enc_params, "lr": 0.0}, {"params": list(s.model.mlp.parameters()), "lr": 0.0}]
         )
-    opt.zero_grad(set_to_none=True)
-    loss.backward()
-    opt.step()
-    window.steps.append((float(mean_loss), psnr(float(ddp.mean_over_ranks(mse_f.detach(), info)))))
-    window.steps = window.steps[-window.size :]
+        self.window = _Window(cfg.log_every)
+        self.spec = LoopSpec(
+            "pretrain", "pretrain", cfg.steps, cfg.checkpoint_every, cfg.log_every, cfg.eval_every, plain=s.req.plain
+        )
+
+    def state(self) -> dict[str, Any]:
+        return {"model": self.s.model.state_dict(), "optimizer": self.opt.state_dict()}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        self.s.model.load_state_dict(state["model"])
+        self.opt.load_state_dict(state["optimizer"])
+
+    def begin(self, start: int, checkpoint: dict[str, Any] | None) -> list[str]:
+        s, data = self.s, self.data
+        self.t_loop = self.t_last = self.t_step = time.perf_counter()
+        if not s.info.is_main:
+            return []
+        lines = [f"warning: {w.message}" for w in s.vit_warnings]
+        lines.append(
+            f"{self.sr.action} run in {self.sr.run.path}: {len(data.train_idx)} train scenes, held out: {data.heldout}"
+        )
+        return [*lines, s.precision.log_line("pretrain")]
+
+    def train_step(self, step: int, check: Check) -> float:
+        """One optimiser step on this process's batch; a non-finite loss (mean over processes) ends the run."""
+        s, window = self.s, self.window
+        cfg, info, device = s.cfg, s.info, s.device
+        _set_lr(self.opt, cfg, step)
+        batch, gt, gen, depth_target = _draw(self.data.views, self.data.train_idx, cfg, step, info.rank, *s.box, device)
+        with s.precision.autocast(device):
+            out = self.trained(**batch, perturb=True, generator=gen)
+        mse_c = F.mse_loss(out.rgb_coarse.float(), gt)
+        mse_f = F.mse_loss(out.rgb_fine.float(), gt)
+        loss = mse_c + mse_f
+        if depth_target is not None:
+            l1 = depth_l1(out, depth_target)
+            loss = loss + cfg.depth_weight * l1
+            window.depth.append(float(ddp.mean_over_ranks(l1.detach(), info)) / 2 * 1000.0)  # mm per render
+            window.depth = window.depth[-window.size :]
+        mean_loss = ddp.mean_over_ranks(loss.detach(), info)
+        check(mean_loss, f"step {step}")
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        window.steps.append((float(mean_loss), psnr(float(ddp.mean_over_ranks(mse_f.detach(), info)))))
+        window.steps = window.steps[-window.size :]
+        self.t_step = time.perf_counter()
+        return float(mean_loss)
+
+    def metrics(self, done: int, loss: float) -> tuple[dict[str, Any], dict[str, Any]]:
+        """The window's means (written by the main process) and the progress fields."""
+        window, opt = self.window, self.opt
+        window.rays_per_s = (
+            len(window.steps) * self.s.cfg.rays_per_step * self.s.info.world_size / max(self.t_step - self.t_last, 1e-9)
+        )
+        self.t_last = self.t_step
+        rec = dict(
+            step=done,
+            loss=float(np.mean([w[0] for w in window.steps])),
+            psnr=float(np.mean([w[1] for w in window.steps])),
+            lr_omega=opt.param_groups[0]["lr"],
+            lr_phi=opt.param_groups[1]["lr"],
+            rays_per_s=window.rays_per_s,
+        )
+        if window.depth:
+            rec["depth_l1_mm"] = float(np.mean(window.depth))
+        return rec, dict(loss=rec["loss"], psnr=rec["psnr"], rays_s=round(window.rays_per_s))
+
+    def evaluate(self, done: int) -> Evaluation | None:
+        if self.data.evalset is None:
+            return None
+        self.window.last_eval, evaluation = _evaluate(self.s, self.data, self.step_module, done)
+        return evaluation
+
+    def divergence_hint(self, last_checkpoint: Path | None) -> str:
+        if last_checkpoint is None:
+            return "no checkpoint was written yet; lower --lr-omega/--lr-phi and run again"
+        return f"last good checkpoint: {last_checkpoint}; lower --lr-omega/--lr-phi, then --resume"
+
+    def finish(self, steps: int, loss: float) -> Finished:
+        manifest = _manifest(self.s, self.data, self.window, time.perf_counter() - self.t_loop)
+        return Finished(manifest, self.s.model.state_dict(), {"fingerprint": self.s.fp, "kind": "backbone"})
 
 
-def _log_window(s: _Setup, opt, done: int, window: _Window, t_last: float, run, progress) -> float:
-    """A metrics line of the window's means (on the main process) and the progress; returns its time."""
-    now = time.perf_counter()
-    window.rays_per_s = len(window.steps) * s.cfg.rays_per_step * s.info.world_size / max(now - t_last, 1e-9)
-    rec = dict(
-        step=done,
-        loss=float(np.mean([w[0] for w in window.steps])),
-        psnr=float(np.mean([w[1] for w in window.steps])),
-        lr_omega=opt.param_groups[0]["lr"],
-        lr_phi=opt.param_groups[1]["lr"],
-        rays_per_s=window.rays_per_s,
-    )
-    if window.depth:
-        rec["depth_l1_mm"] = float(np.mean(window.depth))
-    if s.info.is_main:
-        run.log_metrics(rec)
-    progress.update(done, loss=rec["loss"], psnr=rec["psnr"], rays_s=round(window.rays_per_s))
-    return now
-
-
-def _evaluate(s: _Setup, data: _Data, step_module: RenderStep, done: int, run, progress) -> EvalResult:
-    """The held-out evaluation after step ``done``: a metrics line and a log line."""
+def _evaluate(s: _Setup, data: _Data, step_module: RenderStep, done: int) -> tuple[EvalResult, Evaluation | None]:
+    """The held-out evaluation after step ``done``, with its metrics line and log line (None: no novel view)."""
     evalset = data.evalset
     result = evalset.evaluate(step_module, data.val_views, s.device, s.precision)
-    if result.novel_psnr is not None:
-        run.log_metrics(
-            dict(
-                step=done,
-                heldout_psnr=result.novel_psnr,
-                heldout_same_view_psnr=result.same_view_psnr,
-                baseline_psnr=evalset.baseline_psnr,
-                heldout_depth_mae_mm=result.depth_mae_mm,
-                heldout_object_depth_mae_mm=result.object_depth_mae_mm,
-            )
-        )
-        obj_mae = result.object_depth_mae_mm
-        progress.log(
-            f"step {done}: held-out PSNR {result.novel_psnr:.2f} dB "
-            f"(same view {result.same_view_psnr:.2f}), mean-image baseline "
-            f"{evalset.baseline_psnr:.2f} dB; depth MAE {result.depth_mae_mm:.1f} mm "
-            f"(objects {'n/a' if obj_mae is None else f'{obj_mae:.1f}'} mm)"
-        )
-    return result
+    if result.novel_psnr is None:
+        return result, None
+    metrics = dict(
+        heldout_psnr=result.novel_psnr,
+        heldout_same_view_psnr=result.same_view_psnr,
+        baseline_psnr=evalset.baseline_psnr,
+        heldout_depth_mae_mm=result.depth_mae_mm,
+        heldout_object_depth_mae_mm=result.object_depth_mae_mm,
+    )
+    obj_mae = result.object_depth_mae_mm
+    message = (
+        f"step {done}: held-out PSNR {result.novel_psnr:.2f} dB "
+        f"(same view {result.same_view_psnr:.2f}), mean-image baseline "
+        f"{evalset.baseline_psnr:.2f} dB; depth MAE {result.depth_mae_mm:.1f} mm "
+        f"(objects {'n/a' if obj_mae is None else f'{obj_mae:.1f}'} mm)"
+    )
+    return result, Evaluation(metrics, message)
 
 
 def _manifest(s: _Setup, data: _Data, window: _Window, seconds: float) -> BackboneManifest:

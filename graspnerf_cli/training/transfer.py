@@ -14,7 +14,6 @@ target 0. The held-out metric scores fixed candidates on held-out scenes: the ra
 from __future__ import annotations
 
 import datetime as _dt
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -22,15 +21,15 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..common.progress import TrainingProgress
 from ..common.run_manifest import DatasetLink
-from ..common.runs import RunDir, run_path, runs_root
-from ..common.stage import SKIPPED, StageResult, StageRun, run_stage
+from ..common.runs import run_path, runs_root
+from ..common.stage import SKIPPED, StageResult, StageRun
+from ..common.trainer import Check, Evaluation, Finished, LoopSpec, run_training
 from ..data.store import check_name
 from .grasp_manifest import BackboneLink, GraspModelManifest, HeldoutMetrics
 from .transfer_config import grasp_model_fingerprint
 from .transfer_data import ObservationSet, first_episodes, heldout_split
-from .transfer_trainer import TransferRequest, TransferTrainer
+from .transfer_trainer import DIVERGED_HINT, TransferRequest, TransferTrainer
 
 __all__ = [
     "ObservationSet",
@@ -58,116 +57,118 @@ def run_transfer(req: TransferRequest) -> StageResult:
 def execute(tr: TransferTrainer) -> StageResult:
     """Run a prepared trainer through the stage skeleton: skip-if-identical, resume, train, weights, manifest."""
     req = tr.req
-    return run_stage(
-        Path(req.out) if req.out is not None else default_out(req, tr.ds.ref),
+    out = Path(req.out) if req.out is not None else default_out(req, tr.ds.ref)
+    return run_training(
+        out,
         tr.fingerprint(),
+        req,
+        body=lambda sr: _TransferBody(tr, sr),
         kind="grasp_model",
         manifest=GraspModelManifest,
-        done="trained",
-        body=lambda sr: _train(tr, sr),
         describe=summary,
-        force=req.force,
-        resume=req.resume,
     )
 
 
-def _train(tr: TransferTrainer, sr: StageRun) -> GraspModelManifest:
-    """The transfer stage's loop, weights and manifest (a fresh or resumed run)."""
-    req, run, fp = tr.req, sr.run, sr.fingerprint
+class _TransferBody:
+    """The transfer stage as a `TrainerBody` (common/trainer.py): a step is batch b of epoch e, in the
+    order of a permutation drawn from (seed, e); the held-out metric joins the step line of every
+    eval_every_epochs-th epoch and of the last."""
 
-    def restore(ckpt: dict[str, Any]) -> int:
-        tr.load_trainable_state(ckpt["trainable"])
-        tr.optim.load_state_dict(ckpt["optim"])
-        return int(ckpt["step"])
+    def __init__(self, tr: TransferTrainer, sr: StageRun):
+        self.tr, self.sr = tr, sr
+        self.held: HeldoutMetrics | None = None
+        desc = {"frozen": "transfer", "finetuned": "transfer (fine-tuning Ω, Φ)", "joint": "transfer (joint, no-NeRF)"}
+        spe = tr.steps_per_epoch
+        self.spec = LoopSpec(
+            desc[tr.backbone_mode],
+            "transfer",
+            tr.total_steps,
+            tr.cfg.checkpoint_every_steps,
+            eval_every=spe * tr.cfg.eval_every_epochs,
+            eval_joins_line=True,
+            plain=tr.req.plain,
+        )
 
-    step, _ = sr.resume_from(restore, tr.total_steps)
+    def state(self) -> dict[str, Any]:
+        return {"trainable": self.tr.trainable_state(), "optim": self.tr.optim.state_dict()}
 
-    t0 = time.perf_counter()
-    tr.build_caches()
-    held: HeldoutMetrics | None = None
-    loss = float("nan")
-    desc = {"frozen": "transfer", "finetuned": "transfer (fine-tuning Ω, Φ)", "joint": "transfer (joint, no-NeRF)"}[
-        tr.backbone_mode
-    ]
-    with TrainingProgress(tr.total_steps, desc, plain=req.plain) as progress:
+    def restore(self, state: dict[str, Any]) -> None:
+        self.tr.load_trainable_state(state["trainable"])
+        self.tr.optim.load_state_dict(state["optim"])
+
+    def begin(self, start: int, checkpoint: dict[str, Any] | None) -> list[str]:
+        tr = self.tr
+        self.t0 = time.perf_counter()
+        tr.build_caches()
+        lines = []
         if tr.cache is not None:
-            progress.log(
+            lines.append(
                 f"cached Ω features of {tr.train.observations} training observations "
                 f"({tr.cache.nbytes / 2**20:.0f} MiB, {tr.encoder_seconds:.1f} s)"
             )
-        progress.log(tr.precision.log_line("transfer"))
-        if sr.resume:
-            progress.log(f"resuming from step {step}")
-        while step < tr.total_steps:
-            epoch, b = divmod(step, tr.steps_per_epoch)
-            perm = np.random.default_rng([tr.cfg.seed, epoch]).permutation(tr.units)
-            loss = tr.train_step(epoch, b, perm)
-            step += 1
-            record: dict[str, Any] = {"step": step, "epoch": epoch + 1, "loss": loss}
-            epoch_done = step % tr.steps_per_epoch == 0
-            if epoch_done and ((epoch + 1) % tr.cfg.eval_every_epochs == 0 or step == tr.total_steps):
-                held = tr.heldout()
-                if held is not None:
-                    record.update(heldout_top1=held.top1, heldout_mean_rank=held.mean_rank)
-            run.log_metrics(record)
-            progress.update(step, epoch=epoch + 1, loss=loss, **({"top1": held.top1} if held else {}))
-            if step % tr.cfg.checkpoint_every_steps == 0 or step == tr.total_steps:
-                state = {
-                    "step": step,
-                    "trainable": tr.trainable_state(),
-                    "optim": tr.optim.state_dict(),
-                    "fingerprint": fp,
-                }
-                run.save_checkpoint(step, state)
-    if held is None:
-        held = tr.heldout()
-    if not math.isfinite(loss):
-        loss = _last_loss(run)
-    return _finish(tr, sr, step, loss, held, t0)
+        lines.append(tr.precision.log_line("transfer"))
+        return lines + ([f"resuming from step {start}"] if self.sr.resume else [])
 
+    def train_step(self, step: int, check: Check) -> float:
+        epoch, b = divmod(step, self.tr.steps_per_epoch)
+        perm = np.random.default_rng([self.tr.cfg.seed, epoch]).permutation(self.tr.units)
+        return self.tr.train_step(epoch, b, perm, check)
 
-def _finish(
-    tr: TransferTrainer, sr: StageRun, step: int, loss: float, held: HeldoutMetrics | None, t0: float
-) -> GraspModelManifest:
-    """The run's weights (Ψ alone when Ω, Φ stayed frozen) and manifest, written into the run folder."""
-    req, fp = tr.req, sr.fingerprint
-    weights = (
-        tr.model.state_dict() if not tr.frozen else {f"head.{k}": v for k, v in tr.model.head.state_dict().items()}
-    )
-    contents = "head" if tr.frozen else "full"
-    meta = {"contents": contents, "fingerprint": fp}
-    if tr.backbone_manifest is not None:
-        meta["backbone_fingerprint"] = tr.backbone_manifest.fingerprint
-    bm = tr.backbone_manifest
-    manifest = GraspModelManifest(
-        graspnerf_version=__version__,
-        fingerprint=fp,
-        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        backbone_mode=tr.backbone_mode,
-        backbone=BackboneLink(
-            path=str(Path(req.backbone).resolve()),
-            fingerprint=bm.fingerprint,
-            datasets=_backbone_datasets(bm),
+    def metrics(self, done: int, loss: float) -> tuple[dict[str, Any], dict[str, Any]]:
+        epoch = (done - 1) // self.tr.steps_per_epoch + 1
+        top1 = {"top1": self.held.top1} if self.held else {}
+        return {"step": done, "epoch": epoch, "loss": loss}, {"epoch": epoch, "loss": loss, **top1}
+
+    def evaluate(self, done: int) -> Evaluation | None:
+        self.held = self.tr.heldout()
+        if self.held is None:
+            return None
+        return Evaluation({"heldout_top1": self.held.top1, "heldout_mean_rank": self.held.mean_rank})
+
+    def divergence_hint(self, last_checkpoint: Path | None) -> str:
+        return DIVERGED_HINT
+
+    def finish(self, steps: int, loss: float) -> Finished:
+        """The run's weights (Ψ alone when Ω, Φ stayed frozen) and manifest."""
+        tr, req, fp = self.tr, self.tr.req, self.sr.fingerprint
+        held = self.held if self.held is not None else tr.heldout()
+        weights = (
+            tr.model.state_dict() if not tr.frozen else {f"head.{k}": v for k, v in tr.model.head.state_dict().items()}
         )
-        if bm is not None
-        else None,
-        vit_init=tr.vit_init,
-        model=tr.model.nerf.cfg,
-        dataset=DatasetLink.of(tr.datasets[0]),
-        datasets=[DatasetLink.of(d) for d in tr.datasets] if len(tr.datasets) > 1 else None,
-        val_dataset=DatasetLink.of(tr.val_ds) if tr.val_ds is not None else None,
-        heldout_scenes=tr.heldout_scenes,
-        config=tr.cfg,
-        weights_contents=contents,
-        steps=step,
-        epochs=tr.cfg.epochs,
-        train_observations=tr.train.observations,
-        wall_time_s=time.perf_counter() - t0,
-        final_loss=loss,
-        heldout=held,
-        extra={"encoder_cache_seconds": tr.encoder_seconds, "device": str(tr.device)},
-    )
-    return sr.finish(manifest, weights, metadata=meta)  # type: ignore[return-value]
+        contents = "head" if tr.frozen else "full"
+        meta = {"contents": contents, "fingerprint": fp}
+        if tr.backbone_manifest is not None:
+            meta["backbone_fingerprint"] = tr.backbone_manifest.fingerprint
+        bm = tr.backbone_manifest
+        manifest = GraspModelManifest(
+            graspnerf_version=__version__,
+            fingerprint=fp,
+            created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            backbone_mode=tr.backbone_mode,
+            backbone=BackboneLink(
+                path=str(Path(req.backbone).resolve()),
+                fingerprint=bm.fingerprint,
+                datasets=_backbone_datasets(bm),
+            )
+            if bm is not None
+            else None,
+            vit_init=tr.vit_init,
+            model=tr.model.nerf.cfg,
+            dataset=DatasetLink.of(tr.datasets[0]),
+            datasets=[DatasetLink.of(d) for d in tr.datasets] if len(tr.datasets) > 1 else None,
+            val_dataset=DatasetLink.of(tr.val_ds) if tr.val_ds is not None else None,
+            heldout_scenes=tr.heldout_scenes,
+            config=tr.cfg,
+            weights_contents=contents,
+            steps=steps,
+            epochs=tr.cfg.epochs,
+            train_observations=tr.train.observations,
+            wall_time_s=time.perf_counter() - self.t0,
+            final_loss=loss,
+            heldout=held,
+            extra={"encoder_cache_seconds": tr.encoder_seconds, "device": str(tr.device)},
+        )
+        return Finished(manifest, weights, meta)
 
 
 def _backbone_datasets(bm: Any) -> list[str]:
@@ -177,13 +178,6 @@ def _backbone_datasets(bm: Any) -> list[str]:
         if value:
             return [getattr(v, "ref", str(v)) for v in value]
     return []
-
-
-def _last_loss(run: RunDir) -> float:
-    for rec in reversed(run.read_metrics()):
-        if "loss" in rec:
-            return float(rec["loss"])
-    return float("nan")
 
 
 def summary(status: str, run: Path, m: GraspModelManifest) -> dict[str, Any]:

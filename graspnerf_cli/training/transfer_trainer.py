@@ -1,6 +1,6 @@
 """The state and steps of one `graspnerf transfer` run: `TransferTrainer` holds Θ, the optimiser, the
 training and held-out observations and the feature caches, and takes one training step at a time;
-training/transfer.py runs it as a stage (run folder, loop, checkpoints, manifest)."""
+training/transfer.py runs it as a stage: a `TrainerBody` in the loop of common/trainer.py."""
 
 from __future__ import annotations
 
@@ -14,9 +14,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..common.errors import TrainingDivergedError, UsageError, ValidationError
+from ..common.errors import UsageError, ValidationError
 from ..common.precision import resolve_precision
 from ..common.torch_utils import pick_device, seed_everything
+from ..common.trainer import Check, finite_check
 from ..model.grasp_head import GraspSuccessModel, images_to_tensor
 from ..model.visionnerf import VisionNeRF
 from .backbone_manifest import load_backbone
@@ -28,6 +29,9 @@ from .transfer_data import FeatureCache, ObservationSet, first_episodes, heldout
 
 HELDOUT_SEED = 1_000_003  # held-out candidates use their own stream: the same for every run
 VIEW_SUBSET_STREAM = 7_000_001  # a fused step draws its view subset from its own stream
+DIVERGED_HINT = (
+    "lower --override lr=... and run again (--resume continues from the last checkpoint, if one was written)"
+)
 
 
 @dataclass
@@ -245,7 +249,9 @@ class TransferTrainer:
             return self.cfg.lr * 0.5 * (1.0 + math.cos(math.pi * step / max(self.total_steps, 1)))
         return self.cfg.lr
 
-    def train_step(self, epoch: int, b: int, perm: np.ndarray) -> float:
+    def train_step(self, epoch: int, b: int, perm: np.ndarray, check: Check | None = None) -> float:
+        """One optimiser step on batch ``b`` of ``epoch`` (the epoch's order ``perm``); ``check`` (the
+        loop's, else one that raises the same error) ends the run on a non-finite loss."""
         B = self.batch_units
         obs = perm[b * B : (b + 1) * B]
         self.model.train()
@@ -280,11 +286,7 @@ class TransferTrainer:
             logits = logits.masked_fill(torch.cat([others, mined], 1), -torch.inf)
         target = torch.zeros(len(obs), dtype=torch.long, device=self.device)
         loss = F.cross_entropy(logits, target)
-        if not torch.isfinite(loss):
-            raise TrainingDivergedError(
-                f"transfer loss became {loss.item()} at epoch {epoch} batch {b}",
-                hint="lower --override lr=... and run again (--resume continues from the last checkpoint, if one was written)",
-            )
+        (check or finite_check("transfer", lambda: DIVERGED_HINT))(loss, f"epoch {epoch} batch {b}")
         self.optim.zero_grad(set_to_none=True)
         loss.backward()
         if self.cfg.lr_schedule != "constant":
