@@ -19,8 +19,8 @@ from peak import matmul_peak  # bench/ is on sys.path when a script here runs
 from torch import nn
 
 from graspnerf_cli.model import VisionNeRF
+from graspnerf_cli.model.rays import box_rays
 from graspnerf_cli.presets import resolve
-from graspnerf_cli.training.nerf_data import box_rays
 from graspnerf_cli.training.pretrain import RenderStep
 
 

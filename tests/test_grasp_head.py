@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from graspnerf_cli.common.faces import point_in_quads
 from graspnerf_cli.model import ModelConfig, VisionNeRF
 from graspnerf_cli.model.grasp_head import (
     GraspHeadConfig,
@@ -16,7 +17,6 @@ from graspnerf_cli.model.grasp_head import (
 from graspnerf_cli.training.candidates import (
     demonstrated_faces,
     face_triangles,
-    point_in_quads,
     sample_candidates,
     sample_on_faces,
     sample_uniform_box,
@@ -238,7 +238,6 @@ def test_near_negatives_lie_on_the_approach_line_at_the_asked_distance():
 
 
 def test_near_negatives_around_other_faces_are_above_or_below_them():
-    from graspnerf_cli.training.candidates import point_in_quads
 
     low, high = np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12])
     face = np.array([[[0.40, 0.00, 0.05], [0.42, 0.00, 0.05], [0.42, 0.02, 0.05], [0.40, 0.02, 0.05]]])
@@ -282,7 +281,7 @@ def _u_faces(z: float = 0.06) -> np.ndarray:
 
 
 def test_beside_negatives_lie_beside_the_faces_below_them_and_outside_every_face():
-    from graspnerf_cli.training.candidates import beside_faces, point_in_quads
+    from graspnerf_cli.training.candidates import beside_faces
 
     low, high = np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12])
     u = _u_faces()
@@ -312,7 +311,7 @@ def test_beside_negatives_lie_beside_the_faces_below_them_and_outside_every_face
 
 
 def test_beside_negatives_above_the_faces_reach_the_air_over_a_hole_and_stay_outside_every_face():
-    from graspnerf_cli.training.candidates import beside_faces, point_in_quads
+    from graspnerf_cli.training.candidates import beside_faces
 
     low, high = np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12])
     u = _u_faces()  # face height 0.06

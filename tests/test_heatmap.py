@@ -10,6 +10,7 @@ import torch
 from grasp_fixtures import invoke, json_out
 
 from graspnerf_cli.common.errors import UsageError
+from graspnerf_cli.common.faces import DOWN
 from graspnerf_cli.inference.heatmap import (
     HeatmapResult,
     evaluate_grid,
@@ -21,7 +22,6 @@ from graspnerf_cli.inference.heatmap import (
     section_xs,
 )
 from graspnerf_cli.inference.load import encode_observations, load_grasp_model
-from graspnerf_cli.training.candidates import DOWN
 
 
 def test_grid_axes_square_cells_inside_the_workspace():

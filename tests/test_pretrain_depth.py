@@ -13,10 +13,11 @@ from typer.testing import CliRunner
 from graspnerf_cli.cli import app
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.model import RenderConfig, render_rays
+from graspnerf_cli.model.rays import box_rays, depth_cosines
 from graspnerf_cli.model.render import terminated_depth
 from graspnerf_cli.presets import resolve
 from graspnerf_cli.training.backbone_manifest import BackboneManifest
-from graspnerf_cli.training.nerf_data import box_rays, depth_cosines, load_views
+from graspnerf_cli.training.nerf_data import load_views
 from graspnerf_cli.training.pretrain import _draw, depth_l1
 
 runner = CliRunner()

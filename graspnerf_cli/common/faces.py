@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+DOWN = np.array([0.0, 0.0, -1.0])  # the paper's 3-DoF approach direction: faces are seen along it
+
 OUTLINE_TOL = 1e-6
 """Metres: corners this close to an edge split it, and an edge is inside the face when the face lies
 this far on both sides of it. Above the float32 rounding of stored world coordinates (about 6e-8 m),
@@ -33,6 +35,37 @@ def inside(points: np.ndarray, quads: np.ndarray) -> np.ndarray:
     cross = edge[..., 0] * rel[..., 1] - edge[..., 1] * rel[..., 0]  # (N, F, 4)
     # Either winding: all on the left or all on the right of the edges.
     return (np.all(cross >= 0, axis=2) | np.all(cross <= 0, axis=2)).any(axis=1)
+
+
+def point_in_quads(
+    points: np.ndarray,
+    quads: np.ndarray,
+    tol: float = 1e-6,
+    check_height: bool = True,
+    height_tol: float | None = None,
+) -> np.ndarray:
+    """Whether each of points (N, 3) lies on one of the convex quads (F, 4, 3) -> (N,) bool: ``inside``
+    within ``tol`` of the edges and, unless ``check_height=False``, at the quad's height.
+
+    A point is inside when it is on the inner side of every edge in x-y and (if ``check_height``)
+    at the quad's height within ``height_tol`` (default: ``tol``, at least 1e-5);
+    ``check_height=False`` asks "seen from above".
+    """
+    level = max(tol, 1e-5) if height_tol is None else height_tol
+    pts = np.asarray(points, dtype=np.float64)
+    inside_any = np.zeros(len(pts), dtype=bool)
+    for quad in np.asarray(quads, dtype=np.float64):
+        a = quad[:, :2]
+        b = np.roll(a, -1, axis=0)
+        edge = b - a  # (4, 2)
+        rel = pts[:, None, :2] - a[None]  # (N, 4, 2)
+        cross = edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0]
+        # Accept either winding, so a mislabelled order does not silently empty the set.
+        on = np.all(cross >= -tol, axis=1) | np.all(cross <= tol, axis=1)
+        if check_height:
+            on &= np.abs(pts[:, 2] - quad[:, 2].mean()) <= level
+        inside_any |= on
+    return inside_any
 
 
 def face_outline(quads: np.ndarray, tol: float = OUTLINE_TOL) -> np.ndarray:

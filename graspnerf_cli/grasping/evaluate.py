@@ -208,8 +208,8 @@ def evaluate(
     r-th) and rank 0 writes the one run; its results.jsonl is the single-process one, byte for byte
     (at equal threads per process). ``progress`` draws a bar on stderr when it is a terminal.
     """
+    from ..common import ddp
     from ..common.torch_utils import pick_device
-    from ..training import ddp
 
     dev = pick_device(device)
     info = ddp.init_distributed(dev)
@@ -223,8 +223,8 @@ def evaluate(
 
 
 def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force, store, log, progress) -> StageResult:
+    from ..common import ddp
     from ..data import open_dataset
-    from ..training import ddp
 
     lineage = read_lineage(model_dir)  # broken lineage fails here, before any work
     precision = resolve_precision(cfg.precision, dev)
@@ -288,8 +288,8 @@ class _EvalJob:
     _state: Any = field(default=None, init=False)  # the journal a resumed run continues (`_kept`)
 
     def run(self, sr: StageRun) -> EvalManifest:
+        from ..common import ddp
         from ..inference.load import load_grasp_model
-        from ..training import ddp
 
         ds, info_ds, chosen, cfg, dev, info, log = (
             self.ds, self.info_ds, self.chosen, self.cfg, self.dev, self.info, self.log

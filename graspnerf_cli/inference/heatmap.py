@@ -16,11 +16,11 @@ import numpy as np
 import torch
 
 from ..common.errors import UsageError
+from ..common.faces import DOWN, point_in_quads
 from ..common.outputs import check_output_file, output_path
 from ..model.ensemble import GraspEnsemble
 from ..model.grasp_head import GraspSuccessModel
 from ..sim.cameras import project_points
-from ..training.candidates import DOWN, point_in_quads
 
 
 @dataclass

@@ -15,9 +15,9 @@ import torch
 from ..common.atomic import atomic_path
 from ..common.errors import UsageError, ValidationError
 from ..model.grasp_head import images_to_tensor
-from ..model.render import render_rays
+from ..model.rays import box_rays
+from ..model.render import psnr, render_rays
 from ..model.visionnerf import VisionNeRF
-from ..training.nerf_data import box_rays, psnr
 
 
 @torch.no_grad()

@@ -1,7 +1,9 @@
-"""Camera rays (OpenCV pinhole, integer pixel coordinates are pixel centres) and ray/box intersection."""
+"""Camera rays (OpenCV pinhole, integer pixel coordinates are pixel centres), ray/box intersection, and a
+camera's every-pixel rays clipped to the box (``box_rays``), for training, evaluation and rendering alike."""
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 
@@ -55,3 +57,21 @@ def ray_box(
     hit = far > near
     zero = torch.zeros_like(near)
     return torch.where(hit, near, zero), torch.where(hit, far, zero), hit
+
+
+def box_rays(K: np.ndarray, E: np.ndarray, low: np.ndarray, high: np.ndarray, image_size: tuple[int, int]):
+    """Every pixel's ray of one camera, in float64, and where it enters and leaves the box.
+
+    -> origins (H*W, 3), dirs (H*W, 3), near (H*W,), far (H*W,), hit (H*W,) bool (torch, float64)."""
+    h, w = image_size
+    uv = pixel_grid(h, w).double()[None]
+    o, d = pixel_rays(torch.from_numpy(K)[None], torch.from_numpy(E)[None], uv)
+    near, far, hit = ray_box(o[0], d[0], torch.from_numpy(low), torch.from_numpy(high))
+    return o[0], d[0], near, far, hit
+
+
+def depth_cosines(E: np.ndarray, dirs: torch.Tensor) -> torch.Tensor:
+    """cos between unit world ray directions (..., 3) and the camera's optical axis: camera-frame z of a
+    point = its ray length x this cosine (the shards store z, the renderer integrates ray length)."""
+    axis = torch.as_tensor(np.asarray(E)[2, :3], dtype=dirs.dtype)  # row 2 of R: the camera z axis in world
+    return dirs @ axis

@@ -2,13 +2,14 @@
 
 Samples lie between each ray's entry into and exit from the workspace box. Φ is evaluated once per
 sample: the fine render reuses the coarse samples' outputs and adds only the importance samples
-(the same network would give the same values twice).
+(the same network would give the same values twice). ``psnr`` scores a render against the image.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from .config import RenderConfig
@@ -134,3 +135,7 @@ def render_rays(
     sigma_all = torch.cat([sigma_c, sigma_f], dim=-1).gather(-1, order)
     col_f, _, depth_f, acc_f = composite(rgb_all, sigma_all, t_all, near, far, bg)
     return RenderOutput(col_c, col_f, depth_f, acc_f, depth_c, acc_c)
+
+
+def psnr(mse: float) -> float:
+    return float(-10.0 * np.log10(max(mse, 1e-12)))

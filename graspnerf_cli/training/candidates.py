@@ -9,9 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..common.errors import ValidationError
-from ..common.faces import clearance, face_centre, face_outline, inside
-
-DOWN = np.array([0.0, 0.0, -1.0])  # the paper's 3-DoF approach direction
+from ..common.faces import DOWN, clearance, face_centre, face_outline, inside, point_in_quads
 
 
 def face_triangles(quads: np.ndarray) -> np.ndarray:
@@ -277,36 +275,6 @@ def other_top_faces(top_faces: np.ndarray, top_face_count: np.ndarray, obj_count
         if o != int(grasp_object) and int(top_face_count[o]) > 0
     ]
     return np.concatenate(quads) if quads else np.zeros((0, 4, 3))
-
-
-def point_in_quads(
-    points: np.ndarray,
-    quads: np.ndarray,
-    tol: float = 1e-6,
-    check_height: bool = True,
-    height_tol: float | None = None,
-) -> np.ndarray:
-    """Whether each of points (N, 3) lies on one of the convex quads (F, 4, 3) -> (N,) bool.
-
-    A point is inside when it is on the inner side of every edge in x-y and (if ``check_height``)
-    at the quad's height within ``height_tol`` (default: ``tol``, at least 1e-5);
-    ``check_height=False`` asks "seen from above".
-    """
-    level = max(tol, 1e-5) if height_tol is None else height_tol
-    pts = np.asarray(points, dtype=np.float64)
-    inside_any = np.zeros(len(pts), dtype=bool)
-    for quad in np.asarray(quads, dtype=np.float64):
-        a = quad[:, :2]
-        b = np.roll(a, -1, axis=0)
-        edge = b - a  # (4, 2)
-        rel = pts[:, None, :2] - a[None]  # (N, 4, 2)
-        cross = edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0]
-        # Accept either winding, so a mislabelled order does not silently empty the set.
-        inside = np.all(cross >= -tol, axis=1) | np.all(cross <= tol, axis=1)
-        if check_height:
-            inside &= np.abs(pts[:, 2] - quad[:, 2].mean()) <= level
-        inside_any |= inside
-    return inside_any
 
 
 def on_top_faces(points: np.ndarray, quads: np.ndarray, margin: float) -> np.ndarray:

@@ -1,13 +1,10 @@
-"""Scenes held in memory for NeRF training: the three views of each scene, held-out split, box rays."""
+"""Scenes held in memory for NeRF training: the three views of each scene and the held-out split."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-import torch
-
-from ..model.rays import pixel_grid, pixel_rays, ray_box
 
 
 @dataclass
@@ -61,25 +58,3 @@ def heldout_split(views: Views, n_val: int) -> tuple[np.ndarray, np.ndarray]:
         count += int(((views.dataset == key[0]) & (views.episode == key[1])).sum())
     mask = np.array([(int(d), int(e)) in held for d, e in zip(views.dataset, views.episode, strict=True)], bool)
     return np.flatnonzero(~mask), np.flatnonzero(mask)
-
-
-def box_rays(K: np.ndarray, E: np.ndarray, low: np.ndarray, high: np.ndarray, image_size: tuple[int, int]):
-    """Every pixel's ray of one camera, in float64, and where it enters and leaves the box.
-
-    -> origins (H*W, 3), dirs (H*W, 3), near (H*W,), far (H*W,), hit (H*W,) bool (torch, float64)."""
-    h, w = image_size
-    uv = pixel_grid(h, w).double()[None]
-    o, d = pixel_rays(torch.from_numpy(K)[None], torch.from_numpy(E)[None], uv)
-    near, far, hit = ray_box(o[0], d[0], torch.from_numpy(low), torch.from_numpy(high))
-    return o[0], d[0], near, far, hit
-
-
-def depth_cosines(E: np.ndarray, dirs: torch.Tensor) -> torch.Tensor:
-    """cos between unit world ray directions (..., 3) and the camera's optical axis: camera-frame z of a
-    point = its ray length x this cosine (the shards store z, the renderer integrates ray length)."""
-    axis = torch.as_tensor(np.asarray(E)[2, :3], dtype=dirs.dtype)  # row 2 of R: the camera z axis in world
-    return dirs @ axis
-
-
-def psnr(mse: float) -> float:
-    return float(-10.0 * np.log10(max(mse, 1e-12)))

@@ -13,9 +13,10 @@ from torch import nn
 from ..common.precision import Precision
 from ..model.config import RenderConfig
 from ..model.grasp_head import images_to_tensor
-from ..model.render import RenderOutput, render_rays, terminated_depth
+from ..model.rays import box_rays, depth_cosines
+from ..model.render import RenderOutput, psnr, render_rays, terminated_depth
 from ..model.visionnerf import VisionNeRF
-from .nerf_data import Views, box_rays, depth_cosines, psnr
+from .nerf_data import Views
 from .presets import PretrainConfig
 
 

@@ -23,6 +23,7 @@ import torch
 import torch.nn.functional as F
 
 from .. import FINGERPRINT_CODE_VERSION, __version__
+from ..common import ddp
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import UsageError, ValidationError
 from ..common.precision import Precision, resolve_precision
@@ -32,12 +33,12 @@ from ..common.stage import StageResult, StageRun
 from ..common.torch_utils import pick_device, seed_everything
 from ..common.trainer import Check, Evaluation, Finished, LoopSpec, run_training
 from ..data.store import check_name
-from ..model.render import RenderOutput, terminated_depth
+from ..model.rays import box_rays, depth_cosines
+from ..model.render import RenderOutput, psnr, terminated_depth
 from ..model.visionnerf import VisionNeRF
 from ..model.vit_weights import VitInit, init_vit
-from . import ddp
 from .backbone_manifest import BackboneManifest, BackboneMetrics
-from .nerf_data import Views, box_rays, depth_cosines, heldout_split, load_views, psnr
+from .nerf_data import Views, heldout_split, load_views
 from .nerf_eval import EvalResult, HeldoutSet, RenderStep, clamped_z, source_inputs
 from .presets import PretrainConfig
 
