@@ -138,7 +138,8 @@ class PickModel(nn.Module):
     """A trained pick network with what inference needs: the grid and its config.
 
     `grasping.predict.optimize_observation` drives it as a drop-in for the NeRF grasp models in
-    optimize/evaluate (``predict`` gives the top five, the record at every recorded step).
+    optimize/evaluate through ``propose_grasps`` (``predict`` gives the top five, the record at every
+    recorded step).
     """
 
     def __init__(self, cfg: PickConfig, workspace: Any):
@@ -167,6 +168,11 @@ class PickModel(nn.Module):
         pts = hm.points()
         idx = peaks(scores, pts, k, self.cfg.nms_mm / 1000.0)
         return pts.reshape(-1, 3)[idx], scores.reshape(-1)[idx].astype(np.float64)
+
+    def propose_grasps(self, query: Any) -> Any:
+        """The optimiser's answer for one observation (``query``: grasping.predict.GraspQuery): no
+        search, this model's own ranking of its heightmap cells."""
+        return query.take_ranking(self)
 
 
 def label_cell(grid: Grid, grasp_x: np.ndarray) -> tuple[int, int]:

@@ -11,6 +11,7 @@ own channels.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import torch
 from torch import nn
@@ -64,3 +65,7 @@ class GraspEnsemble(nn.Module):
         """The mean of the members' `GraspSuccessModel.objective` at x (P, 3) -> (P,)."""
         scores = [m.objective(f, K, E, x_world, d_world) for m, f in zip(self.members, self.split(feats), strict=True)]
         return torch.stack(scores).mean(0)
+
+    def propose_grasps(self, query: Any) -> Any:
+        """As `GraspSuccessModel.propose_grasps`: the optimiser's method searches the mean objective."""
+        return query.search_objective(self)

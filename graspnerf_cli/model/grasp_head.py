@@ -172,6 +172,11 @@ class GraspSuccessModel(nn.Module):
         d = d_world.unsqueeze(0).expand(V, *d_world.shape)
         return self.theta(feats, K, E, x, d).sum(0)
 
+    def propose_grasps(self, query: Any) -> Any:
+        """The optimiser's answer for one observation (``query``: grasping.predict.GraspQuery): its
+        method searches this model's ``objective``."""
+        return query.search_objective(self)
+
 
 def images_to_tensor(rgb: Any, device: torch.device | str, dtype: torch.dtype = torch.float32) -> torch.Tensor:
     """rgb (V, H, W, 3) uint8 (numpy or tensor) -> (V, 3, H, W) float in [0, 1]."""
