@@ -12,7 +12,7 @@ from test_report import make_eval_run
 
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.grasping.eval_manifest import RESULTS_FILE
-from graspnerf_cli.training.ensemble import EnsembleManifest, MemberLink
+from graspnerf_cli.training.ensemble_manifest import EnsembleManifest, MemberLink
 
 
 def _one_line(res, code: int, *words: str) -> None:

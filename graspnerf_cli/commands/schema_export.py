@@ -40,7 +40,7 @@ def manifest_models() -> dict[str, type[BaseModel]]:
     from ..baselines.pick_manifest import PickModelManifest
 
     models["pick_model_manifest"] = PickModelManifest
-    from ..training.ensemble import EnsembleManifest
+    from ..training.ensemble_manifest import EnsembleManifest
 
     models["ensemble_manifest"] = EnsembleManifest
     return models

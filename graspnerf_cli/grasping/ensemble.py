@@ -1,4 +1,7 @@
-"""`graspnerf ensemble`: write an ensemble run (training/ensemble.py) of transfer runs that fit together."""
+"""`graspnerf ensemble`: write an ensemble run (training/ensemble_manifest.py) of transfer runs that fit together.
+
+The stage sits in grasping/ because it checks its members by their lineage (grasping/lineage.py), the
+labels Table 1 gives them; the model it loads as is `model/ensemble.py: GraspEnsemble`."""
 
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from ..common.errors import UsageError
 from ..common.runs import RunDir, run_path, runs_root
 from ..common.stage import StageResult, StageRun, run_stage
 from ..model.config import ModelConfig
-from ..training.ensemble import ENSEMBLE_KIND, EnsembleManifest, MemberLink
+from ..training.ensemble_manifest import ENSEMBLE_KIND, EnsembleManifest, MemberLink
 from .lineage import read_lineage
 
 

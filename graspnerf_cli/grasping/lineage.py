@@ -229,7 +229,7 @@ def _shipped_lineage(run: RunDir) -> ModelLineage | None:
 
 def _ensemble_lineage(run: RunDir) -> ModelLineage:
     """An ensemble is labelled as its members (one backbone and head, checked when it was made)."""
-    from ..training.ensemble import read_ensemble
+    from ..training.ensemble_manifest import read_ensemble
 
     manifest, paths = read_ensemble(run.path)
     first = read_lineage(paths[0])
