@@ -85,8 +85,8 @@ def test_every_stage_returns_a_stage_result(smoke_backbone, smoke_grasp_model, m
     """pretrain and transfer on their fixtures' finished runs (skipped); evaluate, declutter and
     train-baseline fresh, then again (skipped, the same manifest)."""
     from graspnerf_cli.baselines.train_pick import PickRequest, train_pick
-    from graspnerf_cli.grasping.declutter import declutter
-    from graspnerf_cli.grasping.evaluate import evaluate
+    from graspnerf_cli.grasping.declutter import DeclutterRequest, declutter
+    from graspnerf_cli.grasping.evaluate import EvaluateRequest, evaluate
     from graspnerf_cli.training.pretrain import PretrainRequest, pretrain
     from graspnerf_cli.training.transfer import TransferRequest, run_transfer
 
@@ -105,10 +105,14 @@ def test_every_stage_returns_a_stage_result(smoke_backbone, smoke_grasp_model, m
     opt = resolve("optimize", "smoke")
     runs = {
         "evaluate": lambda: evaluate(
-            smoke_grasp_model, str(single_dataset.path), tmp_path / "eval", opt, scenes=[0], **quiet
+            EvaluateRequest(
+                smoke_grasp_model, str(single_dataset.path), opt, out=tmp_path / "eval", scenes=[0], **quiet
+            )
         ),
         "declutter": lambda: declutter(
-            None, "B", 1, "oracle", opt, image_size=(64, 80), max_failures=1, out=tmp_path / "declutter", **quiet
+            DeclutterRequest(
+                None, "B", 1, "oracle", opt, image_size=(64, 80), max_failures=1, out=tmp_path / "declutter", **quiet
+            )
         ),
         "train-baseline": lambda: train_pick(
             PickRequest(

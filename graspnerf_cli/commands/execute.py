@@ -88,8 +88,8 @@ def declutter(
     json_out: bool = options.json("Print the manifest as JSON on stdout."),
 ) -> None:
     """Closed-loop clutter removal (VGN's protocol): render, optimise, execute the top-1 grasp, repeat."""
+    from ..grasping.declutter import DeclutterRequest, summary_lines
     from ..grasping.declutter import declutter as run_declutter
-    from ..grasping.declutter import summary_lines
 
     log = (lambda msg: None) if json_out else (lambda msg: err_console.print(msg, highlight=False))
     model_dir = Path(model) if model is not None else None
@@ -97,10 +97,12 @@ def declutter(
         model_dir = resolve_model(model, log)
     method_name = "gradient" if method is DeclutterMethod.oracle else method.value
     cfg = options.optimize_config(opt, method=method_name)
-    result = run_declutter(
+    req = DeclutterRequest(
         model_dir, object_set.value, episodes, method.value, cfg, seed=seed, max_failures=max_failures,
-        image_size=parse_image_size(image_size), out=out, preset=options.base_preset(opt["preset"].value), force=force, device=device, log=log,
+        image_size=parse_image_size(image_size), out=out, preset=options.base_preset(opt["preset"].value),
+        force=force, device=device, log=log,
     )  # fmt: skip
+    result = run_declutter(req)
     if json_out:
         print_json(result.doc)
         return

@@ -165,9 +165,9 @@ def ensemble(
 
     Every later stage (optimize, evaluate, declutter, heatmap) takes it as --model.
     """
-    from ..grasping.ensemble import make_ensemble
+    from ..grasping.ensemble import EnsembleRequest, make_ensemble
 
-    result = make_ensemble(list(model), out, force=force)
+    result = make_ensemble(EnsembleRequest(list(model), out=out, force=force))
     report_run(
         result, json_out, "this ensemble", lambda: f"[green]made[/] {result.run}: the mean Θ of {len(model)} grasp models"
     )

@@ -143,14 +143,16 @@ def evaluate(
     Under `torchrun --nproc-per-node N -m graspnerf_cli evaluate ...` the scenes are split over the N
     processes and rank 0 writes the one eval run. The last line on stdout is the run folder.
     """
+    from ..grasping.evaluate import EvaluateRequest, summary_lines
     from ..grasping.evaluate import evaluate as run_evaluate
-    from ..grasping.evaluate import summary_lines
 
     cfg = options.optimize_config(opt, method=method)
-    result = run_evaluate(
-        resolve_model(model, _log(json_out)), data, out, cfg, preset=options.base_preset(opt["preset"].value), scenes=_scenes(scenes), force=force, device=device,
+    req = EvaluateRequest(
+        model=resolve_model(model, _log(json_out)), data=data, config=cfg, out=out,
+        preset=options.base_preset(opt["preset"].value), scenes=_scenes(scenes), force=force, device=device,
         log=_log(json_out), progress=not json_out,
     )  # fmt: skip
+    result = run_evaluate(req)
     if not result.main_process:
         return  # under torchrun only rank 0 reports
     if json_out:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -60,28 +61,34 @@ def default_declutter_dir(model_dir: Path | None, object_set: str, method: str, 
     return run_path(runs_root() / "declutter", f"{name}--{object_set}--{method}-{views}v")
 
 
-def declutter(
-    model_dir: Path | None,
-    object_set: str,
-    episodes: int,
-    method: str,
-    cfg: OptimizeConfig,
-    *,
-    seed: int = 0,
-    max_failures: int = 2,
-    image_size: tuple[int, int] = (128, 160),
-    out: Path | None = None,
-    preset: str = "cpu",
-    gripper: GripperConfig | None = None,
-    force: bool = False,
-    device: str = "auto",
-    log: Callable[[str], None] = print,
-) -> StageResult:
-    """Run ``episodes`` clutter-removal episodes; returns a `StageResult` ("done" or "skipped"; common/stage.py)."""
+@dataclass
+class DeclutterRequest:
+    """What `graspnerf declutter` was asked to do (the CLI fills it; usable from Python)."""
+
+    model: Path | None  # the grasp model run folder; None for the oracle
+    object_set: str
+    episodes: int
+    method: str  # an optimiser method, or "oracle"
+    config: OptimizeConfig
+    seed: int = 0
+    max_failures: int = 2
+    image_size: tuple[int, int] = (128, 160)
+    out: Path | None = None
+    preset: str = "cpu"
+    gripper: GripperConfig | None = None
+    force: bool = False
+    device: str = "auto"
+    log: Callable[[str], None] = print
+
+
+def declutter(req: DeclutterRequest) -> StageResult:
+    """Run ``req.episodes`` clutter-removal episodes; returns a `StageResult` ("done" or "skipped"; common/stage.py)."""
     from ..data.seeds import episode_seed
     from ..sim import Simulator
     from ..sim.tasks import sample_episode
 
+    model_dir, object_set, episodes, method, cfg = req.model, req.object_set, req.episodes, req.method, req.config
+    seed, max_failures, preset, log = req.seed, req.max_failures, req.preset, req.log
     _check_counts(episodes, max_failures, seed)
     oracle = method == "oracle"
     views = cfg.views
@@ -91,11 +98,15 @@ def declutter(
         raise UsageError(f"--method {method} needs --model", hint="pass a grasp model run, or --method oracle")
     else:
         cfg = cfg.model_copy(update={"method": method})
-    sim_cfg = _sim_config(object_set, image_size)
-    gripper = gripper or GripperConfig()
+    sim_cfg = _sim_config(object_set, req.image_size)
+    gripper = req.gripper or GripperConfig()
     lineage = None if oracle else read_lineage(Path(model_dir))
     seeds = [episode_seed("test", seed, e) for e in range(episodes)]
-    out = default_declutter_dir(None if oracle else model_dir, object_set, method, views) if out is None else Path(out)
+    out = (
+        default_declutter_dir(None if oracle else model_dir, object_set, method, views)
+        if req.out is None
+        else Path(req.out)
+    )
     fp = fingerprint(
         {
             "schema": DECLUTTER_SCHEMA, "model": None if lineage is None else lineage.fingerprint, "method": method,
@@ -105,7 +116,7 @@ def declutter(
         }
     )  # fmt: skip
     with Simulator(sim_cfg) as sim:
-        choose, dev = _chooser(model_dir, cfg, sim, device)  # a model that does not fit fails here
+        choose, dev = _chooser(model_dir, cfg, sim, req.device)  # a model that does not fit fails here
 
         def work(sr: StageRun) -> DeclutterManifest:
             d = np.asarray((0.0, 0.0, -1.0) if cfg is None else cfg.direction, dtype=np.float64)
@@ -135,7 +146,7 @@ def declutter(
 
         return run_stage(
             out, fp, kind="declutter", manifest=DeclutterManifest, done="done", body=work, describe=manifest_doc,
-            force=force, on_skip=skipped,
+            force=req.force, on_skip=skipped,
         )  # fmt: skip
 
 

@@ -5,6 +5,7 @@ labels Table 1 gives them; the model it loads as is `model/ensemble.py: GraspEns
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -19,8 +20,18 @@ from ..training.ensemble_manifest import ENSEMBLE_KIND, EnsembleManifest, Member
 from .lineage import read_lineage
 
 
-def make_ensemble(models: list[Path], out: Path | None, *, force: bool = False) -> StageResult:
-    """Write (or reuse) an ensemble run of the transfer runs ``models`` after checking they fit together."""
+@dataclass
+class EnsembleRequest:
+    """What `graspnerf ensemble` was asked to do (the CLI fills it; usable from Python)."""
+
+    models: list[Path]  # the members' transfer run folders, in order
+    out: Path | None = None
+    force: bool = False
+
+
+def make_ensemble(req: EnsembleRequest) -> StageResult:
+    """Write (or reuse) an ensemble run of the transfer runs ``req.models`` after checking they fit together."""
+    models, out = req.models, req.out
     if len(models) < 2:
         raise UsageError(f"an ensemble needs at least 2 --model runs, got {len(models)}", hint="repeat --model")
     paths = [Path(m).absolute() for m in models]
@@ -67,7 +78,7 @@ def make_ensemble(models: list[Path], out: Path | None, *, force: bool = False) 
 
     return run_stage(
         out, fp, kind=ENSEMBLE_KIND, manifest=EnsembleManifest, done="made", body=body, describe=summary,
-        force=force,
+        force=req.force,
     )  # fmt: skip
 
 

@@ -187,49 +187,51 @@ def _select_scenes(n: int, scenes: Sequence[int] | None) -> list[int]:
     return list(scenes)
 
 
-def evaluate(
-    model_dir: Path,
-    data_ref: str,
-    out: Path | None,
-    cfg: OptimizeConfig,
-    *,
-    preset: str = "cpu",
-    scenes: Sequence[int] | None = None,
-    force: bool = False,
-    device: str = "auto",
-    store: Path | None = None,
-    log: Callable[[str], None] = print,
-    progress: bool = False,
-) -> StageResult:
-    """Evaluate ``cfg.method`` with grasp model ``model_dir`` on dataset ``data_ref``.
+@dataclass
+class EvaluateRequest:
+    """What `graspnerf evaluate` was asked to do (the CLI fills it; usable from Python)."""
+
+    model: Path  # the grasp model run folder
+    data: str  # the labelled test dataset REF
+    config: OptimizeConfig
+    out: Path | None = None
+    preset: str = "cpu"
+    scenes: Sequence[int] | None = None  # None: every scene
+    force: bool = False
+    device: str = "auto"
+    store: Path | None = None
+    log: Callable[[str], None] = print
+    progress: bool = False
+
+
+def evaluate(req: EvaluateRequest) -> StageResult:
+    """Evaluate ``req.config.method`` with grasp model ``req.model`` on dataset ``req.data``.
 
     Returns a `StageResult` ("evaluated" or "skipped"; common/stage.py). An eval run with the same fingerprint is reused. Under
     torchrun the scenes are split over the ranks (rank r takes every world-size-th scene from the
     r-th) and rank 0 writes the one run; its results.jsonl is the single-process one, byte for byte
-    (at equal threads per process). ``progress`` draws a bar on stderr when it is a terminal.
+    (at equal threads per process). ``req.progress`` draws a bar on stderr when it is a terminal.
     """
     from ..common import ddp
     from ..common.torch_utils import pick_device
 
-    dev = pick_device(device)
+    dev = pick_device(req.device)
     info = ddp.init_distributed(dev)
     try:
-        return _evaluate(
-            model_dir, data_ref, out, cfg, ddp.local_device(dev, info), info,
-            preset=preset, scenes=scenes, force=force, store=store, log=log, progress=progress,
-        )  # fmt: skip
+        return _evaluate(req, ddp.local_device(dev, info), info)
     finally:
         ddp.shutdown(info)
 
 
-def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force, store, log, progress) -> StageResult:
+def _evaluate(req: EvaluateRequest, dev, info) -> StageResult:
     from ..common import ddp
     from ..data import open_dataset
 
+    model_dir, cfg, log = req.model, req.config, req.log
     lineage = read_lineage(model_dir)  # broken lineage fails here, before any work
     precision = resolve_precision(cfg.precision, dev)
     cfg = cfg.model_copy(update={"precision": precision.name})  # the manifest says what ran
-    with open_dataset(data_ref, store=store, verify_bytes=True) as ds:
+    with open_dataset(req.data, store=req.store, verify_bytes=True) as ds:
         c = ds.manifest.config
         info_ds = DatasetInfo(
             ref=str(ds.ref),
@@ -240,8 +242,8 @@ def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force
             split=c.split,
             scenes=len(ds),
         )
-        chosen = _select_scenes(len(ds), scenes)
-        out = Path(out) if out is not None else default_eval_dir(model_dir, info_ds, cfg)
+        chosen = _select_scenes(len(ds), req.scenes)
+        out = Path(req.out) if req.out is not None else default_eval_dir(model_dir, info_ds, cfg)
         fp = fingerprint(
             {
                 "schema": EVAL_SCHEMA,
@@ -251,7 +253,9 @@ def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force
                 "config": cfg.model_dump(mode="json"),
             }
         )
-        job = _EvalJob(ds, info_ds, chosen, model_dir, lineage, cfg, precision, dev, info, preset, log, progress)
+        job = _EvalJob(
+            ds, info_ds, chosen, model_dir, lineage, cfg, precision, dev, info, req.preset, log, req.progress
+        )
         return run_stage(
             out,
             fp,
@@ -260,7 +264,7 @@ def _evaluate(model_dir, data_ref, out, cfg, dev, info, *, preset, scenes, force
             done="evaluated",
             body=job.run,
             describe=manifest_doc,
-            force=force,
+            force=req.force,
             main=info.is_main,
             share=lambda action: ddp.broadcast_object(action, info),  # every rank follows rank 0's decision
             on_skip=lambda run: log(
