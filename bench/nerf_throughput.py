@@ -21,7 +21,7 @@ from torch import nn
 from graspnerf_cli.model import VisionNeRF
 from graspnerf_cli.model.rays import box_rays
 from graspnerf_cli.presets import resolve
-from graspnerf_cli.training.pretrain import RenderStep
+from graspnerf_cli.training.nerf_eval import RenderStep
 
 
 def _time(fn, reps: int) -> float:

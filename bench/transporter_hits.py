@@ -19,7 +19,7 @@ import numpy as np
 
 from graspnerf_cli.baselines.heightmap import Grid, scene_heightmap
 from graspnerf_cli.data import open_dataset
-from graspnerf_cli.grasping.evaluate import read_results
+from graspnerf_cli.grasping.eval_results import read_results
 from graspnerf_cli.grasping.metrics import scene_quads, translation_error
 
 

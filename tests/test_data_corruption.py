@@ -10,7 +10,7 @@ import h5py
 import pytest
 
 from graspnerf_cli.common.errors import DataCorruptionError, ValidationError
-from graspnerf_cli.data import SHARD_SCHEMA_VERSION, open_dataset, verify_dataset
+from graspnerf_cli.data import SCHEMA_VERSION, open_dataset, verify_dataset
 
 
 @pytest.fixture
@@ -59,10 +59,10 @@ def test_missing_shard_is_named(copy_store):
 
 def test_wrong_shard_schema_version_is_a_validation_error(copy_store):
     with h5py.File(_shard(copy_store, 0), "r+") as h5:
-        h5.attrs["schema_version"] = SHARD_SCHEMA_VERSION + 1
-    with pytest.raises(ValidationError, match=f"schema version {SHARD_SCHEMA_VERSION + 1}") as exc:
+        h5.attrs["schema_version"] = SCHEMA_VERSION + 1
+    with pytest.raises(ValidationError, match=f"schema version {SCHEMA_VERSION + 1}") as exc:
         open_dataset("multi-B-train", copy_store)
-    assert "shard-00000.h5" in str(exc.value) and str(SHARD_SCHEMA_VERSION) in str(exc.value)
+    assert "shard-00000.h5" in str(exc.value) and str(SCHEMA_VERSION) in str(exc.value)
     with pytest.raises(ValidationError, match="shard-00000.h5: schema version"):
         verify_dataset("multi-B-train", copy_store).raise_if_bad()
 
@@ -76,8 +76,10 @@ def _edit_manifest(store: Path, edit) -> Path:
 
 
 def test_manifest_of_a_newer_schema_is_rejected(copy_store):
-    _edit_manifest(copy_store, lambda m: m.update(schema_version=SHARD_SCHEMA_VERSION + 1))
-    with pytest.raises(ValidationError, match=r"manifest.json has schema version 2, but this graspnerf reads schema version 1"):
+    _edit_manifest(copy_store, lambda m: m.update(schema_version=SCHEMA_VERSION + 1))
+    with pytest.raises(
+        ValidationError, match=r"manifest.json has schema version 2, but this graspnerf reads schema version 1"
+    ):
         open_dataset("multi-B-train", copy_store)
 
 

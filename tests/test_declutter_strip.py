@@ -33,7 +33,7 @@ def weak_run(tmp_path_factory):
     """The oracle with a suction too weak to hold anything: every grasp is dropped (physics to replay)."""
     from graspnerf_cli.grasping.config import OptimizeConfig
     from graspnerf_cli.grasping.declutter import DeclutterRequest, declutter
-    from graspnerf_cli.sim.execute import GripperConfig
+    from graspnerf_cli.sim.gripper import GripperConfig
 
     out = tmp_path_factory.mktemp("strip") / "weak-single"
     declutter(DeclutterRequest(None, "single", 1, "oracle", OptimizeConfig(), image_size=(64, 80), out=out,

@@ -16,9 +16,9 @@ from graspnerf_cli.cli import app
 from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.grasping.eval_manifest import EvalManifest
-from graspnerf_cli.grasping.evaluate import read_results
+from graspnerf_cli.grasping.eval_results import read_results
 from graspnerf_cli.grasping.metrics import MM, scene_faces, scene_quads, seals, translation_error
-from graspnerf_cli.sim.execute import GripperConfig
+from graspnerf_cli.sim.gripper import GripperConfig
 
 runner = CliRunner()
 FAST = ["--preset", "smoke", "--candidates", "64", "--steps", "4", "--record", "2,4", "--device", "cpu"]

@@ -11,7 +11,8 @@ from grasp_fixtures import invoke
 
 from graspnerf_cli.grasping.execute_scene import execute_on_scene
 from graspnerf_cli.sim import CATALOG, Simulator
-from graspnerf_cli.sim.execute import GripperConfig, execute_grasp
+from graspnerf_cli.sim.execute import execute_grasp
+from graspnerf_cli.sim.gripper import GripperConfig
 from graspnerf_cli.sim.physics import PhysicsScene, scene_placements
 from graspnerf_cli.sim.tasks import Placement
 

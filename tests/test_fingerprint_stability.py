@@ -12,7 +12,7 @@ from graspnerf_cli.models.shipped import shipped_dir
 from graspnerf_cli.training.backbone_manifest import BackboneManifest
 from graspnerf_cli.training.grasp_manifest import GraspModelManifest
 from graspnerf_cli.training.pretrain import run_fingerprint
-from graspnerf_cli.training.transfer import grasp_model_fingerprint
+from graspnerf_cli.training.transfer_config import grasp_model_fingerprint
 
 ROOT = Path(__file__).resolve().parents[1]
 # The fused-R backbone of "Does NeRF pretraining pay" (docs/RESULTS.md), found by fingerprint wherever

@@ -14,8 +14,8 @@ from typer.testing import CliRunner
 from graspnerf_cli.cli import app
 from graspnerf_cli.inference.load import load_backbone, load_grasp_model
 from graspnerf_cli.presets import resolve
-from graspnerf_cli.training.pretrain import _choose_views
-from graspnerf_cli.training.transfer import first_episodes
+from graspnerf_cli.training.pretrain_body import _choose_views
+from graspnerf_cli.training.transfer_data import first_episodes
 
 runner = CliRunner()
 FUSED = ["--override", "model.vit_name=none", "--override", "model.conditioning=fused", "--precision", "fp32"]

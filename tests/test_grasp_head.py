@@ -348,7 +348,8 @@ def test_cosine_lr_schedule_falls_from_lr_to_zero_and_is_left_out_of_the_fingerp
     multi_dataset, tmp_path
 ):
     from graspnerf_cli.presets import resolve
-    from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer
+    from graspnerf_cli.training.transfer import TransferRequest
+    from graspnerf_cli.training.transfer_trainer import TransferTrainer
 
     assert "lr_schedule" not in resolve("transfer", "smoke").fingerprint_dump()
     cfg = resolve("transfer", "smoke", overrides=["epochs=1", "lr_schedule=cosine", "lr=0.002"])
@@ -389,7 +390,8 @@ def test_mined_negatives_climb_theta_stay_in_the_workspace_and_grasps_among_them
     from graspnerf_cli.common.errors import UsageError
     from graspnerf_cli.presets import resolve
     from graspnerf_cli.training.candidates import on_top_faces
-    from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer
+    from graspnerf_cli.training.transfer import TransferRequest
+    from graspnerf_cli.training.transfer_trainer import TransferTrainer
 
     plain = resolve("transfer", "smoke", overrides=["epochs=1", "candidates=64"])
     assert not {"mined_negatives", "mined_steps", "mined_lr", "mined_margin"} & set(plain.fingerprint_dump())

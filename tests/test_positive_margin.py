@@ -147,7 +147,8 @@ def test_positive_margin_config_is_fingerprint_neutral_and_validated():
 
 def test_trainer_draws_its_positives_on_the_eroded_face(multi_dataset, tmp_path):
     from graspnerf_cli.presets import resolve
-    from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer
+    from graspnerf_cli.training.transfer import TransferRequest
+    from graspnerf_cli.training.transfer_trainer import TransferTrainer
 
     cfg = resolve("transfer", "smoke", overrides=["joint_model.vit_name=none", f"positive_margin={R}"])
     tr = TransferTrainer(

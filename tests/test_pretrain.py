@@ -154,7 +154,7 @@ def test_wrong_kind_manifest_and_shape_mismatch(smoke_run, multi_dataset, tmp_pa
 
 def test_learning_rate_warms_up_then_follows_the_schedule():
     from graspnerf_cli.presets import resolve
-    from graspnerf_cli.training.pretrain import lr_factor
+    from graspnerf_cli.training.pretrain_body import lr_factor
 
     paper = resolve("pretrain", "paper")
     assert lr_factor(paper, 0) == pytest.approx(1 / 10000)

@@ -10,13 +10,13 @@ import sys
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.training.backbone_manifest import BackboneManifest
 from graspnerf_cli.training.nerf_data import heldout_split, load_views
-from graspnerf_cli.training.pretrain import _choose_views
+from graspnerf_cli.training.pretrain_body import _choose_views
 
 # Runs `graspnerf` with pretrain's view draw wrapped: every call appends {step, rank, draw} to
 # <folder>/draws-<RANK>.jsonl. argv: folder, then the graspnerf arguments.
 SPY = """
 import json, os, sys
-from graspnerf_cli.training import pretrain
+from graspnerf_cli.training import pretrain_body as pretrain
 real = pretrain._choose_views
 log = open(os.path.join(sys.argv[1], "draws-" + os.environ["RANK"] + ".jsonl"), "w")
 def spy(views, train_idx, cfg, step, rank):

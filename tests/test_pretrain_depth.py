@@ -18,7 +18,7 @@ from graspnerf_cli.model.render import terminated_depth
 from graspnerf_cli.presets import resolve
 from graspnerf_cli.training.backbone_manifest import BackboneManifest
 from graspnerf_cli.training.nerf_data import load_views
-from graspnerf_cli.training.pretrain import _draw, depth_l1
+from graspnerf_cli.training.pretrain_body import _draw, depth_l1
 
 runner = CliRunner()
 
@@ -75,7 +75,7 @@ def test_depth_cosine_turns_ray_length_into_camera_z(multi_dataset):
 
 def test_depth_loss_has_gradients_and_decreases_with_steps(multi_dataset):
     from graspnerf_cli.model.visionnerf import VisionNeRF
-    from graspnerf_cli.training.pretrain import RenderStep
+    from graspnerf_cli.training.nerf_eval import RenderStep
 
     torch.manual_seed(0)
     cfg = resolve("pretrain", "smoke", **{"depth_weight": 1.0, "model.image_size": [64, 80], "rays_per_step": 64})

@@ -8,7 +8,7 @@ import torch
 from graspnerf_cli.model.rays import pixel_rays
 from graspnerf_cli.presets import resolve
 from graspnerf_cli.training.nerf_data import load_views
-from graspnerf_cli.training.pretrain import _choose_views, _draw
+from graspnerf_cli.training.pretrain_body import _choose_views, _draw
 
 
 def _pixels_of(batch, views, scene: int, cam: int) -> np.ndarray:

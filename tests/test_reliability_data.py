@@ -15,7 +15,7 @@ from graspnerf_cli.common.atomic import fingerprint
 from graspnerf_cli.common.errors import DataCorruptionError, ValidationError
 from graspnerf_cli.data import open_dataset, verify_dataset
 from graspnerf_cli.data.integrity import CACHE_NAME, verify_shard_bytes
-from graspnerf_cli.data.layout import IMAGE_COMPRESSION, IMAGE_COMPRESSION_LEVEL, SHARD_SCHEMA_VERSION
+from graspnerf_cli.data.layout import IMAGE_COMPRESSION, IMAGE_COMPRESSION_LEVEL, SCHEMA_VERSION
 from graspnerf_cli.data.manifest import load_manifest
 from graspnerf_cli.data.store import resolve_ref
 
@@ -44,7 +44,7 @@ def _recomputed_fingerprint(raw: dict) -> str:
 
     return fingerprint(
         {
-            "schema_version": SHARD_SCHEMA_VERSION,
+            "schema_version": SCHEMA_VERSION,
             "sim_version": SIM_VERSION,
             "compression": [IMAGE_COMPRESSION, IMAGE_COMPRESSION_LEVEL],
             "config": raw["config"],

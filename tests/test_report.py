@@ -16,7 +16,7 @@ from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.grasping.config import OptimizeConfig
 from graspnerf_cli.grasping.eval_manifest import RESULTS_FILE, EvalManifest, RecordResult, SceneResult
-from graspnerf_cli.grasping.evaluate import read_results, summarise
+from graspnerf_cli.grasping.eval_results import read_results, summarise
 from graspnerf_cli.grasping.lineage import DatasetInfo, ModelLineage
 from graspnerf_cli.reporting import build_tables, load_eval_runs
 from graspnerf_cli.reporting.table import to_csv, to_json, to_markdown

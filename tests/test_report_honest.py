@@ -75,7 +75,7 @@ def test_random_search_has_no_step_columns(tmp_path, monkeypatch) -> None:
 
 
 def test_trajectory_figure_legends_sit_outside_the_axes(tmp_path, monkeypatch) -> None:
-    from graspnerf_cli.grasping.evaluate import read_results
+    from graspnerf_cli.grasping.eval_results import read_results
     from graspnerf_cli.reporting.figures import trajectory_figure
 
     (run,) = load_eval_runs([make_eval_run(tmp_path, "t", task="so", head="single-grasp", backbone="no-NeRF",

@@ -37,3 +37,20 @@ def test_stage_names() -> None:
         "pretrain", "transfer", "ensemble", "train-baseline", "evaluate", "declutter"
     ]  # fmt: skip
     assert stage_of("dataset") == "dataset" and stage_of(None) == "None"
+
+
+def test_each_kind_has_one_version_constant_named_schema_version() -> None:
+    import importlib
+    import re
+
+    from graspnerf_cli.data import layout
+    from graspnerf_cli.data.manifest import DatasetManifest
+
+    for k in RUN_KINDS:
+        module_name = k.manifest.split(":")[0]
+        module = importlib.import_module(module_name)
+        cls = resolve(k.manifest)
+        assert cls.model_fields["schema_version"].default == module.SCHEMA_VERSION, k.manifest
+        source = open(module.__file__, encoding="utf-8").read()
+        assert re.findall(r"^(\w*SCHEMA\w*) = \d", source, re.M) == ["SCHEMA_VERSION"], module_name
+    assert isinstance(layout.SCHEMA_VERSION, int) and "schema_version" in DatasetManifest.model_fields

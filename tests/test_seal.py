@@ -14,12 +14,13 @@ from typer.testing import CliRunner
 
 from graspnerf_cli.cli import app
 from graspnerf_cli.common.faces import clearance, face_centre
-from graspnerf_cli.grasping.evaluate import scene_result, summarise
+from graspnerf_cli.grasping.eval_results import scene_result, summarise
 from graspnerf_cli.grasping.metrics import scene_faces, scene_quads, seals
 from graspnerf_cli.grasping.result import OptimizationResult, TopK
 from graspnerf_cli.sim import CATALOG, SimConfig, Simulator
 from graspnerf_cli.sim.catalog import MAX_FACES, MAX_OBJECTS
-from graspnerf_cli.sim.execute import GripperConfig, execute_grasp
+from graspnerf_cli.sim.execute import execute_grasp
+from graspnerf_cli.sim.gripper import GripperConfig
 from graspnerf_cli.sim.physics import PhysicsScene
 from graspnerf_cli.sim.tasks import Placement
 

@@ -17,7 +17,8 @@ from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.inference.load import load_backbone, load_grasp_model
 from graspnerf_cli.presets import resolve
-from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer, execute
+from graspnerf_cli.training.transfer import TransferRequest, execute
+from graspnerf_cli.training.transfer_trainer import TransferTrainer
 
 
 def test_help():
@@ -275,7 +276,7 @@ def test_bad_override_and_vit_weights_with_backbone(smoke_backbone, single_datas
 
 
 def test_heldout_split_keeps_whole_episodes():
-    from graspnerf_cli.training.transfer import heldout_split
+    from graspnerf_cli.training.transfer_data import heldout_split
 
     episodes = [0] * 5 + [1] * 5 + [2] * 5 + [3] * 5
     train, held = heldout_split(episodes, 0.25, 50)

@@ -11,7 +11,8 @@ from graspnerf_cli.data import generate_dataset, open_dataset
 from graspnerf_cli.grasping.lineage import read_lineage
 from graspnerf_cli.presets import resolve
 from graspnerf_cli.training.multi_data import ConcatDatasets
-from graspnerf_cli.training.transfer import TransferRequest, TransferTrainer
+from graspnerf_cli.training.transfer import TransferRequest
+from graspnerf_cli.training.transfer_trainer import TransferTrainer
 
 
 @pytest.fixture(scope="module")

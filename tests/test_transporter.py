@@ -17,7 +17,7 @@ from graspnerf_cli.baselines.transporter import label_cell, peaks, se2_augment
 from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.runs import RunDir
 from graspnerf_cli.grasping.eval_manifest import EvalManifest
-from graspnerf_cli.grasping.evaluate import read_results
+from graspnerf_cli.grasping.eval_results import read_results
 from graspnerf_cli.inference.load import load_grasp_model
 from graspnerf_cli.presets import resolve
 

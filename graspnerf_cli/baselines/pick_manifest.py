@@ -10,7 +10,7 @@ from ..common.run_manifest import DatasetLink, RunManifest
 from .pick_config import PickConfig
 
 PICK_KIND = "pick_model"
-PICK_MANIFEST_SCHEMA = 1
+SCHEMA_VERSION = 1
 
 
 class PickModelManifest(RunManifest):
@@ -18,7 +18,7 @@ class PickModelManifest(RunManifest):
 
     kind: Literal["pick_model"] = PICK_KIND
     baseline: Literal["transporter"] = "transporter"
-    schema_version: int = PICK_MANIFEST_SCHEMA
+    schema_version: int = SCHEMA_VERSION
     graspnerf_version: str
     fingerprint: str = Field(description="sha256 over config, dataset fingerprint and demos: skip-if-identical")
     created_utc: str

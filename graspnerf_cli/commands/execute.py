@@ -37,7 +37,7 @@ def execute(
     --config / --override set the gripper and protocol (GripperConfig fields, e.g. cup_radius=0.01)."""
     from ..common.overrides import resolve_config
     from ..grasping.execute_scene import execute_on_scene
-    from ..sim.execute import REASON_TEXT, GripperConfig
+    from ..sim.gripper import REASON_TEXT, GripperConfig
 
     gripper = resolve_config(
         GripperConfig, [], config_file=config, overrides=override, what="gripper", example="cup_radius=0.01"
@@ -66,11 +66,21 @@ def execute(
 
 @handle_errors
 @options.optimiser_options(
-    "views", "candidates", "steps", "halving", "polish_mm", "precision", "preset", "config", "override",
+    "views",
+    "candidates",
+    "steps",
+    "halving",
+    "polish_mm",
+    "precision",
+    "preset",
+    "config",
+    "override",
     help={"preset": "Optimiser preset: " + options.OPT_PRESET_HELP},
 )
 def declutter(
-    model: str | None = options.model(options.MODEL_HELP.replace("Default:", "Not needed for --method oracle; default:")),
+    model: str | None = options.model(
+        options.MODEL_HELP.replace("Default:", "Not needed for --method oracle; default:")
+    ),
     object_set: SetChoice = typer.Option(..., "--set", help="Task: single (one object) or A, B, C (five objects)."),
     episodes: int = typer.Option(..., "--episodes", help="Episodes: test episodes 0..N-1 of gen-scenes --seed S."),
     seed: int = typer.Option(0, "--seed", help="Base seed of the episodes, as gen-scenes --split test --seed."),

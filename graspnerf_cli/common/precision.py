@@ -15,9 +15,10 @@ import functools
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import torch
+if TYPE_CHECKING:
+    import torch
 
 Requested = Literal["auto", "fp32", "bf16"]
 Resolved = Literal["fp32", "bf16"]
@@ -37,8 +38,9 @@ class Precision:
 
     def autocast(self, device: torch.device | str) -> contextlib.AbstractContextManager:
         """bf16 autocast on ``device`` when this precision is bf16; a no-op otherwise."""
-        dev = torch.device(device).type
-        return torch.autocast(dev, dtype=torch.bfloat16, enabled=self.bf16)
+        import torch
+
+        return torch.autocast(device_type(device), dtype=torch.bfloat16, enabled=self.bf16)
 
     def log_line(self, stage: str) -> str:
         return f"{stage}: precision {self.name} ({self.reason})"
@@ -58,18 +60,25 @@ def cpu_flags(path: str = "/proc/cpuinfo") -> frozenset[str]:
     return frozenset()
 
 
+def device_type(device: torch.device | str) -> str:
+    """``"cpu"``, ``"cuda"``, ...: of a torch device or its name ("cuda:1"), without importing torch for a name."""
+    return device.split(":")[0] if isinstance(device, str) else device.type
+
+
 def native_bf16(device: torch.device | str, flags: frozenset[str] | None = None) -> tuple[bool, str]:
     """(whether ``device`` runs bf16 matmuls natively, the evidence in words)."""
-    dev = torch.device(device)
-    if dev.type == "cuda":
+    kind = device_type(device)
+    if kind == "cuda":
+        import torch
+
         ok = bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
         return ok, "CUDA device supports bf16" if ok else "CUDA device without bf16"
-    if dev.type == "cpu":
+    if kind == "cpu":
         have = sorted(set(BF16_CPU_FLAGS) & (cpu_flags() if flags is None else flags))
         if have:
             return True, f"CPU has {', '.join(have)}"
         return False, "CPU has neither amx_bf16 nor avx512_bf16: bf16 would be emulated"
-    return False, f"device type {dev.type} is not known to run bf16 natively"
+    return False, f"device type {kind} is not known to run bf16 natively"
 
 
 def resolve_precision(
@@ -99,4 +108,6 @@ def resolve_precision(
 def fp32_region(x: torch.Tensor) -> contextlib.AbstractContextManager:
     """Autocast off on the device of ``x`` for the code inside: geometry that must stay exact
     (a bf16 camera-frame coordinate half a metre from the camera is only good to about 2 mm)."""
+    import torch
+
     return torch.autocast(x.device.type, enabled=False)

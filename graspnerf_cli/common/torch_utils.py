@@ -32,6 +32,21 @@ def pick_device(name: str = "auto"):
     return dev
 
 
+# Device nodes of the GPU drivers torch can use (NVIDIA, AMD ROCm, WSL): without any of them, ``auto`` is the CPU.
+_GPU_NODES = ("/dev/nvidiactl", "/dev/nvidia0", "/dev/kfd", "/dev/dxg")
+
+
+def stage_device(name: str = "auto"):
+    """`pick_device`, except that a surely-CPU choice is the name ``"cpu"``, found without importing torch.
+
+    Surely CPU: ``--device cpu``, or ``auto`` on a machine with none of the GPU drivers' device nodes.
+    A stage takes its device with this, so that finding its work done never imports torch; its body
+    turns the name into a torch device."""
+    if name == "cpu" or (name == "auto" and not any(os.path.exists(n) for n in _GPU_NODES)):
+        return "cpu"
+    return pick_device(name)
+
+
 def seed_everything(seed: int) -> None:
     import torch
 

@@ -8,7 +8,7 @@ Notebook use::
 """
 
 from ..sim.config import Workspace, WorkspaceArrays
-from .layout import MAX_FACES, MAX_OBJECTS, SHARD_SCHEMA_VERSION
+from .layout import MAX_FACES, MAX_OBJECTS, SCHEMA_VERSION
 from .manifest import DatasetManifest, GenerationConfig
 from .reader import Dataset, Scene, open_dataset
 from .seeds import episode_seed
@@ -19,7 +19,7 @@ from .writer import GenerationResult, generate_dataset
 __all__ = [
     "MAX_FACES",
     "MAX_OBJECTS",
-    "SHARD_SCHEMA_VERSION",
+    "SCHEMA_VERSION",
     "Dataset",
     "DatasetManifest",
     "DatasetRef",

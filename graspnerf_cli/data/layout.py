@@ -18,7 +18,7 @@ NAME_MAX = 128
 SHARD_PATTERN = r"^shard-\d{5}\.h5$"
 """A shard's file name in a manifest: a bare name inside its version folder."""
 
-SHARD_SCHEMA_VERSION = 1
+SCHEMA_VERSION = 1
 """Bumped whenever a dataset name, dtype, shape or meaning changes; shards carry it as an attribute."""
 
 N_CAMERAS = 3

@@ -19,8 +19,8 @@ from .layout import (
     NAME_MAX,
     NAME_PATTERN,
     REGENERATE,
+    SCHEMA_VERSION,
     SHARD_PATTERN,
-    SHARD_SCHEMA_VERSION,
 )
 
 Task = Literal["single", "multi"]
@@ -79,7 +79,7 @@ class GenerationConfig(BaseModel):
         catalog = current_catalog() if catalog is None else catalog
         return fingerprint(
             {
-                "schema_version": SHARD_SCHEMA_VERSION,
+                "schema_version": SCHEMA_VERSION,
                 "sim_version": SIM_VERSION,
                 "compression": [IMAGE_COMPRESSION, IMAGE_COMPRESSION_LEVEL],
                 "config": self.model_dump(mode="json"),
@@ -133,7 +133,7 @@ class DatasetManifest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     kind: Literal["dataset"] = "dataset"
-    schema_version: int = Field(description="Shard schema version (SHARD_SCHEMA_VERSION); shards carry it too.")
+    schema_version: int = Field(description="Shard schema version (SCHEMA_VERSION); shards carry it too.")
     generator_version: str = Field(description="graspnerf package version that wrote the shards.")
     name: str = Field(pattern=NAME_PATTERN, max_length=NAME_MAX, description="Dataset name (equals config.name).")
     version: int = Field(ge=1, description="k of v<k>.")
@@ -188,7 +188,7 @@ def load_manifest(path: Path) -> DatasetManifest:
             hint="the manifest is malformed",
         )
     if "schema_version" in raw:
-        check_version(version, SHARD_SCHEMA_VERSION, what=str(path), rerun=REGENERATE)
+        check_version(version, SCHEMA_VERSION, what=str(path), rerun=REGENERATE)
     try:
         return DatasetManifest.model_validate(raw)
     except pydantic.ValidationError as exc:

@@ -15,7 +15,7 @@ import numpy as np
 from ..common.errors import DataCorruptionError, ValidationError
 from ..common.versions import check_version
 from ..sim.config import WorkspaceArrays
-from .layout import ATTR_SCHEMA, FIELDS, REGENERATE, SCALAR_FIELDS, SHARD_SCHEMA_VERSION, shard_version
+from .layout import ATTR_SCHEMA, FIELDS, REGENERATE, SCALAR_FIELDS, SCHEMA_VERSION, shard_version
 from .manifest import DatasetManifest, load_manifest
 from .shardio import H5_READ_ERRORS, structure_problems
 from .store import MANIFEST_NAME, DatasetRef, resolve_ref, shard_path
@@ -193,7 +193,7 @@ def _open_shard(path: Path, scenes: int, image_size: tuple[int, int]) -> h5py.Fi
             schema = h5.attrs.get(ATTR_SCHEMA)
         except H5_READ_ERRORS as exc:
             raise DataCorruptionError(f"shard {path}: attributes unreadable ({exc})") from exc
-        check_version(shard_version(schema), SHARD_SCHEMA_VERSION, what=f"shard {path}", rerun=REGENERATE)
+        check_version(shard_version(schema), SCHEMA_VERSION, what=f"shard {path}", rerun=REGENERATE)
         problems = structure_problems(h5, scenes=scenes, image_size=image_size)
         if problems:
             raise DataCorruptionError(f"shard {path}: {problems[0]}", hint="run `graspnerf datasets verify`")

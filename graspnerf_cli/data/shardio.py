@@ -28,7 +28,7 @@ from .layout import (
     HDF5_LIBVER,
     IMAGE_COMPRESSION,
     IMAGE_COMPRESSION_LEVEL,
-    SHARD_SCHEMA_VERSION,
+    SCHEMA_VERSION,
     shard_version,
 )
 
@@ -69,7 +69,7 @@ def write_shard(
     n = len(arrays["rgb"])
     with _quiet_storage_failures(path), atomic_path(path) as tmp:
         with h5py.File(tmp, "w", libver=HDF5_LIBVER, track_order=False) as h5:
-            h5.attrs[ATTR_SCHEMA] = np.int64(SHARD_SCHEMA_VERSION)
+            h5.attrs[ATTR_SCHEMA] = np.int64(SCHEMA_VERSION)
             h5.attrs[ATTR_FINGERPRINT] = config_fingerprint
             h5.attrs[ATTR_INDEX] = np.int64(index)
             h5.attrs[ATTR_START] = np.int64(start)
@@ -181,7 +181,7 @@ def _structure_problems(h5: h5py.File, scenes: int, image_size: tuple[int, int])
     schema = h5.attrs.get(ATTR_SCHEMA)
     if schema is None:
         problems.append(f"attribute {ATTR_SCHEMA} missing")
-    elif wrong := version_problem(shard_version(schema), SHARD_SCHEMA_VERSION):
+    elif wrong := version_problem(shard_version(schema), SCHEMA_VERSION):
         problems.append(wrong)
     count = h5.attrs.get(ATTR_COUNT)
     if count is None or int(count) != scenes:

@@ -11,7 +11,7 @@ import h5py
 from ..common.atomic import sha256_file
 from ..common.errors import DataCorruptionError, ValidationError
 from ..common.versions import version_problem
-from .layout import ATTR_SCHEMA, SHARD_SCHEMA_VERSION, shard_version
+from .layout import ATTR_SCHEMA, SCHEMA_VERSION, shard_version
 from .manifest import DatasetManifest, ShardEntry, load_manifest
 from .reader import check_matches_folder
 from .shardio import H5_READ_ERRORS, structure_problems
@@ -70,9 +70,7 @@ def check_shard(folder: Path, entry: ShardEntry, image_size: tuple[int, int]) ->
     try:
         with h5py.File(path, "r") as h5:
             schema = h5.attrs.get(ATTR_SCHEMA)
-            wrong_schema = (
-                schema is not None and version_problem(shard_version(schema), SHARD_SCHEMA_VERSION) is not None
-            )
+            wrong_schema = schema is not None and version_problem(shard_version(schema), SCHEMA_VERSION) is not None
             problems.extend(structure_problems(h5, scenes=entry.scenes, image_size=image_size, images=True))
     except H5_READ_ERRORS as exc:
         problems.append(f"not a readable HDF5 file ({exc})")

@@ -33,7 +33,7 @@ from .. import __version__
 from ..common.atomic import ensure_writable_dir, sha256_file, write_json_atomic, write_text_atomic
 from ..common.errors import DataCorruptionError, GraspNerfError, UsageError, ValidationError
 from ..common.locks import FolderLock
-from .layout import ATTR_FINGERPRINT, SHARD_SCHEMA_VERSION, shard_name
+from .layout import ATTR_FINGERPRINT, SCHEMA_VERSION, shard_name
 from .manifest import DatasetManifest, GenerationConfig, ShardEntry, Totals, current_catalog, load_manifest
 from .seeds import episode_seed
 from .shardio import H5_READ_ERRORS, stack_scenes, structure_problems, write_shard
@@ -362,7 +362,7 @@ def _finish(store: Path, cfg: GenerationConfig, k: int, folder: Path) -> Dataset
     for note in folder.glob(f".*{HASH_NOTE_SUFFIX}"):
         note.unlink()
     man = DatasetManifest(
-        schema_version=SHARD_SCHEMA_VERSION,
+        schema_version=SCHEMA_VERSION,
         generator_version=__version__,
         name=cfg.name,
         version=k,

@@ -1,34 +1,21 @@
 """Grasp optimisation on Θ, its baselines, translation errors and evaluation over test datasets.
 
 The optimiser and baselines see only an objective ``f(x (N, 3)) -> (N,)``; `ThetaObjective` builds
-it from a grasp-success model and one observation.
+it from a grasp-success model and one observation. The names below are imported on first use, so a
+stage that finds its work done never imports torch.
 """
 
-from .baselines import cross_entropy_method, random_best
-from .config import OptimizeConfig, make_config
-from .methods import METHODS, get_method, run_method
-from .metrics import polygon_distance, scene_quads, translation_error
-from .objective import CountingObjective, ThetaObjective
-from .optimize import gradient_ascent
-from .result import OptimizationResult, TopK
-from .search_space import Box, initial_candidates
+from ..common.lazy import lazy_exports
 
-__all__ = [
-    "METHODS",
-    "Box",
-    "CountingObjective",
-    "OptimizationResult",
-    "OptimizeConfig",
-    "ThetaObjective",
-    "TopK",
-    "cross_entropy_method",
-    "get_method",
-    "gradient_ascent",
-    "initial_candidates",
-    "make_config",
-    "polygon_distance",
-    "random_best",
-    "run_method",
-    "scene_quads",
-    "translation_error",
-]
+_EXPORTS = {  # submodule: the names it exports
+    "baselines": ("cross_entropy_method", "random_best"),
+    "config": ("OptimizeConfig", "make_config"),
+    "methods": ("METHODS", "get_method", "run_method"),
+    "metrics": ("polygon_distance", "scene_quads", "translation_error"),
+    "objective": ("CountingObjective", "ThetaObjective"),
+    "optimize": ("gradient_ascent",),
+    "result": ("OptimizationResult", "TopK"),
+    "search_space": ("Box", "initial_candidates"),
+}
+__all__ = sorted(n for names in _EXPORTS.values() for n in names)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -26,12 +26,13 @@ from ..common.errors import UsageError
 from ..common.runs import run_path, runs_root
 from ..common.stage import StageResult, StageRun, manifest_doc, run_stage
 from ..sim.config import SimConfig
-from ..sim.execute import GripperConfig, execute_grasp
+from ..sim.execute import execute_grasp
+from ..sim.gripper import GripperConfig
 from ..sim.physics import PhysicsScene
 from .config import OptimizeConfig
 from .declutter_manifest import (
     ATTEMPTS_FILE,
-    DECLUTTER_SCHEMA,
+    SCHEMA_VERSION,
     AttemptRecord,
     DeclutterManifest,
     DeclutterSummary,
@@ -109,7 +110,7 @@ def declutter(req: DeclutterRequest) -> StageResult:
     )
     fp = fingerprint(
         {
-            "schema": DECLUTTER_SCHEMA, "model": None if lineage is None else lineage.fingerprint, "method": method,
+            "schema": SCHEMA_VERSION, "model": None if lineage is None else lineage.fingerprint, "method": method,
             "views": views, "set": object_set, "episode_seeds": seeds, "max_failures": max_failures,
             "config": None if cfg is None else cfg.model_dump(mode="json"), "sim": sim_cfg.model_dump(mode="json"),
             "gripper": gripper.model_dump(mode="json"),

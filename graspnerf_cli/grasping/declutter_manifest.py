@@ -8,11 +8,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..common.run_manifest import StageManifest
 from ..sim.config import SimConfig
-from ..sim.execute import GraspOutcome, GripperConfig
+from ..sim.gripper import GraspOutcome, GripperConfig
 from .config import OptimizeConfig
 from .lineage import ModelLineage
 
-DECLUTTER_SCHEMA = 1
+SCHEMA_VERSION = 1
 ATTEMPTS_FILE = "attempts.jsonl"
 DeclutterMethod = Literal["gradient", "random", "cem", "oracle"]
 
@@ -88,7 +88,7 @@ class DeclutterManifest(StageManifest):
     resolved configs (optimiser, simulator, gripper), the seeds and the summary. Attempts: attempts.jsonl."""
 
     kind: Literal["declutter"] = "declutter"
-    schema_version: int = DECLUTTER_SCHEMA
+    schema_version: int = SCHEMA_VERSION
     fingerprint: str = Field(description="sha256 over model, method, configs and seeds: skip-if-identical")
     model: ModelLineage | None = Field(description="the grasp model; None for the oracle")
     method: DeclutterMethod
@@ -107,3 +107,9 @@ class DeclutterManifest(StageManifest):
     summary: DeclutterSummary
     device: str
     wall_time_s: float = Field(ge=0)
+
+    @property
+    def model_label(self) -> str:
+        """The grasp model as the report's tables and strips name it."""
+        m = self.model
+        return "oracle" if m is None else f"{m.head} / {m.backbone} ({m.name})"

@@ -10,7 +10,7 @@ from ..common.run_manifest import StageManifest
 from .config import OptimizeConfig
 from .lineage import DatasetInfo, ModelLineage
 
-EVAL_SCHEMA = 2  # 2: per-scene seconds moved from results.jsonl to timings.jsonl
+SCHEMA_VERSION = 2  # 2: per-scene seconds moved from results.jsonl to timings.jsonl
 RESULTS_FILE = "results.jsonl"
 TIMINGS_FILE = "timings.jsonl"
 
@@ -60,7 +60,7 @@ class EvalManifest(StageManifest):
     method and objective, the resolved config, and the summary. Per-scene results: results.jsonl."""
 
     kind: Literal["eval"] = "eval"
-    schema_version: int = EVAL_SCHEMA
+    schema_version: int = SCHEMA_VERSION
     fingerprint: str = Field(description="sha256 over model, dataset, scenes and config: skip-if-identical")
     model: ModelLineage
     dataset: DatasetInfo

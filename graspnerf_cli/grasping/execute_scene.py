@@ -9,7 +9,8 @@ import numpy as np
 
 from ..common.errors import UsageError
 from ..sim.config import WorkspaceArrays
-from ..sim.execute import GraspOutcome, GripperConfig, check_direction, execute_grasp
+from ..sim.execute import check_direction, execute_grasp
+from ..sim.gripper import GraspOutcome, GripperConfig
 
 WORKSPACE_TOLERANCE = 1e-3
 """m: how far a --grasp may lie outside the dataset's workspace (rounding of a printed position)."""

@@ -13,24 +13,11 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
-from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 from ..common.precision import fp32_region
+from .config import GraspHeadConfig
 from .nerf import ResMLPBlock
-
-
-class GraspHeadConfig(BaseModel):
-    """Shape of Ψ and of the point stencil Θ sums over."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-    width: int | None = Field(None, ge=1, description="hidden width of Ψ; None = the width of Φ's blocks")
-    blocks: int = Field(2, ge=1, description="pre-activation ResNet MLP blocks in Ψ (the paper: 2)")
-    points: int = Field(4, ge=1, description="points along d that Θ sums Ψ over (the paper: 4)")
-    spacing: float = Field(
-        0.0025, gt=0, le=0.1, description="distance between those points, metres (the paper: 2.5 mm)"
-    )
 
 
 class GraspHead(nn.Module):

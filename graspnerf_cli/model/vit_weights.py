@@ -8,16 +8,12 @@ ViT keeps its random initialisation, with a warning; the manifest records which 
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
-from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
-
-from ..common.atomic import sha256_file
 from ..common.errors import UsageError, ValidationError, one_line
 from .config import ModelConfig
 from .encoder import Encoder, create_vit
+from .vit_init import VitInit, planned_vit_init
 
 
 def _unreadable() -> tuple[type[BaseException], ...]:
@@ -29,17 +25,6 @@ def _unreadable() -> tuple[type[BaseException], ...]:
 
 
 _UNREADABLE = _unreadable()
-
-
-class VitInit(BaseModel):
-    """How the ViT was initialised: recorded in the backbone manifest."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    source: Literal["random", "file", "hub", "none"] = Field(description="none: the encoder has no ViT")
-    vit_name: str
-    file: str | None = None
-    file_sha256: str | None = None
 
 
 def _head_classes(path: Path) -> int:
@@ -62,23 +47,16 @@ def _head_classes(path: Path) -> int:
 
 def init_vit(encoder: Encoder, cfg: ModelConfig, *, file: Path | None = None, pretrained: bool = False) -> VitInit:
     """Load initial ViT weights into ``encoder.vit`` in place and say where they came from."""
-    if file is not None and pretrained:
-        raise UsageError("--vit-weights and --vit-pretrained exclude each other", hint="pass only one")
-    if not cfg.has_vit:
-        if file is not None or pretrained:
-            raise UsageError("--vit-weights/--vit-pretrained need a ViT, but the config has vit_name: none")
-        return VitInit(source="none", vit_name=cfg.vit_name)
-    if file is None and not pretrained:
-        warnings.warn(
-            f"ViT {cfg.vit_name} starts from random initialisation (no --vit-weights FILE or --vit-pretrained)",
-            stacklevel=2,
-        )
-        return VitInit(source="random", vit_name=cfg.vit_name)
+    return load_vit(encoder, cfg, planned_vit_init(cfg, file=file, pretrained=pretrained))
+
+
+def load_vit(encoder: Encoder, cfg: ModelConfig, plan: VitInit) -> VitInit:
+    """Load the weights ``plan`` (`planned_vit_init`) names into ``encoder.vit`` in place; ``plan`` back."""
+    if plan.source in ("none", "random"):
+        return plan
     h, w = cfg.image_size
-    if file is not None:
-        file = Path(file)
-        if not file.is_file():
-            raise UsageError(f"--vit-weights {file} does not exist", hint="pass a local .safetensors or .pth file")
+    if plan.source == "file":
+        file = Path(str(plan.file))
         try:
             classes = _head_classes(file)
         except _UNREADABLE as exc:
@@ -94,7 +72,6 @@ def init_vit(encoder: Encoder, cfg: ModelConfig, *, file: Path | None = None, pr
                 f"--vit-weights {file} does not fit {cfg.vit_name}: {one_line(exc)[:200]}",
                 hint="pass weights of the same ViT architecture (vit_name in the config)",
             ) from exc
-        source, digest = "file", sha256_file(file)
     else:
         try:
             vit = create_vit(cfg, pretrained=True)
@@ -103,6 +80,5 @@ def init_vit(encoder: Encoder, cfg: ModelConfig, *, file: Path | None = None, pr
                 f"could not download {cfg.vit_name} weights from the hub: {str(exc).splitlines()[0]}",
                 hint="use --vit-weights FILE offline",
             ) from exc
-        source, digest = "hub", None
     encoder.vit.load_state_dict(vit.state_dict())
-    return VitInit(source=source, vit_name=cfg.vit_name, file=str(file) if file else None, file_sha256=digest)
+    return plan

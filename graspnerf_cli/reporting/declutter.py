@@ -29,11 +29,6 @@ class DeclutterRun:
     path: Path
     manifest: DeclutterManifest
 
-    @property
-    def model_label(self) -> str:
-        m = self.manifest.model
-        return "oracle" if m is None else f"{m.head} / {m.backbone} ({m.name})"
-
 
 REDO_HINT = "re-run `graspnerf declutter` with the same options and --force"
 
@@ -99,7 +94,7 @@ def rows(runs: list[DeclutterRun]) -> list[dict]:
     def key(r: DeclutterRun):
         m = r.manifest
         task = ROWS.index(m.task_label) if m.task_label in ROWS else len(ROWS)
-        return task, r.model_label, METHOD_ORDER.get(m.method, 9), -m.views, str(r.path)
+        return task, r.manifest.model_label, METHOD_ORDER.get(m.method, 9), -m.views, str(r.path)
 
     out = []
     for r in sorted(runs, key=key):
@@ -107,7 +102,7 @@ def rows(runs: list[DeclutterRun]) -> list[dict]:
         out.append(
             {
                 "task": m.task_label,
-                "grasp model": r.model_label,
+                "grasp model": r.manifest.model_label,
                 "method": m.method,
                 "views": m.views,
                 "episodes": m.episodes,
@@ -191,7 +186,7 @@ def success_figure(runs: list[DeclutterRun], out: Path) -> Path:
     for k, r in enumerate(runs):
         attempts = load_attempts(r.path, r.manifest)
         ok = [a.outcome.success for a in attempts]
-        label = f"{r.manifest.task_label} {r.model_label} {r.manifest.method} ({len(attempts)} attempts)"
+        label = f"{r.manifest.task_label} {r.manifest.model_label} {r.manifest.method} ({len(attempts)} attempts)"
         for ax, errors in zip(
             axes, ([a.translation_error_mm for a in attempts], [a.xy_error_mm for a in attempts]), strict=True
         ):

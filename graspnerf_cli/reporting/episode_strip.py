@@ -22,7 +22,7 @@ import numpy as np
 from ..common.errors import UsageError, ValidationError
 from ..grasping.declutter_manifest import AttemptRecord
 from ..sim.cameras import Camera
-from ..sim.execute import GraspOutcome
+from ..sim.gripper import GraspOutcome
 from .declutter import REDO_HINT, DeclutterRun, load_attempts
 
 ERROR_TOLERANCE_MM = 0.5  # the replayed translation error must match the recorded one this closely
@@ -216,7 +216,7 @@ def strip_figure(replay: EpisodeReplay):
         else f"REPLAY DIFFERS FROM THE RECORD from attempt {replay.attempts[k].record.attempt} on"
     )
     fig.suptitle(
-        f"{r.path.name}: {m.task_label}, {r.model_label}, {m.method}, episode {replay.episode} "
+        f"{r.path.name}: {m.task_label}, {r.manifest.model_label}, {m.method}, episode {replay.episode} "
         f"(seed {m.episode_seeds[replay.episode]}): {ok}/{len(replay.attempts)} grasps lifted\n"
         f"camera '{cam.name}' before each attempt (cropped to the objects); ring = grasp x (green lifted, "
         f"red failed), line = last {APPROACH_DRAWN * 100:.0f} cm of the approach, dot = first contact; {check}",

@@ -7,33 +7,20 @@ Public API (stable; used by graspnerf_cli.data)::
     with Simulator(cfg) as sim:
         scenes = sim.generate_episode(seed=0, episode=3)   # list of dicts, Scene contract fields
         seconds = sim.render_bare(seed=0, episode=3)       # bare pybullet render time, same scenes
+
+The names are imported on first use: the configs, catalogue and cameras load without pybullet.
 """
 
-from .cameras import Camera, build_camera
-from .catalog import CATALOG, MAX_FACES, MAX_OBJECTS, OBJECT_SETS, CatalogObject, catalog_table
-from .config import CAMERA_NAMES, DEFAULT_CAMERAS, CameraSpec, SimConfig, Workspace
-from .simulator import Simulator
-from .tasks import Placement, SceneLayout, sample_episode
+from ..common.lazy import lazy_exports
 
 SIM_VERSION = "1"  # bump when the same SimConfig + seed would produce different scenes
 
-__all__ = [
-    "CAMERA_NAMES",
-    "CATALOG",
-    "DEFAULT_CAMERAS",
-    "MAX_FACES",
-    "MAX_OBJECTS",
-    "OBJECT_SETS",
-    "SIM_VERSION",
-    "Camera",
-    "CameraSpec",
-    "CatalogObject",
-    "Placement",
-    "SceneLayout",
-    "SimConfig",
-    "Simulator",
-    "Workspace",
-    "build_camera",
-    "catalog_table",
-    "sample_episode",
-]
+_EXPORTS = {  # submodule: the names it exports
+    "cameras": ("Camera", "build_camera"),
+    "catalog": ("CATALOG", "MAX_FACES", "MAX_OBJECTS", "OBJECT_SETS", "CatalogObject", "catalog_table"),
+    "config": ("CAMERA_NAMES", "DEFAULT_CAMERAS", "CameraSpec", "SimConfig", "Workspace"),
+    "simulator": ("Simulator",),
+    "tasks": ("Placement", "SceneLayout", "sample_episode"),
+}
+__all__ = sorted(["SIM_VERSION", *(n for names in _EXPORTS.values() for n in names)])
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -4,21 +4,23 @@ and `load_backbone`, which reads such a run back."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..common.errors import UsageError
 from ..common.run_manifest import DatasetLink, RunManifest
 from ..common.runs import RunDir
 from ..model.config import ModelConfig
-from ..model.load import load_state
-from ..model.visionnerf import VisionNeRF
-from ..model.vit_weights import VitInit
+from ..model.vit_init import VitInit
 from .presets import PretrainConfig
 
-BACKBONE_SCHEMA_VERSION = 1
+if TYPE_CHECKING:  # the loader's imports: reading a manifest needs no torch
+    import torch
+
+    from ..model.visionnerf import VisionNeRF
+
+SCHEMA_VERSION = 1
 
 
 class BackboneMetrics(BaseModel):
@@ -55,7 +57,7 @@ class BackboneManifest(RunManifest):
     """A trained VisionNeRF (Ω + Φ): config, lineage and final metrics."""
 
     kind: Literal["backbone"] = "backbone"
-    schema_version: int = BACKBONE_SCHEMA_VERSION
+    schema_version: int = SCHEMA_VERSION
     fingerprint: str = Field(description="sha256 of (inputs, config, code version, ViT init): the skip key.")
     datasets: list[DatasetLink] = Field(description="Training datasets.")
     val_datasets: list[DatasetLink] = Field(description="--val-data datasets; empty: held out from training.")
@@ -75,15 +77,23 @@ class BackboneManifest(RunManifest):
         return self.config.model
 
 
-def load_backbone(run_dir: Path, device: torch.device | str = "cpu") -> tuple[VisionNeRF, BackboneManifest]:
-    """A pretrain run -> (VisionNeRF in eval mode on ``device``, its BackboneManifest)."""
+def read_backbone(run_dir: Path) -> tuple[RunDir, BackboneManifest]:
+    """A pretrain run's folder and manifest, checked to be a backbone run; no weights are read."""
     run = RunDir(Path(run_dir))
     if not run.path.is_dir():
         raise UsageError(
             f"backbone run {run.path} does not exist", hint="pass a folder written by `graspnerf pretrain`"
         )
     run.check_kind("backbone", "--backbone")
-    manifest: BackboneManifest = run.load_manifest(BackboneManifest)  # type: ignore[assignment]
+    return run, run.load_manifest(BackboneManifest)  # type: ignore[return-value]
+
+
+def load_backbone(run_dir: Path, device: torch.device | str = "cpu") -> tuple[VisionNeRF, BackboneManifest]:
+    """A pretrain run -> (VisionNeRF in eval mode on ``device``, its BackboneManifest)."""
+    from ..model.load import load_state
+    from ..model.visionnerf import VisionNeRF
+
+    run, manifest = read_backbone(run_dir)
     nerf = VisionNeRF(manifest.model)
     load_state(nerf, run.load_weights(), f"backbone weights {run.weights_path}")
     return nerf.to(device).eval(), manifest

@@ -10,18 +10,21 @@ grasping/ensemble.py writes it (`graspnerf ensemble`), after checking the member
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..common.errors import ValidationError
 from ..common.run_manifest import StageManifest
 from ..common.runs import RunDir, recorded_path
-from ..model.ensemble import GraspEnsemble
+
+if TYPE_CHECKING:  # the loader's imports: reading a manifest needs no torch
+    import torch
+
+    from ..model.ensemble import GraspEnsemble
 
 ENSEMBLE_KIND = "grasp_ensemble"
-ENSEMBLE_SCHEMA = 1
+SCHEMA_VERSION = 1
 
 
 class MemberLink(BaseModel):
@@ -35,7 +38,7 @@ class EnsembleManifest(StageManifest):
     """The manifest of an ensemble run (`graspnerf ensemble`)."""
 
     kind: Literal["grasp_ensemble"] = "grasp_ensemble"
-    schema_version: int = ENSEMBLE_SCHEMA
+    schema_version: int = SCHEMA_VERSION
     fingerprint: str = Field(description="sha256 over the members' fingerprints, in order")
     members: list[MemberLink] = Field(min_length=2, description="the grasp models whose Θ is averaged, in order")
 
@@ -73,6 +76,7 @@ def read_ensemble(run_dir: Path) -> tuple[EnsembleManifest, list[Path]]:
 
 def load_ensemble_run(run_dir: Path, device: torch.device | str = "cpu") -> tuple[GraspEnsemble, EnsembleManifest]:
     """An ensemble run -> (GraspEnsemble in eval mode on ``device``, its manifest)."""
+    from ..model.ensemble import GraspEnsemble
     from .grasp_manifest import load_transfer_run
 
     manifest, paths = read_ensemble(run_dir)

@@ -9,23 +9,23 @@ dispatches every grasp-model kind).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..common.errors import ValidationError
 from ..common.run_manifest import DatasetLink, StageManifest
 from ..common.runs import RunDir, recorded_path
 from ..model.config import ModelConfig
-from ..model.grasp_head import GraspSuccessModel
-from ..model.load import load_state
-from ..model.visionnerf import VisionNeRF
-from ..model.vit_weights import VitInit
-from .backbone_manifest import load_backbone
+from ..model.vit_init import VitInit
 from .transfer_config import TransferConfig
 
-GRASP_MANIFEST_SCHEMA = 1
+if TYPE_CHECKING:  # the loader's imports: reading a manifest needs no torch
+    import torch
+
+    from ..model.grasp_head import GraspSuccessModel
+
+SCHEMA_VERSION = 1
 
 
 class BackboneLink(BaseModel):
@@ -50,7 +50,7 @@ class GraspModelManifest(StageManifest):
     """The manifest of a grasp-model run (`graspnerf transfer`)."""
 
     kind: Literal["grasp_model"] = "grasp_model"
-    schema_version: int = GRASP_MANIFEST_SCHEMA
+    schema_version: int = SCHEMA_VERSION
     fingerprint: str = Field(description="sha256 over config, inputs' fingerprints and init: skip-if-identical")
     backbone_mode: Literal["frozen", "finetuned", "joint"] = Field(
         description="'frozen': Ω, Φ from the backbone run, only Ψ trained; 'finetuned': Ω, Φ started from the "
@@ -90,6 +90,11 @@ def load_transfer_run(
     A frozen-backbone run stores Ψ only; Ω and Φ come from the backbone run it names, whose
     fingerprint must still be the one recorded (else the grasp model would sit on other weights).
     """
+    from ..model.grasp_head import GraspSuccessModel
+    from ..model.load import load_state
+    from ..model.visionnerf import VisionNeRF
+    from .backbone_manifest import load_backbone
+
     run = RunDir(Path(run_dir))
     run.check_kind("grasp_model", "--model")
     manifest: GraspModelManifest = run.load_manifest(GraspModelManifest)  # type: ignore[assignment]

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import datetime as _dt
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,20 +28,10 @@ from ..common.stage import SKIPPED, StageResult, StageRun
 from ..common.trainer import Check, Evaluation, Finished, LoopSpec, run_training
 from ..data.store import check_name
 from .grasp_manifest import BackboneLink, GraspModelManifest, HeldoutMetrics
-from .transfer_config import grasp_model_fingerprint
-from .transfer_data import ObservationSet, first_episodes, heldout_split
-from .transfer_trainer import DIVERGED_HINT, TransferRequest, TransferTrainer
+from .transfer_plan import TransferPlan, TransferRequest, plan_transfer
 
-__all__ = [
-    "ObservationSet",
-    "grasp_model_fingerprint",
-    "first_episodes",
-    "heldout_split",
-    "TransferRequest",
-    "TransferTrainer",
-    "execute",
-    "run_transfer",
-]
+if TYPE_CHECKING:  # the trainer imports torch, which a run found done never needs
+    from .transfer_trainer import TransferTrainer
 
 
 def default_out(req: TransferRequest, data_ref: str) -> Path:
@@ -50,19 +41,33 @@ def default_out(req: TransferRequest, data_ref: str) -> Path:
 
 
 def run_transfer(req: TransferRequest) -> StageResult:
-    """Train (or skip, or resume) a grasp-model run (common/stage.py)."""
-    return execute(TransferTrainer(req))
+    """Train (or skip, or resume) a grasp-model run (common/stage.py): the fingerprint comes from the plan,
+    and Θ is built and the scenes loaded only when there is work."""
+    plan = plan_transfer(req)
+    return _run(req, plan.ds.ref, plan.fingerprint, lambda: _trainer(req, plan))
 
 
 def execute(tr: TransferTrainer) -> StageResult:
     """Run a prepared trainer through the stage skeleton: skip-if-identical, resume, train, weights, manifest."""
-    req = tr.req
-    out = Path(req.out) if req.out is not None else default_out(req, tr.ds.ref)
+    return _run(tr.req, tr.ds.ref, tr.fingerprint(), lambda: tr)
+
+
+def _trainer(req: TransferRequest, plan: TransferPlan) -> TransferTrainer:
+    from .transfer_trainer import TransferTrainer
+
+    tr = TransferTrainer(req, plan)
+    if tr.fingerprint() != plan.fingerprint:  # the plan must name the run the trainer builds, or a skip lies
+        raise RuntimeError(f"transfer: planned fingerprint {plan.fingerprint[:12]} != built {tr.fingerprint()[:12]}")
+    return tr
+
+
+def _run(req: TransferRequest, data_ref: str, fp: str, trainer: Callable[[], TransferTrainer]) -> StageResult:
+    out = Path(req.out) if req.out is not None else default_out(req, data_ref)
     return run_training(
         out,
-        tr.fingerprint(),
+        fp,
         req,
-        body=lambda sr: _TransferBody(tr, sr),
+        body=lambda sr: _TransferBody(trainer(), sr),
         kind="grasp_model",
         manifest=GraspModelManifest,
         describe=summary,
@@ -126,6 +131,8 @@ class _TransferBody:
         return Evaluation({"heldout_top1": self.held.top1, "heldout_mean_rank": self.held.mean_rank})
 
     def divergence_hint(self, last_checkpoint: Path | None) -> str:
+        from .transfer_trainer import DIVERGED_HINT
+
         return DIVERGED_HINT
 
     def finish(self, steps: int, loss: float) -> Finished:

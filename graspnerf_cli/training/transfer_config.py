@@ -15,12 +15,11 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..common.atomic import fingerprint as json_fingerprint
 from ..common.errors import UsageError, ValidationError
-from ..model.config import ModelConfig
-from ..model.grasp_head import GraspHeadConfig
+from ..model.config import GraspHeadConfig, ModelConfig
 from .model_sizes import MODEL_SIZES
 
 if TYPE_CHECKING:
-    from ..model.vit_weights import VitInit
+    from ..model.vit_init import VitInit
 
 PresetName = Literal["smoke", "cpu", "paper"]
 

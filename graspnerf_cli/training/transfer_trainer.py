@@ -6,15 +6,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..common.errors import UsageError, ValidationError
+from ..common.errors import ValidationError
 from ..common.precision import resolve_precision
 from ..common.torch_utils import pick_device, seed_everything
 from ..common.trainer import Check, finite_check
@@ -23,9 +20,9 @@ from ..model.visionnerf import VisionNeRF
 from .backbone_manifest import load_backbone
 from .candidates import DOWN, on_top_faces, sample_candidates
 from .grasp_manifest import HeldoutMetrics
-from .multi_data import open_training_data
-from .transfer_config import TransferConfig, check_backbone_agrees, grasp_model_fingerprint, joint_model_config
+from .transfer_config import grasp_model_fingerprint
 from .transfer_data import FeatureCache, ObservationSet, first_episodes, heldout_split, load_observations
+from .transfer_plan import TransferPlan, TransferRequest, plan_transfer
 
 HELDOUT_SEED = 1_000_003  # held-out candidates use their own stream: the same for every run
 VIEW_SUBSET_STREAM = 7_000_001  # a fused step draws its view subset from its own stream
@@ -34,79 +31,40 @@ DIVERGED_HINT = (
 )
 
 
-@dataclass
-class TransferRequest:
-    """What `graspnerf transfer` was asked to do (the CLI fills it; usable from Python)."""
-
-    data: str | list[str]  # one REF, or several: their scenes are concatenated (training/multi_data.py)
-    backbone: Path | None  # None = the no-NeRF baseline
-    config: TransferConfig
-    out: Path | None = None
-    val_data: str | None = None
-    vit_weights: Path | None = None
-    resume: bool = False
-    force: bool = False
-    device: str = "auto"
-    plain: bool | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
 class TransferTrainer:
     """One transfer run's state: model, optimiser, data and caches."""
 
-    def __init__(self, req: TransferRequest):
+    def __init__(self, req: TransferRequest, plan: TransferPlan | None = None):
+        """``plan``: the request's `plan_transfer` (made here when not given); its datasets are reused."""
         self.req = req
+        self.plan = plan = plan if plan is not None else plan_transfer(req)
         self.device = pick_device(req.device)
         self.precision = resolve_precision(req.config.precision, self.device)
         self.cfg = req.config.model_copy(update={"precision": self.precision.name})  # what ran, in the manifest
         seed_everything(self.cfg.seed)
-        self._open_data()
+        self.ds, self.datasets, self.val_ds = plan.ds, plan.datasets, plan.val_ds
         self._build_model()
         self._load_scenes()
         self._plan_steps()
         self.cache = self.held_cache = None
         self.encoder_seconds = 0.0
 
-    def _open_data(self) -> None:
-        """The training datasets and the --val-data one (checked to be another, with scenes)."""
-        from ..data import open_dataset
-
-        req = self.req
-        self.ds, self.datasets = open_training_data(req.data)
-        self.val_ds = open_dataset(req.val_data, verify_bytes=True) if req.val_data else None
-        if self.val_ds is not None and len(self.val_ds) == 0:
-            raise ValidationError(f"--val-data {self.val_ds.ref} is empty", hint="pass a dataset with scenes")
-        if self.val_ds is not None and any(d.fingerprint == self.val_ds.fingerprint for d in self.datasets):
-            raise UsageError(
-                f"--val-data {self.val_ds.ref} is one of the training datasets: its metric would measure the "
-                "training scenes",
-                hint="pass a dataset of other scenes (gen-scenes --split test --seed S), or leave --val-data out",
-            )
-
     def _build_model(self) -> None:
         """Θ on the device: on the backbone run's Ω, Φ (frozen or fine-tuned), or, without one, on a VisionNeRF
         from the ViT initialisation (the no-NeRF baseline); the datasets must have the model's image size."""
-        from ..model.vit_weights import init_vit
+        from ..model.vit_weights import load_vit
 
-        req = self.req
+        req, plan = self.req, self.plan
         self.backbone_manifest = None
         self.vit_init = None
-        if req.backbone is not None:
-            if req.vit_weights is not None:
-                raise UsageError("--vit-weights only applies to --backbone none", hint="Ω comes from the backbone run")
+        if req.backbone is not None:  # the plan checked the options and that the backbone fits the preset
             nerf, self.backbone_manifest = load_backbone(req.backbone, "cpu")
-            check_backbone_agrees(nerf.cfg, self.cfg.joint_model, req.backbone)
             self.model = GraspSuccessModel(nerf, self.cfg.head)
             if self.cfg.backbone_training == "frozen":
                 self.model.freeze_backbone()
         else:
-            if self.cfg.backbone_training != "frozen":
-                raise UsageError(
-                    "backbone_training=finetune needs a backbone run", hint="pass --backbone RUN (a pretrain run)"
-                )
-            model_cfg = joint_model_config(self.cfg.preset, self.ds.image_size, self.cfg.joint_model)
-            nerf = VisionNeRF(model_cfg)
-            self.vit_init = init_vit(nerf.encoder, model_cfg, file=req.vit_weights)
+            nerf = VisionNeRF(plan.model)
+            self.vit_init = load_vit(nerf.encoder, plan.model, plan.vit_init)
             self.model = GraspSuccessModel(nerf, self.cfg.head)
         self.model.to(self.device)
         self.frozen = req.backbone is not None and self.cfg.backbone_training == "frozen"
