@@ -29,10 +29,10 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from graspnerf_cli.common.precision import native_bf16
 from graspnerf_cli.grasping import make_config
-from graspnerf_cli.grasping.methods import run_method
-from graspnerf_cli.grasping.metrics import MM, scene_quads, translation_error
-from graspnerf_cli.grasping.objective import ThetaObjective
-from graspnerf_cli.grasping.predict import optimize_observation
+from graspnerf_cli.grasping.evaluation.metrics import MM, scene_quads, translation_error
+from graspnerf_cli.grasping.search.methods import run_method
+from graspnerf_cli.grasping.search.objective import ThetaObjective
+from graspnerf_cli.grasping.search.predict import optimize_observation
 
 
 def random_model(image_size: tuple[int, int]):

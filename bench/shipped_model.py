@@ -19,8 +19,8 @@ from pathlib import Path
 
 import torch
 
-from graspnerf_cli.grasping.observation import load_observation
-from graspnerf_cli.grasping.predict import optimize_observation
+from graspnerf_cli.grasping.search.observation import load_observation
+from graspnerf_cli.grasping.search.predict import optimize_observation
 from graspnerf_cli.inference.load import load_grasp_model
 from graspnerf_cli.model.ensemble import GraspEnsemble
 from graspnerf_cli.models import resolve_model

@@ -19,8 +19,8 @@ import numpy as np
 
 from graspnerf_cli.baselines.heightmap import Grid, scene_heightmap
 from graspnerf_cli.data import open_dataset
-from graspnerf_cli.grasping.eval_results import read_results
-from graspnerf_cli.grasping.metrics import scene_quads, translation_error
+from graspnerf_cli.grasping.evaluation.eval_results import read_results
+from graspnerf_cli.grasping.evaluation.metrics import scene_quads, translation_error
 
 
 def demo_quads(scene) -> np.ndarray:

@@ -309,7 +309,7 @@ def _validate(stage: str, data: dict[str, Any]) -> Any:
     """``data`` as ``stage``'s config class (imported here: the config modules load torch). optimize's
     errors name the command's flags (`make_config`), the others' the config field."""
     if stage == "optimize":
-        from .grasping.config import make_config
+        from .grasping.search.config import make_config
 
         return make_config(**data)
     if stage == "pretrain":

@@ -31,8 +31,8 @@ def oracle_run(tmp_path_factory):
 @pytest.fixture(scope="module")
 def weak_run(tmp_path_factory):
     """The oracle with a suction too weak to hold anything: every grasp is dropped (physics to replay)."""
-    from graspnerf_cli.grasping.config import OptimizeConfig
-    from graspnerf_cli.grasping.declutter import DeclutterRequest, declutter
+    from graspnerf_cli.grasping.evaluation.declutter import DeclutterRequest, declutter
+    from graspnerf_cli.grasping.search.config import OptimizeConfig
     from graspnerf_cli.sim.gripper import GripperConfig
 
     out = tmp_path_factory.mktemp("strip") / "weak-single"

@@ -15,9 +15,9 @@ from typer.testing import CliRunner
 from graspnerf_cli.cli import app
 from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.runs import RunDir
-from graspnerf_cli.grasping.eval_manifest import EvalManifest
-from graspnerf_cli.grasping.eval_results import read_results
-from graspnerf_cli.grasping.metrics import MM, scene_faces, scene_quads, seals, translation_error
+from graspnerf_cli.grasping.evaluation.eval_manifest import EvalManifest
+from graspnerf_cli.grasping.evaluation.eval_results import read_results
+from graspnerf_cli.grasping.evaluation.metrics import MM, scene_faces, scene_quads, seals, translation_error
 from graspnerf_cli.sim.gripper import GripperConfig
 
 runner = CliRunner()

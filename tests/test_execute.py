@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from grasp_fixtures import invoke
 
-from graspnerf_cli.grasping.execute_scene import execute_on_scene
+from graspnerf_cli.grasping.evaluation.execute_scene import execute_on_scene
 from graspnerf_cli.sim import CATALOG, Simulator
 from graspnerf_cli.sim.execute import execute_grasp
 from graspnerf_cli.sim.gripper import GripperConfig
@@ -148,8 +148,8 @@ def test_execute_bad_input_exits_2(multi_dataset, extra, message):
 
 def test_oracle_clears_a_smoke_episode(tmp_path, make_generation_config):
     from graspnerf_cli.data import generate_dataset, open_dataset
-    from graspnerf_cli.grasping.declutter import read_attempts
-    from graspnerf_cli.grasping.declutter_manifest import DeclutterManifest
+    from graspnerf_cli.grasping.evaluation.declutter import read_attempts
+    from graspnerf_cli.grasping.evaluation.declutter_manifest import DeclutterManifest
 
     out = tmp_path / "oracle"
     res = invoke(
@@ -220,7 +220,7 @@ def test_declutter_spawns_the_test_split_objects(tmp_path, make_generation_confi
 
 
 def test_declutter_with_a_model(smoke_grasp_model, tmp_path):
-    from graspnerf_cli.grasping.declutter import read_attempts
+    from graspnerf_cli.grasping.evaluation.declutter import read_attempts
 
     # The smoke model was trained on 64x80 images; the simulator's default is 128x160.
     bad = invoke("declutter", "--model", smoke_grasp_model, "--set", "single", "--episodes", 1, "--out", tmp_path / "x")

@@ -8,7 +8,7 @@ import pytest
 
 from graspnerf_cli.baselines.heightmap import MIN_CELLS, Grid, fuse, scene_heightmap
 from graspnerf_cli.common.errors import UsageError, ValidationError
-from graspnerf_cli.grasping.metrics import translation_error
+from graspnerf_cli.grasping.evaluation.metrics import translation_error
 
 PIXEL = 0.4 / 128
 

@@ -105,8 +105,20 @@ def test_no_module_import_cycle() -> None:
     assert not cycles, "\n".join(cycles)
 
 
+def test_the_search_never_imports_its_evaluation() -> None:
+    edges = _imports(_modules())
+    bad = [
+        f"{a} imports {b}"
+        for a, targets in edges.items()
+        if a.startswith("graspnerf_cli.grasping.search")
+        for b in targets
+        if b.startswith("graspnerf_cli.grasping.evaluation")
+    ]
+    assert not bad, "\n".join(sorted(bad))
+
+
 def test_method_registry_names_the_configs_methods() -> None:
-    from graspnerf_cli.grasping.config import Method
-    from graspnerf_cli.grasping.methods import METHODS
+    from graspnerf_cli.grasping.search.config import Method
+    from graspnerf_cli.grasping.search.methods import METHODS
 
     assert tuple(METHODS) == get_args(Method)

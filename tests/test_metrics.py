@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from graspnerf_cli.common.errors import ValidationError
-from graspnerf_cli.grasping.metrics import best_and_lowest, polygon_distance, scene_quads, translation_error
+from graspnerf_cli.grasping.evaluation.metrics import best_and_lowest, polygon_distance, scene_quads, translation_error
 
 
 def rect(cx: float, cy: float, w: float, h: float, z: float, yaw: float = 0.0, ccw: bool = True) -> np.ndarray:
@@ -111,7 +111,7 @@ def test_best_and_lowest() -> None:
 
 
 def test_signed_height_is_above_or_below_the_nearest_face() -> None:
-    from graspnerf_cli.grasping.metrics import signed_height
+    from graspnerf_cli.grasping.evaluation.metrics import signed_height
 
     low = np.array([[[0, 0, 0.02], [0.05, 0, 0.02], [0.05, 0.05, 0.02], [0, 0.05, 0.02]]], dtype=np.float64)
     high = low + [0.2, 0, 0.06]  # a second face 8 cm high, 20 cm away in x

@@ -8,10 +8,10 @@ import torch
 
 from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.grasping import OptimizeConfig, make_config
-from graspnerf_cli.grasping.baselines import cross_entropy_method, random_best
-from graspnerf_cli.grasping.methods import run_method
-from graspnerf_cli.grasping.metrics import translation_error
-from graspnerf_cli.grasping.optimize import gradient_ascent
+from graspnerf_cli.grasping.evaluation.metrics import translation_error
+from graspnerf_cli.grasping.search.baselines import cross_entropy_method, random_best
+from graspnerf_cli.grasping.search.methods import run_method
+from graspnerf_cli.grasping.search.optimize import gradient_ascent
 
 WORKSPACE = (np.array([0.3, -0.2, 0.0]), np.array([0.7, 0.2, 0.12]))
 CENTRE = torch.tensor([0.52, 0.05, 0.05])  # centre of a 4 cm square top face at 5 cm

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from graspnerf_cli.common.errors import UsageError, ValidationError
-from graspnerf_cli.grasping.observation import load_observation
+from graspnerf_cli.grasping.search.observation import load_observation
 
 
 @pytest.fixture()

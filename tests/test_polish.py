@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 from graspnerf_cli.cli import app
 from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.grasping import make_config
-from graspnerf_cli.grasping.optimize import gradient_ascent, polish
-from graspnerf_cli.grasping.search_space import Box
+from graspnerf_cli.grasping.search.optimize import gradient_ascent, polish
+from graspnerf_cli.grasping.search.search_space import Box
 from graspnerf_cli.presets import resolve
 
 runner = CliRunner()

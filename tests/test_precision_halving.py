@@ -16,9 +16,9 @@ from typer.testing import CliRunner
 from graspnerf_cli.cli import app
 from graspnerf_cli.common.precision import cpu_flags, fp32_region, native_bf16, resolve_precision
 from graspnerf_cli.grasping import make_config
-from graspnerf_cli.grasping.objective import ThetaObjective
-from graspnerf_cli.grasping.optimize import gradient_ascent
-from graspnerf_cli.grasping.result import select
+from graspnerf_cli.grasping.search.objective import ThetaObjective
+from graspnerf_cli.grasping.search.optimize import gradient_ascent
+from graspnerf_cli.grasping.search.result import select
 
 runner = CliRunner()
 WS = (np.array([0.0, 0.0, 0.0]), np.array([1.0, 1.0, 0.2]))

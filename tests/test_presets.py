@@ -11,7 +11,7 @@ from grasp_fixtures import invoke
 
 from graspnerf_cli.baselines.pick_config import PickConfig
 from graspnerf_cli.common.errors import UsageError
-from graspnerf_cli.grasping.config import OptimizeConfig
+from graspnerf_cli.grasping.search.config import OptimizeConfig
 from graspnerf_cli.presets import PRESETS, STAGES, get_preset, resolve
 from graspnerf_cli.training.presets import PretrainConfig
 from graspnerf_cli.training.transfer_config import TransferConfig

@@ -218,7 +218,7 @@ def test_default_run_folder_names_are_one_plain_component(name):
 
 
 def test_default_declutter_folder_follows_graspnerf_runs(monkeypatch, tmp_path):
-    from graspnerf_cli.grasping.declutter import default_declutter_dir
+    from graspnerf_cli.grasping.evaluation.declutter import default_declutter_dir
 
     monkeypatch.setenv("GRASPNERF_RUNS", str(tmp_path / "elsewhere"))
     got = default_declutter_dir(tmp_path / "grasp" / "multi-multi", "B", "gradient", 3)

@@ -9,7 +9,7 @@ import pytest
 from grasp_fixtures import invoke
 
 from graspnerf_cli.common.errors import UsageError
-from graspnerf_cli.grasping.config import make_config
+from graspnerf_cli.grasping.search.config import make_config
 from graspnerf_cli.presets import resolve
 
 

@@ -11,7 +11,7 @@ from grasp_fixtures import invoke
 from test_report import make_eval_run
 
 from graspnerf_cli.common.runs import RunDir
-from graspnerf_cli.grasping.eval_manifest import RESULTS_FILE
+from graspnerf_cli.grasping.evaluation.eval_manifest import RESULTS_FILE
 from graspnerf_cli.training.ensemble_manifest import EnsembleManifest, MemberLink
 
 
@@ -100,7 +100,7 @@ def test_distortion_of_the_wrong_shape_is_refused(tmp_path, single_dataset, dist
     from test_optimize_observation import _cam, _write_images
 
     from graspnerf_cli.common.errors import ValidationError
-    from graspnerf_cli.grasping.observation import load_observation
+    from graspnerf_cli.grasping.search.observation import load_observation
 
     s = single_dataset[0]
     low, high = single_dataset.workspace

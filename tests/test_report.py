@@ -14,10 +14,10 @@ from typer.testing import CliRunner
 from graspnerf_cli.cli import app
 from graspnerf_cli.common.errors import UsageError
 from graspnerf_cli.common.runs import RunDir
-from graspnerf_cli.grasping.config import OptimizeConfig
-from graspnerf_cli.grasping.eval_manifest import RESULTS_FILE, EvalManifest, RecordResult, SceneResult
-from graspnerf_cli.grasping.eval_results import read_results, summarise
+from graspnerf_cli.grasping.evaluation.eval_manifest import RESULTS_FILE, EvalManifest, RecordResult, SceneResult
+from graspnerf_cli.grasping.evaluation.eval_results import read_results, summarise
 from graspnerf_cli.grasping.lineage import DatasetInfo, ModelLineage
+from graspnerf_cli.grasping.search.config import OptimizeConfig
 from graspnerf_cli.reporting import build_tables, load_eval_runs
 from graspnerf_cli.reporting.table import to_csv, to_json, to_markdown
 
@@ -249,7 +249,7 @@ def test_trajectory_figure_shares_the_heatmap_orientation(tmp_path, monkeypatch)
 
 
 def test_validation_and_test_runs_of_one_model_make_two_tables(tmp_path) -> None:
-    from graspnerf_cli.grasping.eval_manifest import EvalManifest
+    from graspnerf_cli.grasping.evaluation.eval_manifest import EvalManifest
 
     test_run = make_eval_run(tmp_path, "t", task="mo-B", head="multi-grasp", backbone="no-NeRF", errors=[2.0])
     val_run = make_eval_run(tmp_path, "v", task="mo-B", head="multi-grasp", backbone="no-NeRF", errors=[6.0])

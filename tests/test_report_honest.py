@@ -75,7 +75,7 @@ def test_random_search_has_no_step_columns(tmp_path, monkeypatch) -> None:
 
 
 def test_trajectory_figure_legends_sit_outside_the_axes(tmp_path, monkeypatch) -> None:
-    from graspnerf_cli.grasping.eval_results import read_results
+    from graspnerf_cli.grasping.evaluation.eval_results import read_results
     from graspnerf_cli.reporting.figures import trajectory_figure
 
     (run,) = load_eval_runs([make_eval_run(tmp_path, "t", task="so", head="single-grasp", backbone="no-NeRF",
@@ -94,7 +94,9 @@ def test_report_markdown_states_where_its_numbers_come_from(tmp_path) -> None:
     assert res.stdout == text
     head = text.splitlines()[0]
     assert "by graspnerf" in head and "at commit" in head and "Report written 2" in head
-    assert f"### Table 1: mean translation error (mm), gradient, 3-views objective, after step 16 ({SMOKE_NOTE})" in text
+    assert (
+        f"### Table 1: mean translation error (mm), gradient, 3-views objective, after step 16 ({SMOKE_NOTE})" in text
+    )
     assert "preset smoke; scenes per task: so 2; 3-view(s) objective; runs made 2024-01-01" in text
 
 

@@ -17,7 +17,7 @@ from test_report import make_eval_run
 
 from graspnerf_cli.common.errors import DataCorruptionError
 from graspnerf_cli.common.jsonl import gzip_bytes, read_jsonl_lines, write_gzip
-from graspnerf_cli.grasping.eval_manifest import RESULTS_FILE
+from graspnerf_cli.grasping.evaluation.eval_manifest import RESULTS_FILE
 from graspnerf_cli.reporting.runs import read_eval_results
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,7 +64,9 @@ def test_a_damaged_gz_is_corrupt_data(plain_and_gz, tmp_path: Path, damage: str)
     f = gz / (RESULTS_FILE + ".gz")
     data = f.read_bytes()
     f.write_bytes(
-        {"truncated": data[: len(data) // 2], "not-gzip": b"{not gzip}\n", "not-utf8": gzip_bytes(b"\xff\xfe\n")}[damage]
+        {"truncated": data[: len(data) // 2], "not-gzip": b"{not gzip}\n", "not-utf8": gzip_bytes(b"\xff\xfe\n")}[
+            damage
+        ]
     )
     with pytest.raises(DataCorruptionError):
         read_jsonl_lines(gz / RESULTS_FILE)

@@ -14,9 +14,9 @@ from typer.testing import CliRunner
 
 from graspnerf_cli.cli import app
 from graspnerf_cli.common.faces import clearance, face_centre
-from graspnerf_cli.grasping.eval_results import scene_result, summarise
-from graspnerf_cli.grasping.metrics import scene_faces, scene_quads, seals
-from graspnerf_cli.grasping.result import OptimizationResult, TopK
+from graspnerf_cli.grasping.evaluation.eval_results import scene_result, summarise
+from graspnerf_cli.grasping.evaluation.metrics import scene_faces, scene_quads, seals
+from graspnerf_cli.grasping.search.result import OptimizationResult, TopK
 from graspnerf_cli.sim import CATALOG, SimConfig, Simulator
 from graspnerf_cli.sim.catalog import MAX_FACES, MAX_OBJECTS
 from graspnerf_cli.sim.execute import execute_grasp
@@ -164,7 +164,7 @@ def test_report_shows_a_seal_rate_column(tmp_path: Path):
     from test_report import make_eval_run
 
     from graspnerf_cli.common.runs import RunDir
-    from graspnerf_cli.grasping.eval_manifest import RESULTS_FILE, EvalManifest, SceneResult
+    from graspnerf_cli.grasping.evaluation.eval_manifest import RESULTS_FILE, EvalManifest, SceneResult
 
     old = make_eval_run(tmp_path, "old", task="so", head="single-grasp", backbone="no-NeRF", errors=[3.0, 5.0])
     new = make_eval_run(tmp_path, "new", task="mo-B", head="multi-grasp", backbone="no-NeRF", errors=[2.0, 4.0])

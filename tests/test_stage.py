@@ -85,8 +85,8 @@ def test_every_stage_returns_a_stage_result(smoke_backbone, smoke_grasp_model, m
     """pretrain and transfer on their fixtures' finished runs (skipped); evaluate, declutter and
     train-baseline fresh, then again (skipped, the same manifest)."""
     from graspnerf_cli.baselines.train_pick import PickRequest, train_pick
-    from graspnerf_cli.grasping.declutter import DeclutterRequest, declutter
-    from graspnerf_cli.grasping.evaluate import EvaluateRequest, evaluate
+    from graspnerf_cli.grasping.evaluation.declutter import DeclutterRequest, declutter
+    from graspnerf_cli.grasping.evaluation.evaluate import EvaluateRequest, evaluate
     from graspnerf_cli.training.pretrain import PretrainRequest, pretrain
     from graspnerf_cli.training.transfer import TransferRequest, run_transfer
 

@@ -16,8 +16,8 @@ from graspnerf_cli.baselines.heightmap import Grid, scene_heightmap
 from graspnerf_cli.baselines.transporter import label_cell, peaks, se2_augment
 from graspnerf_cli.common.atomic import sha256_file
 from graspnerf_cli.common.runs import RunDir
-from graspnerf_cli.grasping.eval_manifest import EvalManifest
-from graspnerf_cli.grasping.eval_results import read_results
+from graspnerf_cli.grasping.evaluation.eval_manifest import EvalManifest
+from graspnerf_cli.grasping.evaluation.eval_results import read_results
 from graspnerf_cli.inference.load import load_grasp_model
 from graspnerf_cli.presets import resolve
 
@@ -154,7 +154,7 @@ def test_bad_input_exits_2(single_dataset, smoke_grasp_model, tmp_path):
 
 
 def test_declutter_runs_the_pick_model_on_rendered_depth(pick_run, tmp_path):
-    from graspnerf_cli.grasping.declutter import read_attempts
+    from graspnerf_cli.grasping.evaluation.declutter import read_attempts
 
     out = tmp_path / "decl"
     res = invoke("declutter", "--model", pick_run, "--set", "single", "--episodes", 1, "--image-size", "64x80",
@@ -175,8 +175,8 @@ def test_runs_list_shows_the_pick_run(pick_run):
 
 def test_an_observation_without_depth_is_refused(pick_run, single_dataset):
     from graspnerf_cli.common.errors import UsageError
-    from graspnerf_cli.grasping.config import OptimizeConfig
-    from graspnerf_cli.grasping.predict import optimize_observation
+    from graspnerf_cli.grasping.search.config import OptimizeConfig
+    from graspnerf_cli.grasping.search.predict import optimize_observation
 
     model, _ = load_grasp_model(pick_run)
     s = single_dataset[0]

@@ -119,7 +119,7 @@ def test_view_eval_adds_candidates_and_trajectories(single_dataset, tmp_path) ->
     assert (ts.points() >= low - 1e-9).all() and (ts.points() <= high + 1e-9).all()
     last = content.trajectory.shape[0] - 1
     labels = top_labels(5, content.trajectory_scores[last], content.trajectory_errors[last])
-    from graspnerf_cli.grasping.eval_results import read_results
+    from graspnerf_cli.grasping.evaluation.eval_results import read_results
 
     final = read_results(ev)[0].records["4"]  # the last recorded step holds the final top five
     assert labels[0] == f"top1: Θ {final.scores[0]:.2f}, {final.errors_mm[0]:.1f} mm"

@@ -307,7 +307,7 @@ def export_observation_cmd(
 
     `graspnerf optimize --observation DIR` reads such a folder (docs/OBSERVATION.md)."""
     from ..data.reader import open_dataset
-    from ..grasping.observation import write_observation
+    from ..grasping.search.observation import write_observation
 
     if out.exists():
         raise UsageError(f"--out {out} already exists", hint="choose a new folder")

@@ -36,7 +36,7 @@ def execute(
 
     --config / --override set the gripper and protocol (GripperConfig fields, e.g. cup_radius=0.01)."""
     from ..common.overrides import resolve_config
-    from ..grasping.execute_scene import execute_on_scene
+    from ..grasping.evaluation.execute_scene import execute_on_scene
     from ..sim.gripper import REASON_TEXT, GripperConfig
 
     gripper = resolve_config(
@@ -98,8 +98,8 @@ def declutter(
     json_out: bool = options.json("Print the manifest as JSON on stdout."),
 ) -> None:
     """Closed-loop clutter removal (VGN's protocol): render, optimise, execute the top-1 grasp, repeat."""
-    from ..grasping.declutter import DeclutterRequest, summary_lines
-    from ..grasping.declutter import declutter as run_declutter
+    from ..grasping.evaluation.declutter import DeclutterRequest, summary_lines
+    from ..grasping.evaluation.declutter import declutter as run_declutter
 
     log = (lambda msg: None) if json_out else (lambda msg: err_console.print(msg, highlight=False))
     model_dir = Path(model) if model is not None else None

@@ -91,7 +91,7 @@ def optimize(
     json_out: bool = options.json("Print the grasps as JSON on stdout."),
 ) -> None:
     """Optimise grasp poses (world frame) by gradient ascent on Θ, for dataset scenes or an observation."""
-    from ..grasping.grasps import optimize_grasps
+    from ..grasping.search.grasps import optimize_grasps
 
     cfg = options.optimize_config(opt, method=method)
     output, status = optimize_grasps(
@@ -143,8 +143,8 @@ def evaluate(
     Under `torchrun --nproc-per-node N -m graspnerf_cli evaluate ...` the scenes are split over the N
     processes and rank 0 writes the one eval run. The last line on stdout is the run folder.
     """
-    from ..grasping.evaluate import EvaluateRequest, summary_lines
-    from ..grasping.evaluate import evaluate as run_evaluate
+    from ..grasping.evaluation.evaluate import EvaluateRequest, summary_lines
+    from ..grasping.evaluation.evaluate import evaluate as run_evaluate
 
     cfg = options.optimize_config(opt, method=method)
     req = EvaluateRequest(

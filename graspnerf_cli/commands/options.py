@@ -209,7 +209,7 @@ def optimiser_flags(opt: dict[str, Any], **extra: Any) -> dict[str, Any]:
     values, ``--views`` checked, ``--record`` and ``--halving`` ('off': none) read as steps; --preset,
     --config and --override are not fields and stay out."""
     from ..common.errors import UsageError
-    from ..grasping.config import parse_steps
+    from ..grasping.search.config import parse_steps
 
     views = opt.get("views")
     if views is not None and views not in (1, 3):

@@ -21,8 +21,8 @@ def manifest_models() -> dict[str, type[BaseModel]]:
     from ..data.manifest import DatasetManifest
 
     models["dataset_manifest"] = DatasetManifest
-    from ..grasping.eval_manifest import EvalManifest, SceneResult
-    from ..grasping.output import GraspsOutput
+    from ..grasping.evaluation.eval_manifest import EvalManifest, SceneResult
+    from ..grasping.search.output import GraspsOutput
 
     models["eval_manifest"] = EvalManifest
     models["eval_scene_result"] = SceneResult
@@ -33,7 +33,7 @@ def manifest_models() -> dict[str, type[BaseModel]]:
     from ..training.backbone_manifest import BackboneManifest
 
     models["backbone_manifest"] = BackboneManifest
-    from ..grasping.declutter_manifest import AttemptRecord, DeclutterManifest
+    from ..grasping.evaluation.declutter_manifest import AttemptRecord, DeclutterManifest
 
     models["declutter_manifest"] = DeclutterManifest
     models["declutter_attempt"] = AttemptRecord

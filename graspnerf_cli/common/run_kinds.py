@@ -85,7 +85,9 @@ def _eval_entry(m: dict[str, Any]) -> Entry:
 def _declutter_entry(m: dict[str, Any]) -> Entry:
     model = m.get("model") or {}
     name = Path(model["path"]).name if model.get("path") else "oracle"
-    lineage = f"model {name}, set {m.get('object_set')}, {m.get('method')} {m.get('views')}v, {m.get('episodes')} episodes"
+    lineage = (
+        f"model {name}, set {m.get('object_set')}, {m.get('method')} {m.get('views')}v, {m.get('episodes')} episodes"
+    )
     return lineage, {"name": "grasp_success_rate", "value": (m.get("summary") or {}).get("grasp_success_rate")}
 
 
@@ -98,9 +100,9 @@ RUN_KINDS: tuple[RunKind, ...] = (
             "graspnerf_cli.training.ensemble_manifest:load_ensemble_run", _ensemble_entry, "{} members"),
     RunKind("pick_model", "train-baseline", "pick", "graspnerf_cli.baselines.pick_manifest:PickModelManifest",
             "graspnerf_cli.baselines.train_pick:load_pick_model", _pick_entry, "{:.1f} mm argmax-to-demo (train)"),
-    RunKind("eval", "evaluate", "eval", "graspnerf_cli.grasping.eval_manifest:EvalManifest",
+    RunKind("eval", "evaluate", "eval", "graspnerf_cli.grasping.evaluation.eval_manifest:EvalManifest",
             None, _eval_entry, "{:.1f} mm best-success"),
-    RunKind("declutter", "declutter", "declutter", "graspnerf_cli.grasping.declutter_manifest:DeclutterManifest",
+    RunKind("declutter", "declutter", "declutter", "graspnerf_cli.grasping.evaluation.declutter_manifest:DeclutterManifest",
             None, _declutter_entry, "GSR {:.1%}"),
 )  # fmt: skip
 BY_KIND: dict[str, RunKind] = {k.kind: k for k in RUN_KINDS}

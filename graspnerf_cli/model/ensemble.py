@@ -4,7 +4,7 @@ Models trained with the same config but different seeds place Θ's maximum with 
 of a few millimetres (docs/RESULTS.md: up to 1.8 mm apart in mean best-success); the
 mean of their scores has its maximum where they agree. It is a drop-in for `GraspSuccessModel` in
 the later stages: ``encode`` concatenates the members' Ω features along the channel axis (so the
-per-view indexing of grasping/objective.py is unchanged) and ``objective`` hands each member its
+per-view indexing of grasping/search/objective.py is unchanged) and ``objective`` hands each member its
 own channels.
 """
 

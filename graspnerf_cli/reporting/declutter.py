@@ -13,7 +13,7 @@ import pydantic
 from ..common.errors import GraspNerfError, ValidationError
 from ..common.jsonl import read_jsonl_text
 from ..common.runs import MANIFEST, RunDir
-from ..grasping.declutter_manifest import AttemptRecord, DeclutterManifest
+from ..grasping.evaluation.declutter_manifest import AttemptRecord, DeclutterManifest
 from . import listing
 from .table import ROWS
 

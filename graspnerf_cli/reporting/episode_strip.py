@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..common.errors import UsageError, ValidationError
-from ..grasping.declutter_manifest import AttemptRecord
+from ..grasping.evaluation.declutter_manifest import AttemptRecord
 from ..sim.cameras import Camera
 from ..sim.gripper import GraspOutcome
 from .declutter import REDO_HINT, DeclutterRun, load_attempts
@@ -82,8 +82,8 @@ def _outcome_text(o: GraspOutcome) -> str:
 def replay_episode(run: DeclutterRun, episode: int = 0, camera: int = 0, *, all_cameras: bool = False) -> EpisodeReplay:
     """Replay episode ``episode`` of a declutter run (see the module docstring); ``all_cameras`` keeps
     every camera's image before each attempt (`view --declutter`), not only ``camera``'s."""
-    from ..grasping.declutter import LOST_BELOW, SETTLE_S
-    from ..grasping.metrics import MM, translation_error
+    from ..grasping.evaluation.declutter import LOST_BELOW, SETTLE_S
+    from ..grasping.evaluation.metrics import MM, translation_error
     from ..sim import Simulator
     from ..sim.execute import execute_grasp
     from ..sim.physics import PhysicsScene

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..common.errors import UsageError
 from ..common.outputs import output_path
-from ..grasping.eval_manifest import SceneResult
+from ..grasping.evaluation.eval_manifest import SceneResult
 from .runs import EvalRun, read_eval_results
 from .table import COLUMNS, PICK_COLUMNS, ROWS, has_steps
 

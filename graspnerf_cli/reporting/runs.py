@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..common.errors import DataCorruptionError, UsageError
 from ..common.runs import MANIFEST, RunDir
-from ..grasping.eval_manifest import RESULTS_FILE, EvalManifest, SceneResult
+from ..grasping.evaluation.eval_manifest import RESULTS_FILE, EvalManifest, SceneResult
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ def read_eval_results(run_dir: Path) -> list[SceneResult]:
     """An eval run's results.jsonl; a line that is not a scene result is DataCorruptionError (exit 3)."""
     from pydantic import ValidationError as PydanticValidationError
 
-    from ..grasping.eval_results import read_results
+    from ..grasping.evaluation.eval_results import read_results
 
     path = Path(run_dir) / RESULTS_FILE
     try:

@@ -94,7 +94,7 @@ def declutter_content(run_dir: Path, episode: int) -> DeclutterContent:
     did in the run, and every camera is rendered before each attempt. Where the replay differs from
     attempts.jsonl, the recording's description says so."""
     from ..common.runs import RunDir
-    from ..grasping.declutter_manifest import DeclutterManifest
+    from ..grasping.evaluation.declutter_manifest import DeclutterManifest
     from .declutter import DeclutterRun
     from .episode_strip import replay_episode
 
@@ -208,8 +208,8 @@ def eval_content(run_dir: Path, scene: int, *, theta: bool, device: str = "cpu")
     names is loaded and Θ evaluated on them (the objective's views summed)."""
     from ..common.runs import RunDir
     from ..data import open_dataset
-    from ..grasping.eval_manifest import EvalManifest
-    from ..grasping.search_space import Box, initial_candidates
+    from ..grasping.evaluation.eval_manifest import EvalManifest
+    from ..grasping.search.search_space import Box, initial_candidates
     from .runs import read_eval_results
 
     run = RunDir(Path(run_dir))
@@ -240,7 +240,7 @@ def eval_content(run_dir: Path, scene: int, *, theta: bool, device: str = "cpu")
     traj = None if res.trajectory is None else np.asarray(res.trajectory, dtype=np.float64)
     traj_err = None
     if traj is not None and len(res.quads):
-        from ..grasping.metrics import MM, translation_error
+        from ..grasping.evaluation.metrics import MM, translation_error
 
         quads = np.asarray(res.quads, dtype=np.float64)
         traj_err = (translation_error(traj.reshape(-1, 3), quads) * MM).reshape(traj.shape[:2])
@@ -263,15 +263,13 @@ SLICE_RESOLUTION = 40  # cells along the workspace's longer side (heatmap's defa
 SLICE_Z_LEVELS = 8
 
 
-def _theta_on(
-    model_dir: Path, sc: SceneContent, x: np.ndarray, cfg: Any, device: str
-) -> tuple[np.ndarray, ThetaSlice]:
+def _theta_on(model_dir: Path, sc: SceneContent, x: np.ndarray, cfg: Any, device: str) -> tuple[np.ndarray, ThetaSlice]:
     """Θ (the objective's views summed) at the candidates x, and the heatmap's plane on the same views."""
     import torch
 
     from ..common.torch_utils import pick_device
-    from ..grasping.objective import ThetaObjective
-    from ..grasping.optimize import scores_only
+    from ..grasping.search.objective import ThetaObjective
+    from ..grasping.search.optimize import scores_only
     from ..inference.heatmap import evaluate_grid
     from ..inference.load import encode_observations, load_grasp_model
 

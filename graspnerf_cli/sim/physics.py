@@ -2,7 +2,7 @@
 a ``Simulator``, rendered through the same camera path as the datasets.
 
 Scene generation keeps its objects static (sim/world.py); grasp execution (sim/execute.py) and clutter
-removal (grasping/declutter.py) need bodies that can be lifted, pushed and dropped. The bodies are
+removal (grasping/evaluation/declutter.py) need bodies that can be lifted, pushed and dropped. The bodies are
 created with ``World.add`` (the same collision and visual shapes), so a freshly built physical scene
 renders exactly the images the dataset holds for that layout (tests/test_execute.py checks it).
 """

@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..common.outputs import output_path
+from ...common.outputs import output_path
 from .config import OptimizeConfig
 from .result import OptimizationResult
 

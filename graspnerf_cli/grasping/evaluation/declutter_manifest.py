@@ -6,11 +6,11 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..common.run_manifest import StageManifest
-from ..sim.config import SimConfig
-from ..sim.gripper import GraspOutcome, GripperConfig
-from .config import OptimizeConfig
-from .lineage import ModelLineage
+from ...common.run_manifest import StageManifest
+from ...sim.config import SimConfig
+from ...sim.gripper import GraspOutcome, GripperConfig
+from ..lineage import ModelLineage
+from ..search.config import OptimizeConfig
 
 SCHEMA_VERSION = 1
 ATTEMPTS_FILE = "attempts.jsonl"

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..common.errors import UsageError, ValidationError
+from ...common.errors import UsageError, ValidationError
 from .observation_checks import check_k_for_images, check_sees_workspace, check_views_agree, scale_k
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg"}

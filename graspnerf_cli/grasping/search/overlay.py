@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim.cameras import project_points
+from ...sim.cameras import project_points
 from .output import Grasp
 
 SCALE = 3  # the images are small (128x160): upscale so the numbers stay readable
@@ -17,7 +17,7 @@ def write_grasp_overlay(path: Path, rgb: np.ndarray, K: np.ndarray, E: np.ndarra
     execute) in green, 2-5 in orange, numbered by rank."""
     import cv2
 
-    from ..common.atomic import atomic_path
+    from ...common.atomic import atomic_path
 
     x = np.asarray([g.x for g in grasps], np.float64).reshape(-1, 3)
     tiles = []

@@ -7,8 +7,8 @@ from typing import Any, Literal
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from ..common.errors import UsageError
-from ..common.overrides import config_keys
+from ...common.errors import UsageError
+from ...common.overrides import config_keys
 
 Method = Literal["gradient", "random", "cem"]
 

@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from ..common.errors import UsageError
-from ..common.precision import resolve_precision
-from ..model.load import encode_observations
+from ...common.errors import UsageError
+from ...common.precision import resolve_precision
+from ...model.load import encode_observations
 from .config import OptimizeConfig
 from .methods import run_method
 from .objective import ThetaObjective

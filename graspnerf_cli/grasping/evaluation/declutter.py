@@ -20,16 +20,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..common.atomic import fingerprint, write_text_atomic
-from ..common.errors import UsageError
-from ..common.runs import run_path, runs_root
-from ..common.stage import StageResult, StageRun, manifest_doc, run_stage
-from ..sim.config import SimConfig
-from ..sim.execute import execute_grasp
-from ..sim.gripper import GripperConfig
-from ..sim.physics import PhysicsScene
-from .config import OptimizeConfig
+from ... import __version__
+from ...common.atomic import fingerprint, write_text_atomic
+from ...common.errors import UsageError
+from ...common.runs import run_path, runs_root
+from ...common.stage import StageResult, StageRun, manifest_doc, run_stage
+from ...sim.config import SimConfig
+from ...sim.execute import execute_grasp
+from ...sim.gripper import GripperConfig
+from ...sim.physics import PhysicsScene
+from ..lineage import TASK_LABELS, read_lineage
+from ..search.config import OptimizeConfig
 from .declutter_manifest import (
     ATTEMPTS_FILE,
     SCHEMA_VERSION,
@@ -38,7 +39,6 @@ from .declutter_manifest import (
     DeclutterSummary,
     EpisodeSummary,
 )
-from .lineage import TASK_LABELS, read_lineage
 from .metrics import MM, seals, translation_error
 
 SETTLE_S = 0.5  # simulated seconds after every attempt, so released or pushed objects come to rest
@@ -84,9 +84,9 @@ class DeclutterRequest:
 
 def declutter(req: DeclutterRequest) -> StageResult:
     """Run ``req.episodes`` clutter-removal episodes; returns a `StageResult` ("done" or "skipped"; common/stage.py)."""
-    from ..data.seeds import episode_seed
-    from ..sim import Simulator
-    from ..sim.tasks import sample_episode
+    from ...data.seeds import episode_seed
+    from ...sim import Simulator
+    from ...sim.tasks import sample_episode
 
     model_dir, object_set, episodes, method, cfg = req.model, req.object_set, req.episodes, req.method, req.config
     seed, max_failures, preset, log = req.seed, req.max_failures, req.preset, req.log
@@ -161,7 +161,7 @@ def _sim_config(object_set: str, image_size: tuple[int, int]) -> SimConfig:
 
 
 def _check_counts(episodes: int, max_failures: int, seed: int) -> None:
-    from ..data.manifest import MAX_EPISODES
+    from ...data.manifest import MAX_EPISODES
 
     if episodes < 1 or episodes > MAX_EPISODES:
         raise UsageError(f"--episodes must be in 1..{MAX_EPISODES}, got {episodes}")
@@ -176,9 +176,9 @@ def _chooser(model_dir, cfg, sim, device: str):
     the simulator's calibration and workspace. A model of another image size is refused here."""
     if cfg is None:
         return (lambda scene, rgb, seed: (oracle_grasp(scene), None)), "cpu"
-    from ..common.torch_utils import pick_device
-    from ..inference.load import load_grasp_model
-    from .predict import check_views, optimize_observation
+    from ...common.torch_utils import pick_device
+    from ...inference.load import load_grasp_model
+    from ..search.predict import check_views, optimize_observation
 
     dev = pick_device(device)
     model, _ = load_grasp_model(Path(model_dir), dev)
@@ -309,7 +309,7 @@ def seal_counts(records: list[AttemptRecord]) -> dict[str, int] | None:
 
 def read_attempts(run_dir: Path) -> list[AttemptRecord]:
     """The run's attempts.jsonl, or its compressed attempts.jsonl.gz (common/jsonl.py)."""
-    from ..common.jsonl import read_jsonl_lines
+    from ...common.jsonl import read_jsonl_lines
 
     return [AttemptRecord.model_validate_json(line) for line in read_jsonl_lines(Path(run_dir) / ATTEMPTS_FILE)]
 

@@ -23,19 +23,19 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from .. import __version__
-from ..common.atomic import fingerprint, write_text_atomic
-from ..common.errors import DataCorruptionError, UsageError, ValidationError
-from ..common.journal import Journal, read_journal
-from ..common.precision import resolve_precision
-from ..common.progress import TrainingProgress
-from ..common.runs import run_path, runs_root
-from ..common.stage import StageResult, StageRun, manifest_doc, run_stage
-from ..data.store import check_name
-from .config import OptimizeConfig
+from ... import __version__
+from ...common.atomic import fingerprint, write_text_atomic
+from ...common.errors import DataCorruptionError, UsageError, ValidationError
+from ...common.journal import Journal, read_journal
+from ...common.precision import resolve_precision
+from ...common.progress import TrainingProgress
+from ...common.runs import run_path, runs_root
+from ...common.stage import StageResult, StageRun, manifest_doc, run_stage
+from ...data.store import check_name
+from ..lineage import DatasetInfo, read_lineage
+from ..search.config import OptimizeConfig
 from .eval_manifest import RESULTS_FILE, SCHEMA_VERSION, TIMINGS_FILE, EvalManifest, SceneResult
 from .eval_results import journal_entry, parse_journal_entry, scene_result, summarise
-from .lineage import DatasetInfo, read_lineage
 from .metrics import scene_quads
 
 
@@ -73,8 +73,8 @@ def evaluate(req: EvaluateRequest) -> StageResult:
     r-th) and rank 0 writes the one run; its results.jsonl is the single-process one, byte for byte
     (at equal threads per process). ``req.progress`` draws a bar on stderr when it is a terminal.
     """
-    from ..common import ddp
-    from ..common.torch_utils import stage_device
+    from ...common import ddp
+    from ...common.torch_utils import stage_device
 
     dev = stage_device(req.device)
     info = ddp.init_distributed(dev)
@@ -85,8 +85,8 @@ def evaluate(req: EvaluateRequest) -> StageResult:
 
 
 def _evaluate(req: EvaluateRequest, dev, info) -> StageResult:
-    from ..common import ddp
-    from ..data import open_dataset
+    from ...common import ddp
+    from ...data import open_dataset
 
     model_dir, cfg, log = req.model, req.config, req.log
     lineage = read_lineage(model_dir)  # broken lineage fails here, before any work
@@ -155,9 +155,9 @@ class _EvalJob:
     def run(self, sr: StageRun) -> EvalManifest:
         import torch
 
-        from ..common import ddp
-        from ..inference.load import load_grasp_model
-        from .predict import check_views
+        from ...common import ddp
+        from ...inference.load import load_grasp_model
+        from ..search.predict import check_views
 
         self.dev = torch.device(self.dev)
         ds, info_ds, chosen, cfg, dev, info, log = (
@@ -216,7 +216,7 @@ class _EvalJob:
         """Optimise on this process's scenes, each finished one journaled (one process); (result, seconds) each."""
         import torch
 
-        from .predict import optimize_observation
+        from ..search.predict import optimize_observation
 
         ds, cfg, dev, log = self.ds, self.cfg, self.dev, self.log
         results: list[tuple[SceneResult, float]] = []

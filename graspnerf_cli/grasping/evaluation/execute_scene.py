@@ -7,10 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from ..common.errors import UsageError
-from ..sim.config import WorkspaceArrays
-from ..sim.execute import check_direction, execute_grasp
-from ..sim.gripper import GraspOutcome, GripperConfig
+from ...common.errors import UsageError
+from ...sim.config import WorkspaceArrays
+from ...sim.execute import check_direction, execute_grasp
+from ...sim.gripper import GraspOutcome, GripperConfig
 
 WORKSPACE_TOLERANCE = 1e-3
 """m: how far a --grasp may lie outside the dataset's workspace (rounding of a printed position)."""
@@ -41,9 +41,9 @@ def execute_on_scene(
 
     Returns one JSON-friendly document: the inputs, the outcome (GraspOutcome fields) and the object
     touched (its catalogue shape)."""
-    from ..data import open_dataset
-    from ..sim import Simulator
-    from ..sim.physics import PhysicsScene, scene_placements
+    from ...data import open_dataset
+    from ...sim import Simulator
+    from ...sim.physics import PhysicsScene, scene_placements
 
     x = np.asarray(x, dtype=np.float64).reshape(-1)
     if x.shape != (3,) or not np.all(np.isfinite(x)):

@@ -6,9 +6,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..common.run_manifest import StageManifest
-from .config import OptimizeConfig
-from .lineage import DatasetInfo, ModelLineage
+from ...common.run_manifest import StageManifest
+from ..lineage import DatasetInfo, ModelLineage
+from ..search.config import OptimizeConfig
 
 SCHEMA_VERSION = 2  # 2: per-scene seconds moved from results.jsonl to timings.jsonl
 RESULTS_FILE = "results.jsonl"

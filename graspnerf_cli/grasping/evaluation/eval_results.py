@@ -1,5 +1,5 @@
 """An eval run's scene results: the translation errors and seals of each scene's records, their summary
-over the scenes, and the journal line a finished scene is kept as (grasping/evaluate.py writes them)."""
+over the scenes, and the journal line a finished scene is kept as (grasping/evaluation/evaluate.py writes them)."""
 
 from __future__ import annotations
 
@@ -10,14 +10,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..common.errors import DataCorruptionError, ValidationError
-from ..sim.gripper import GripperConfig
-from .config import OptimizeConfig
+from ...common.errors import DataCorruptionError, ValidationError
+from ...sim.gripper import GripperConfig
+from ..search.config import OptimizeConfig
 from .eval_manifest import RESULTS_FILE, ErrorStats, EvalSummary, RecordResult, SceneResult, StepSummary
 from .metrics import MM, best_and_lowest, scene_faces, seals, signed_height, translation_error
 
 if TYPE_CHECKING:
-    from .result import OptimizationResult
+    from ..search.result import OptimizationResult
 
 
 def error_stats(errors_mm: Sequence[float]) -> ErrorStats:
@@ -109,7 +109,7 @@ def summarise(results: list[SceneResult], cfg: OptimizeConfig, seconds: Sequence
 
 def read_results(run_dir: Path) -> list[SceneResult]:
     """The run's results.jsonl, or its compressed results.jsonl.gz (common/jsonl.py)."""
-    from ..common.jsonl import read_jsonl_lines
+    from ...common.jsonl import read_jsonl_lines
 
     path = Path(run_dir) / RESULTS_FILE
     try:

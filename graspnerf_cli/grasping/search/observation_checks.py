@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ..common.errors import ValidationError
+from ...common.errors import ValidationError
 
 PRINCIPAL_POINT_MARGIN = 0.1
 """The principal point may lie this share of the image's width (height) from its centre."""

@@ -6,11 +6,11 @@ import hashlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from ..common.atomic import fingerprint
-from ..common.errors import UsageError
-from ..common.outputs import check_output_file
+from ...common.atomic import fingerprint
+from ...common.errors import UsageError
+from ...common.outputs import check_output_file
+from ..lineage import read_lineage
 from .config import OptimizeConfig
-from .lineage import read_lineage
 from .observation import load_observation
 from .output import GraspsOutput, existing_fingerprint, scene_grasps, write_output
 from .predict import check_views, optimize_observation
@@ -35,9 +35,9 @@ def optimize_grasps(
     """Returns (output, 'skip' | 'fresh'); writes ``out`` (JSON, or HDF5 for *.h5) if given, and with
     ``png`` the top five of an observation (or of one dataset scene) drawn on its images.
     ``assume_order`` and ``rescale_k``: as `load_observation` takes them."""
-    from ..common.torch_utils import pick_device
-    from ..data import open_dataset
-    from ..inference.load import load_grasp_model
+    from ...common.torch_utils import pick_device
+    from ...data import open_dataset
+    from ...inference.load import load_grasp_model
 
     if (data_ref is None) == (not observation):
         raise UsageError("give either --data or --observation", hint="see `graspnerf optimize --help`")

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from ..common.errors import ValidationError
-from ..common.faces import clearance
+from ...common.errors import ValidationError
+from ...common.faces import clearance
 
 MM = 1000.0
 """Metres to millimetres: errors are computed in metres and reported in mm."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from ..common.errors import UsageError
+from ...common.errors import UsageError
 from .baselines import cross_entropy_method, random_best
 from .config import OptimizeConfig
 from .objective import Objective

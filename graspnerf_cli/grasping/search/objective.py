@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..common.precision import Precision
+from ...common.precision import Precision
 
 Objective = Callable[[torch.Tensor], torch.Tensor]
 """x (N, 3) world-frame positions -> (N,) scores (higher is better); differentiable in x."""
