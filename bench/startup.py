@@ -3,8 +3,9 @@ in one run, alternating, the median of --repeats.
 
     python bench/startup.py [--repeats 5] [--json results/bench/startup/startup.json]
 
-Cases: `--help`, `runs list` on an empty folder, `datasets list`, `models list`, and `gen-scenes` that finds its
-dataset already written (a stage with nothing to do). The dataset is made once, before timing, in a temporary store.
+Cases: `--help`, `runs list` on an empty folder, `datasets list`, `models list`, and two stages with nothing to do:
+`gen-scenes` that finds its dataset already written, and `pretrain` (smoke) that finds its run finished. The dataset
+and the run are made once, before timing, in a temporary folder.
 """
 
 from __future__ import annotations
@@ -38,6 +39,20 @@ def main() -> int:
         empty.mkdir()
         gen = [*CLI, "gen-scenes", "--set", "B", "--episodes", "1", "--image-size", "64x80", "--out", str(store)]
         subprocess.run(gen, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        dataset = next(p.parent for p in store.rglob("manifest.json"))
+        nerf = [
+            *CLI,
+            "pretrain",
+            "--preset",
+            "smoke",
+            "--data",
+            str(dataset),
+            "--out",
+            str(Path(tmp) / "nerf"),
+            "--device",
+            "cpu",
+        ]
+        subprocess.run(nerf, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         cases = {
             "import graspnerf_cli": [sys.executable, "-c", "import graspnerf_cli"],
             "--help": [*CLI, "--help"],
@@ -45,6 +60,7 @@ def main() -> int:
             "datasets list": [*CLI, "datasets", "list", "--out", str(store)],
             "models list": [*CLI, "models", "list"],
             "gen-scenes, already done": gen,
+            "pretrain, already done": nerf,
         }
         times: dict[str, list[float]] = {k: [] for k in cases}
         for _ in range(args.repeats):
