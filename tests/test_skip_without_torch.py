@@ -60,6 +60,18 @@ def test_pretrain_transfer_and_evaluate_skip_without_torch(
         assert loaded == [], f"{stage} found its run done but imported {loaded}"
 
 
+def test_train_baseline_skips_without_torch(tmp_path: Path, multi_dataset) -> None:
+    args = [
+        "train-baseline", "transporter", "--data", multi_dataset.path, "--preset", "smoke", "--set", "steps=2",
+        "--out", tmp_path / "tp", "--device", "cpu",
+    ]  # fmt: skip
+    assert invoke(*args).exit_code == 0
+    code, loaded, output = _fresh_process(*args)
+    assert code == 0, output
+    assert "skip" in output, output
+    assert loaded == [], f"train-baseline found its run done but imported {loaded}"
+
+
 def test_a_stage_with_work_still_imports_torch(tmp_path: Path, smoke_grasp_model: Path, single_dataset) -> None:
     """The probe can fail: evaluating a new run loads the model, and with it torch."""
     code, loaded, output = _fresh_process(

@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import Field
 
+from ..common.errors import UsageError
 from ..common.run_manifest import DatasetLink, RunManifest
+from ..common.runs import RunDir
 from .pick_config import PickConfig
+
+if TYPE_CHECKING:  # the loader imports them: reading a manifest needs no torch
+    import torch
+
+    from .transporter import PickModel
 
 PICK_KIND = "pick_model"
 SCHEMA_VERSION = 1
@@ -37,3 +45,22 @@ class PickModelManifest(RunManifest):
         None, description="mean x-y distance of the argmax to the demonstrated grasp on the training heightmaps, mm"
     )
     device: str
+
+
+def load_pick_model(run_dir: Path, device: torch.device | str = "cpu") -> tuple[PickModel, PickModelManifest]:
+    """A pick-model run -> (PickModel in eval mode on ``device``, its manifest)."""
+    import numpy as np
+
+    from ..model.load import load_state
+    from .transporter import PickModel
+
+    run = RunDir(Path(run_dir))
+    if not run.path.is_dir():
+        raise UsageError(f"pick model run {run.path} does not exist", hint="pass a folder written by `train-baseline`")
+    run.check_kind(PICK_KIND, "--model")
+    m: PickModelManifest = run.load_manifest(PickModelManifest)  # type: ignore[assignment]
+    model = PickModel(m.config, (np.asarray(m.workspace[0]), np.asarray(m.workspace[1])))
+    load_state(model.net, run.load_weights(), f"pick model weights {run.weights_path}")
+    for p in model.parameters():
+        p.requires_grad_(False)
+    return model.to(device).eval(), m

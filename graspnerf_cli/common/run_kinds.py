@@ -99,7 +99,7 @@ RUN_KINDS: tuple[RunKind, ...] = (
     RunKind("grasp_ensemble", "ensemble", "ensemble", "graspnerf_cli.training.ensemble_manifest:EnsembleManifest",
             "graspnerf_cli.training.ensemble_manifest:load_ensemble_run", _ensemble_entry, "{} members"),
     RunKind("pick_model", "train-baseline", "pick", "graspnerf_cli.baselines.pick_manifest:PickModelManifest",
-            "graspnerf_cli.baselines.train_pick:load_pick_model", _pick_entry, "{:.1f} mm argmax-to-demo (train)"),
+            "graspnerf_cli.baselines.pick_manifest:load_pick_model", _pick_entry, "{:.1f} mm argmax-to-demo (train)"),
     RunKind("eval", "evaluate", "eval", "graspnerf_cli.grasping.evaluation.eval_manifest:EvalManifest",
             None, _eval_entry, "{:.1f} mm best-success"),
     RunKind("declutter", "declutter", "declutter", "graspnerf_cli.grasping.evaluation.declutter_manifest:DeclutterManifest",

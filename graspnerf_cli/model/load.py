@@ -1,7 +1,7 @@
 """Loading weights into the models and encoding observations with them (next to the models they serve).
 
 The run loaders (`training/backbone_manifest.py`, `training/grasp_manifest.py`,
-`baselines/train_pick.py`, and `inference/load.py` over all of them) call these.
+`baselines/pick_manifest.py`, and `inference/load.py` over all of them) call these.
 """
 
 from __future__ import annotations
