@@ -72,6 +72,18 @@ def test_train_baseline_skips_without_torch(tmp_path: Path, multi_dataset) -> No
     assert loaded == [], f"train-baseline found its run done but imported {loaded}"
 
 
+def test_declutter_skips_without_torch_or_pybullet(tmp_path: Path, smoke_grasp_model: Path) -> None:
+    args = [
+        "declutter", "--model", smoke_grasp_model, "--set", "single", "--episodes", "1", "--method", "random",
+        "--image-size", "64x80", "--preset", "smoke", "--out", tmp_path / "d", "--device", "cpu",
+    ]  # fmt: skip
+    assert invoke(*args).exit_code == 0
+    code, loaded, output = _fresh_process(*args)
+    assert code == 0, output
+    assert "skip" in output, output
+    assert loaded == [], f"declutter found its run done but imported {loaded}"
+
+
 def test_a_stage_with_work_still_imports_torch(tmp_path: Path, smoke_grasp_model: Path, single_dataset) -> None:
     """The probe can fail: evaluating a new run loads the model, and with it torch."""
     code, loaded, output = _fresh_process(

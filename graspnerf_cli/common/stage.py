@@ -25,6 +25,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
+from .errors import UsageError, ValidationError
 from .runs import RunDir, resume_checkpoint
 
 SKIPPED = "skipped"
@@ -92,6 +93,18 @@ def manifest_doc(status: str, run: Path, manifest: BaseModel) -> dict[str, Any]:
     """The ``--json`` document of a stage that prints its manifest (evaluate, declutter): the status, the
     run folder, then the manifest."""
     return {"status": status, "run": str(run), **manifest.model_dump(mode="json")}
+
+
+def holds_finished_run(out: Path, fingerprint: str) -> bool:
+    """Whether ``out`` holds the finished run of ``fingerprint``, read without the lock: a stage may then leave
+    its expensive setup out, since `run_stage` will skip (it decides again under the lock)."""
+    run = RunDir(Path(out))
+    if not run.is_complete():
+        return False
+    try:
+        return run.read_manifest_json().get("fingerprint") == fingerprint
+    except (UsageError, ValidationError):
+        return False  # run_stage reports it
 
 
 def run_stage(

@@ -14,9 +14,11 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable
+from contextlib import closing
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,12 +26,10 @@ from ... import __version__
 from ...common.atomic import fingerprint, write_text_atomic
 from ...common.errors import UsageError
 from ...common.runs import run_path, runs_root
-from ...common.stage import StageResult, StageRun, manifest_doc, run_stage
+from ...common.stage import StageResult, StageRun, holds_finished_run, manifest_doc, run_stage
 from ...sim.config import SimConfig
-from ...sim.execute import execute_grasp
 from ...sim.gripper import GripperConfig
-from ...sim.physics import PhysicsScene
-from ..lineage import TASK_LABELS, read_lineage
+from ..lineage import TASK_LABELS, ModelLineage, read_lineage
 from ..search.config import OptimizeConfig
 from .declutter_manifest import (
     ATTEMPTS_FILE,
@@ -40,6 +40,9 @@ from .declutter_manifest import (
     EpisodeSummary,
 )
 from .metrics import MM, seals, translation_error
+
+if TYPE_CHECKING:  # pybullet: imported by a run with work to do only
+    from ...sim.physics import PhysicsScene
 
 SETTLE_S = 0.5  # simulated seconds after every attempt, so released or pushed objects come to rest
 LOST_BELOW = -0.05  # an object whose centre of mass is this far below the table top has fallen off
@@ -84,13 +87,49 @@ class DeclutterRequest:
 
 def declutter(req: DeclutterRequest) -> StageResult:
     """Run ``req.episodes`` clutter-removal episodes; returns a `StageResult` ("done" or "skipped"; common/stage.py)."""
+    plan = _plan(req)
+    # The simulator and the model (pybullet, torch) are set up, and a model that does not fit refused, before
+    # the run folder is touched, unless the folder already holds this run: then the stage only skips.
+    ready = None if not req.force and holds_finished_run(plan.out, plan.fp) else _Episodes(plan, req.device)
+
+    def body(sr: StageRun) -> DeclutterManifest:
+        if ready is not None:
+            return ready.run(sr, req.log)
+        with closing(_Episodes(plan, req.device)) as late:  # the folder changed since it was read
+            return late.run(sr, req.log)
+
+    def skipped(run) -> None:
+        req.log(f"declutter: {run} is up to date (same model, method, config and seeds); skipped (--force redoes it)")
+
+    try:
+        return run_stage(
+            plan.out, plan.fp, kind="declutter", manifest=DeclutterManifest, done="done", body=body,
+            describe=manifest_doc, force=req.force, on_skip=skipped,
+        )  # fmt: skip
+    finally:
+        if ready is not None:
+            ready.close()
+
+
+@dataclass
+class _Plan:
+    """A declutter run as decided before any simulator or model exists: its configs, seeds and fingerprint."""
+
+    req: DeclutterRequest
+    cfg: OptimizeConfig | None  # None: the oracle
+    sim_cfg: SimConfig
+    gripper: GripperConfig
+    lineage: ModelLineage | None  # None: the oracle
+    seeds: list[int]
+    out: Path
+    fp: str
+
+
+def _plan(req: DeclutterRequest) -> _Plan:
     from ...data.seeds import episode_seed
-    from ...sim import Simulator
-    from ...sim.tasks import sample_episode
 
     model_dir, object_set, episodes, method, cfg = req.model, req.object_set, req.episodes, req.method, req.config
-    seed, max_failures, preset, log = req.seed, req.max_failures, req.preset, req.log
-    _check_counts(episodes, max_failures, seed)
+    _check_counts(episodes, req.max_failures, req.seed)
     oracle = method == "oracle"
     views = cfg.views
     if oracle:
@@ -102,7 +141,7 @@ def declutter(req: DeclutterRequest) -> StageResult:
     sim_cfg = _sim_config(object_set, req.image_size)
     gripper = req.gripper or GripperConfig()
     lineage = None if oracle else read_lineage(Path(model_dir))
-    seeds = [episode_seed("test", seed, e) for e in range(episodes)]
+    seeds = [episode_seed("test", req.seed, e) for e in range(episodes)]
     out = (
         default_declutter_dir(None if oracle else model_dir, object_set, method, views)
         if req.out is None
@@ -111,44 +150,58 @@ def declutter(req: DeclutterRequest) -> StageResult:
     fp = fingerprint(
         {
             "schema": SCHEMA_VERSION, "model": None if lineage is None else lineage.fingerprint, "method": method,
-            "views": views, "set": object_set, "episode_seeds": seeds, "max_failures": max_failures,
+            "views": views, "set": object_set, "episode_seeds": seeds, "max_failures": req.max_failures,
             "config": None if cfg is None else cfg.model_dump(mode="json"), "sim": sim_cfg.model_dump(mode="json"),
             "gripper": gripper.model_dump(mode="json"),
         }
     )  # fmt: skip
-    with Simulator(sim_cfg) as sim:
-        choose, dev = _chooser(model_dir, cfg, sim, req.device)  # a model that does not fit fails here
+    return _Plan(req, cfg, sim_cfg, gripper, lineage, seeds, out, fp)
 
-        def work(sr: StageRun) -> DeclutterManifest:
-            d = np.asarray((0.0, 0.0, -1.0) if cfg is None else cfg.direction, dtype=np.float64)
-            d = d / np.linalg.norm(d)
-            t_run = time.perf_counter()
-            records, per_episode = [], []
-            for e, ep_seed in enumerate(seeds):
-                placements = sample_episode(sim_cfg, ep_seed, e)[0].placements
-                ep_records, ep_summary = _run_episode(
-                    sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failures, log
-                )
-                records.extend(ep_records)
-                per_episode.append(ep_summary)
-            write_text_atomic(sr.run.path / ATTEMPTS_FILE, "".join(r.model_dump_json() + "\n" for r in records))
-            manifest = DeclutterManifest(
-                graspnerf_version=__version__, fingerprint=fp,
-                created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"), model=lineage, method=method,
-                views=views, preset=preset, task_label=TASK_LABELS[object_set], object_set=object_set, seed=seed,
-                episodes=episodes, episode_seeds=seeds, max_failures=max_failures, config=cfg, sim=sim_cfg,
-                gripper=gripper, summary=summarise(records, per_episode), device=dev,
-                wall_time_s=time.perf_counter() - t_run,
-            )  # fmt: skip
-            return sr.finish(manifest)  # type: ignore[return-value]
 
-        def skipped(run) -> None:
-            log(f"declutter: {run} is up to date (same model, method, config and seeds); skipped (--force redoes it)")
+class _Episodes:
+    """The simulator and the grasp chooser of a run with work to do, and the episodes they run."""
 
-        return run_stage(
-            out, fp, kind="declutter", manifest=DeclutterManifest, done="done", body=work, describe=manifest_doc,
-            force=req.force, on_skip=skipped,
+    def __init__(self, plan: _Plan, device: str):
+        from ...sim import Simulator
+
+        self.plan = plan
+        self.sim = Simulator(plan.sim_cfg)
+        try:
+            self.choose, self.dev = _chooser(
+                plan.req.model, plan.cfg, self.sim, device
+            )  # a model that does not fit fails here
+        except BaseException:
+            self.sim.close()
+            raise
+
+    def close(self) -> None:
+        self.sim.close()
+
+    def run(self, sr: StageRun, log: Callable[[str], None]) -> DeclutterManifest:
+        from ...sim.tasks import sample_episode
+
+        p, req, cfg = self.plan, self.plan.req, self.plan.cfg
+        d = np.asarray((0.0, 0.0, -1.0) if cfg is None else cfg.direction, dtype=np.float64)
+        d = d / np.linalg.norm(d)
+        t_run = time.perf_counter()
+        records, per_episode = [], []
+        for e, ep_seed in enumerate(p.seeds):
+            placements = sample_episode(p.sim_cfg, ep_seed, e)[0].placements
+            ep_records, ep_summary = _run_episode(
+                self.sim, placements, e, ep_seed, self.choose, d, cfg, p.gripper, req.max_failures, log
+            )
+            records.extend(ep_records)
+            per_episode.append(ep_summary)
+        write_text_atomic(sr.run.path / ATTEMPTS_FILE, "".join(r.model_dump_json() + "\n" for r in records))
+        manifest = DeclutterManifest(
+            graspnerf_version=__version__, fingerprint=p.fp,
+            created_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"), model=p.lineage,
+            method=req.method, views=req.config.views, preset=req.preset, task_label=TASK_LABELS[req.object_set],
+            object_set=req.object_set, seed=req.seed, episodes=req.episodes, episode_seeds=p.seeds,
+            max_failures=req.max_failures, config=cfg, sim=p.sim_cfg, gripper=p.gripper,
+            summary=summarise(records, per_episode), device=self.dev, wall_time_s=time.perf_counter() - t_run,
         )  # fmt: skip
+        return sr.finish(manifest)  # type: ignore[return-value]
 
 
 def _sim_config(object_set: str, image_size: tuple[int, int]) -> SimConfig:
@@ -212,6 +265,9 @@ def _chooser(model_dir, cfg, sim, device: str):
 
 
 def _run_episode(sim, placements, e, ep_seed, choose, d, cfg, gripper, max_failures, log):
+    from ...sim.execute import execute_grasp
+    from ...sim.physics import PhysicsScene
+
     scene = PhysicsScene(sim, placements)
     records: list[AttemptRecord] = []
     failures = removed = successes = lost_total = 0
