@@ -53,11 +53,8 @@ def test_pretrain_transfer_and_evaluate_skip_without_torch(
         "transfer": smoke_transfer_args(smoke_backbone, single_dataset.path, smoke_grasp_model),
         "evaluate": evaluate,
     }
-    for stage, args in commands.items():
-        code, loaded, output = _fresh_process(*args, *(["--device", "cpu"] if stage != "evaluate" else []))
-        assert code == 0, output
-        assert "skip" in output, f"{stage} did not skip:\n{output}"
-        assert loaded == [], f"{stage} found its run done but imported {loaded}"
+    for args in commands.values():
+        _assert_skips_light(*args, *(["--device", "cpu"] if args[0] != "evaluate" else []))
 
 
 def test_train_baseline_skips_without_torch(tmp_path: Path, multi_dataset) -> None:
@@ -66,10 +63,7 @@ def test_train_baseline_skips_without_torch(tmp_path: Path, multi_dataset) -> No
         "--out", tmp_path / "tp", "--device", "cpu",
     ]  # fmt: skip
     assert invoke(*args).exit_code == 0
-    code, loaded, output = _fresh_process(*args)
-    assert code == 0, output
-    assert "skip" in output, output
-    assert loaded == [], f"train-baseline found its run done but imported {loaded}"
+    _assert_skips_light(*args)
 
 
 def test_declutter_skips_without_torch_or_pybullet(tmp_path: Path, smoke_grasp_model: Path) -> None:
@@ -78,10 +72,15 @@ def test_declutter_skips_without_torch_or_pybullet(tmp_path: Path, smoke_grasp_m
         "--image-size", "64x80", "--preset", "smoke", "--out", tmp_path / "d", "--device", "cpu",
     ]  # fmt: skip
     assert invoke(*args).exit_code == 0
+    _assert_skips_light(*args)
+
+
+def _assert_skips_light(*args) -> None:
+    """``graspnerf ARGS`` in a fresh process finds its run done and imports no heavy module."""
     code, loaded, output = _fresh_process(*args)
     assert code == 0, output
-    assert "skip" in output, output
-    assert loaded == [], f"declutter found its run done but imported {loaded}"
+    assert "skip" in output, f"{args[0]} did not skip:\n{output}"
+    assert loaded == [], f"{args[0]} found its run done but imported {loaded}"
 
 
 def test_a_stage_with_work_still_imports_torch(tmp_path: Path, smoke_grasp_model: Path, single_dataset) -> None:
