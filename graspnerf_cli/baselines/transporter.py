@@ -140,7 +140,13 @@ class PickModel(nn.Module):
     `grasping.predict.optimize_observation` drives it as a drop-in for the NeRF grasp models in
     optimize/evaluate through ``propose_grasps`` (``predict`` gives the top five, the record at every
     recorded step).
+
+    It takes images of any size (``image_size`` None), but needs their depth; it has no Θ.
     """
+
+    has_theta = False
+    needs_depth = True
+    image_size = None
 
     def __init__(self, cfg: PickConfig, workspace: Any):
         super().__init__()

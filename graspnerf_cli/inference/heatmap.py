@@ -375,7 +375,7 @@ def render_heatmap(
         check_output_file(Path(png), "--png")  # before any work; checked again as it is written
     dev = pick_device(device)
     model, manifest = load_grasp_model(Path(model_run), dev)
-    if not isinstance(model, GraspSuccessModel | GraspEnsemble):
+    if not model.has_theta:
         raise UsageError(
             f"{model_run} is a Transporter pick model: heatmap draws Θ of a NeRF grasp model",
             hint="pass a `graspnerf transfer` run",

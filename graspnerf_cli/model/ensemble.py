@@ -23,6 +23,9 @@ from .grasp_head import GraspSuccessModel
 class GraspEnsemble(nn.Module):
     """The mean of ``members``' objectives; every member must take images of the same size."""
 
+    has_theta = True
+    needs_depth = False
+
     def __init__(self, members: Sequence[GraspSuccessModel]):
         super().__init__()
         if not members:
@@ -35,6 +38,10 @@ class GraspEnsemble(nn.Module):
             )
         self.members = nn.ModuleList(members)
         self._channels: list[int] | None = None
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.members[0].image_size
 
     @property
     def nerf(self):

@@ -75,7 +75,13 @@ class GraspSuccessModel(nn.Module):
 
     ``freeze_backbone()`` puts Ω and Φ in eval mode without gradients (transfer learning); otherwise
     they train jointly with Ψ (the paper's no-NeRF baseline).
+
+    Like every grasp model it says what an observation must give it: ``image_size`` (H, W) and
+    ``needs_depth``; ``has_theta``: it has an objective Θ to search and draw.
     """
+
+    has_theta = True
+    needs_depth = False
 
     def __init__(self, nerf: nn.Module, head_cfg: GraspHeadConfig | None = None):
         super().__init__()
@@ -158,6 +164,11 @@ class GraspSuccessModel(nn.Module):
         x = x_world.unsqueeze(0).expand(V, *x_world.shape)
         d = d_world.unsqueeze(0).expand(V, *d_world.shape)
         return self.theta(feats, K, E, x, d).sum(0)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """The (H, W) of the images it was trained on, and takes."""
+        return tuple(self.nerf.cfg.image_size)
 
     def propose_grasps(self, query: Any) -> Any:
         """The optimiser's answer for one observation (``query``: grasping.predict.GraspQuery): its

@@ -276,7 +276,7 @@ def _theta_on(model_dir: Path, sc: SceneContent, x: np.ndarray, cfg: Any, device
     if not (model_dir / "manifest.json").is_file():
         raise UsageError(f"the eval run's model {model_dir} is not there", hint="pass --no-theta to skip Θ")
     model, _ = load_grasp_model(model_dir, pick_device(device))
-    if not hasattr(model, "nerf"):
+    if not model.has_theta:
         raise UsageError(f"{model_dir} is a Transporter pick model: it has no Θ to draw", hint="pass --no-theta")
     feats = encode_observations(model, sc.rgb, sc.intrinsics, sc.extrinsics)
     obj = ThetaObjective(model, feats, sc.intrinsics, sc.extrinsics, views=range(cfg.views), direction=cfg.direction)

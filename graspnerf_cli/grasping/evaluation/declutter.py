@@ -238,17 +238,8 @@ def _chooser(model_dir, cfg, sim, device: str):
     sim_cfg = sim.config
     K, E = sim.intrinsics, sim.extrinsics
     workspace = sim_cfg.workspace.arrays()
-    if not hasattr(model, "nerf"):  # the Transporter baseline (baselines/): any image size, but it needs depth
-        check_views(cfg, len(sim_cfg.cameras), "the simulator")
-
-        def choose_rgbd(scene, rgb, seed):
-            res = optimize_observation(model, rgb, K, E, workspace, cfg, seed=seed, depth=scene.render_depth())
-            top = res.records[cfg.record[-1]]
-            return np.asarray(top.positions[0], dtype=np.float64), float(top.scores[0])
-
-        return choose_rgbd, str(dev)
-    h, w = model.nerf.cfg.image_size
-    if (h, w) != tuple(sim_cfg.image_size):
+    if model.image_size is not None and tuple(model.image_size) != tuple(sim_cfg.image_size):
+        h, w = model.image_size
         raise UsageError(
             f"the model was trained on {h}x{w} images but the simulator renders "
             f"{sim_cfg.image_size[0]}x{sim_cfg.image_size[1]}",
@@ -257,7 +248,8 @@ def _chooser(model_dir, cfg, sim, device: str):
     check_views(cfg, len(sim_cfg.cameras), "the simulator")
 
     def choose(scene, rgb, seed):
-        res = optimize_observation(model, rgb, K, E, workspace, cfg, seed=seed)
+        depth = scene.render_depth() if model.needs_depth else None  # the Transporter's heightmap
+        res = optimize_observation(model, rgb, K, E, workspace, cfg, seed=seed, depth=depth)
         top = res.records[cfg.record[-1]]
         return np.asarray(top.positions[0], dtype=np.float64), float(top.scores[0])
 
