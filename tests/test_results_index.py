@@ -18,7 +18,9 @@ INDEX = ROOT / "results" / "INDEX.md"
 
 def _commands() -> list[str]:
     text = INDEX.read_text(encoding="utf-8")
-    return sorted({c for c in re.findall(r"`([^`]+)`", text) if c.startswith(("graspnerf report ", "python pipelines/"))})
+    return sorted(
+        {c for c in re.findall(r"`([^`]+)`", text) if c.startswith(("graspnerf report ", "python pipelines/"))}
+    )
 
 
 def _folders() -> list[str]:

@@ -169,7 +169,10 @@ def ensemble(
 
     result = make_ensemble(EnsembleRequest(list(model), out=out, force=force))
     report_run(
-        result, json_out, "this ensemble", lambda: f"[green]made[/] {result.run}: the mean Θ of {len(model)} grasp models"
+        result,
+        json_out,
+        "this ensemble",
+        lambda: f"[green]made[/] {result.run}: the mean Θ of {len(model)} grasp models",
     )
 
 

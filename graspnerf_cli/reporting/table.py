@@ -148,8 +148,7 @@ class Table1:
         at = f", after step {self.step}" if has_steps(self.method) else ""
         smoke = f" ({SMOKE_NOTE})" if self.provenance is not None and self.provenance.smoke else ""
         return (
-            f"Table 1: mean translation error (mm), {self.method}, {view} objective{at}"
-            f"{pol}{nms}{on}{variant}{smoke}"
+            f"Table 1: mean translation error (mm), {self.method}, {view} objective{at}{pol}{nms}{on}{variant}{smoke}"
         )
 
     def best_column(self, block: str, row: str) -> tuple[str, str] | None:
@@ -203,7 +202,9 @@ def _split_variants(members: list[EvalRun]) -> list[tuple[str, list[EvalRun]]]:
     for r in members:
         label = r.manifest.model.name
         taken = {v for f, v in names.items() if f != r.manifest.model.fingerprint}
-        names.setdefault(r.manifest.model.fingerprint, label if label not in taken else f"{label} {r.manifest.model.fingerprint[:8]}")
+        names.setdefault(
+            r.manifest.model.fingerprint, label if label not in taken else f"{label} {r.manifest.model.fingerprint[:8]}"
+        )
     order = ["model", "data"] + sorted(f for f in fields if f not in ("model", "data", "folder")) + ["folder"]
     parts: dict[str, list[EvalRun]] = {}
     for r in members:
@@ -250,8 +251,14 @@ def build_tables(runs: list[EvalRun], step: int | None = None) -> list[Table1]:
             tables.append(
                 _fill(
                     Table1(
-                        method=method, views=views, step=0, nms_mm=nms_mm, polish_mm=polish_mm, scenes=scenes,
-                        variant=variant, columns=columns,
+                        method=method,
+                        views=views,
+                        step=0,
+                        nms_mm=nms_mm,
+                        polish_mm=polish_mm,
+                        scenes=scenes,
+                        variant=variant,
+                        columns=columns,
                     ),
                     members,
                     step,

@@ -284,9 +284,7 @@ def _log_eval(rec: Any, log: _Logger, ev: EvalContent) -> None:
     import rerun as rr
 
     rec.set_time("step", sequence=0)
-    colors = (
-        viridis(ev.initial_theta) if ev.initial_theta is not None else np.full((len(ev.initial), 3), 150, np.uint8)
-    )
+    colors = viridis(ev.initial_theta) if ev.initial_theta is not None else np.full((len(ev.initial), 3), 150, np.uint8)
     log("world/candidates/initial", rr.Points3D(ev.initial, colors=colors, radii=0.0012))
     if ev.theta_slice is not None:
         ts = ev.theta_slice
