@@ -164,6 +164,10 @@ def test_declutter_runs_the_pick_model_on_rendered_depth(pick_run, tmp_path):
     assert doc["model"]["head"] == "Transporter (RGB-D)"
     attempts = read_attempts(out)
     assert 1 <= len(attempts) <= 2 and doc["summary"]["attempts"] == len(attempts)
+    # The report names the method it ran, not the --method default the pick model ignores.
+    from graspnerf_cli.reporting.declutter import rows, split_runs
+
+    assert doc["method"] == "gradient" and [r["method"] for r in rows(split_runs([out])[1])] == ["transporter"]
 
 
 def test_runs_list_shows_the_pick_run(pick_run):

@@ -103,7 +103,7 @@ def rows(runs: list[DeclutterRun]) -> list[dict]:
             {
                 "task": m.task_label,
                 "grasp model": r.manifest.model_label,
-                "method": m.method,
+                "method": m.method_label,
                 "views": m.views,
                 "episodes": m.episodes,
                 "GSR": s.grasp_success_rate,
@@ -186,7 +186,7 @@ def success_figure(runs: list[DeclutterRun], out: Path) -> Path:
     for k, r in enumerate(runs):
         attempts = load_attempts(r.path, r.manifest)
         ok = [a.outcome.success for a in attempts]
-        label = f"{r.manifest.task_label} {r.manifest.model_label} {r.manifest.method} ({len(attempts)} attempts)"
+        label = f"{r.manifest.task_label} {r.manifest.model_label} {r.manifest.method_label} ({len(attempts)} attempts)"
         for ax, errors in zip(
             axes, ([a.translation_error_mm for a in attempts], [a.xy_error_mm for a in attempts]), strict=True
         ):

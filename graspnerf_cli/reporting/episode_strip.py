@@ -216,7 +216,7 @@ def strip_figure(replay: EpisodeReplay):
         else f"REPLAY DIFFERS FROM THE RECORD from attempt {replay.attempts[k].record.attempt} on"
     )
     fig.suptitle(
-        f"{r.path.name}: {m.task_label}, {r.manifest.model_label}, {m.method}, episode {replay.episode} "
+        f"{r.path.name}: {m.task_label}, {r.manifest.model_label}, {m.method_label}, episode {replay.episode} "
         f"(seed {m.episode_seeds[replay.episode]}): {ok}/{len(replay.attempts)} grasps lifted\n"
         f"camera '{cam.name}' before each attempt (cropped to the objects); ring = grasp x (green lifted, "
         f"red failed), line = last {APPROACH_DRAWN * 100:.0f} cm of the approach, dot = first contact; {check}",

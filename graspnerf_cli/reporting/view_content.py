@@ -108,7 +108,7 @@ def declutter_content(run_dir: Path, episode: int) -> DeclutterContent:
     ws = m.sim.workspace
     ok = sum(a.outcome.success for a in attempts)
     title = (
-        f"declutter {run.path.name}: episode {episode}, set {m.object_set}, {m.method}, "
+        f"declutter {run.path.name}: episode {episode}, set {m.object_set}, {m.method_label}, "
         f"{ok}/{len(attempts)} grasps succeeded"
     )
     diffs = [f"attempt {a.record.attempt}: {d}" for a in rp.attempts for d in a.differences]

@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from ...common.run_manifest import StageManifest
 from ...sim.config import SimConfig
 from ...sim.gripper import GraspOutcome, GripperConfig
-from ..lineage import ModelLineage
+from ..lineage import PICK_HEAD, ModelLineage
 from ..search.config import OptimizeConfig
 
 SCHEMA_VERSION = 1
@@ -113,3 +113,8 @@ class DeclutterManifest(StageManifest):
         """The grasp model as the report's tables and strips name it."""
         m = self.model
         return "oracle" if m is None else f"{m.head} / {m.backbone} ({m.name})"
+
+    @property
+    def method_label(self) -> str:
+        """The method as the report names it: the Transporter ranks its own cells, whatever ``method`` says."""
+        return "transporter" if self.model is not None and self.model.head == PICK_HEAD else self.method
