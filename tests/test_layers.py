@@ -122,3 +122,25 @@ def test_method_registry_names_the_configs_methods() -> None:
     from graspnerf_cli.grasping.search.methods import METHODS
 
     assert tuple(METHODS) == get_args(Method)
+
+
+def test_no_private_name_is_imported_across_modules() -> None:
+    bad = []
+    for name, path in _modules().items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("graspnerf_cli")):
+                bad += [f"{name} imports {a.name}" for a in node.names if a.name.startswith("_") and a.name[1] != "_"]
+    assert not bad, "\n".join(sorted(bad))
+
+
+def test_modules_and_functions_stay_small() -> None:
+    """At most 500 lines a module and 80 a function: a longer one is split by what its parts do."""
+    long = []
+    for name, path in _modules().items():
+        text = path.read_text(encoding="utf-8")
+        if text.count("\n") > 500:
+            long.append(f"{name}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and node.end_lineno - node.lineno >= 80:
+                long.append(f"{name}.{node.name}: {node.end_lineno - node.lineno + 1} lines")
+    assert not long, "\n".join(sorted(long))
