@@ -137,7 +137,7 @@ def peaks(scores: np.ndarray, points: np.ndarray, k: int, radius: float) -> np.n
 class PickModel(nn.Module):
     """A trained pick network with what inference needs: the grid and its config.
 
-    `grasping.predict.optimize_observation` drives it as a drop-in for the NeRF grasp models in
+    `grasping.search.predict.optimize_observation` drives it as a drop-in for the NeRF grasp models in
     optimize/evaluate through ``propose_grasps`` (``predict`` gives the top five, the record at every
     recorded step).
 
@@ -176,7 +176,7 @@ class PickModel(nn.Module):
         return pts.reshape(-1, 3)[idx], scores.reshape(-1)[idx].astype(np.float64)
 
     def propose_grasps(self, query: Any) -> Any:
-        """The optimiser's answer for one observation (``query``: grasping.predict.GraspQuery): no
+        """The optimiser's answer for one observation (``query``: grasping.search.predict.GraspQuery): no
         search, this model's own ranking of its heightmap cells."""
         return query.take_ranking(self)
 

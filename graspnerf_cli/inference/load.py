@@ -7,7 +7,7 @@ score = model.objective(feats, K, E, x (P, 3), d (P, 3))                        
 A grasp-model run is one of the kinds of `common.run_kinds.RUN_KINDS` with a loader (`GRASP_MODEL_KINDS`):
 ``grasp_model`` (`graspnerf transfer`), ``grasp_ensemble`` (`graspnerf ensemble`: the mean Θ of several
 transfer runs) or ``pick_model`` (`graspnerf train-baseline transporter`, which optimize/evaluate drive
-through the same `grasping.predict.optimize_observation`).
+through the same `grasping.search.predict.optimize_observation`).
 """
 
 from __future__ import annotations

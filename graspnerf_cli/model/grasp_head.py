@@ -171,7 +171,7 @@ class GraspSuccessModel(nn.Module):
         return tuple(self.nerf.cfg.image_size)
 
     def propose_grasps(self, query: Any) -> Any:
-        """The optimiser's answer for one observation (``query``: grasping.predict.GraspQuery): its
+        """The optimiser's answer for one observation (``query``: grasping.search.predict.GraspQuery): its
         method searches this model's ``objective``."""
         return query.search_objective(self)
 

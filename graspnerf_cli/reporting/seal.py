@@ -1,6 +1,6 @@
 """The seal rate beside Table 1: one row per eval run (task, grasp model, method) with its best-success
 error and the share of scenes whose top-1 (and any of whose top five) puts the suction cup's disc
-entirely on one top face (`grasping.metrics.seals`). Built from the Table 1 tables, so it reads the
+entirely on one top face (`grasping.evaluation.metrics.seals`). Built from the Table 1 tables, so it reads the
 same step; runs evaluated before the seal metric existed have no row, and without any the table is
 left out."""
 

@@ -35,7 +35,7 @@ class AttemptRecord(BaseModel):
     seals: bool | None = Field(
         None,
         description="the geometric seal metric of x against the top faces on the table at that moment "
-        "(grasping.metrics.seals, with this run's gripper): a check of the metric against the executed outcome; "
+        "(grasping.evaluation.metrics.seals, with this run's gripper): a check of the metric against the executed outcome; "
         "None in runs made before it was recorded",
     )
     object_shape: int | None = Field(None, description="catalogue index of the object touched")

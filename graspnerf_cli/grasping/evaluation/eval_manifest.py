@@ -95,7 +95,7 @@ class RecordResult(BaseModel):
     seals: list[bool] | None = Field(
         None,
         description="for each of the top-k: a suction cup sent straight down through x seals, its disc entirely "
-        "on one top face that the guarded move reaches (grasping.metrics.seals)",
+        "on one top face that the guarded move reaches (grasping.evaluation.metrics.seals)",
     )
 
 
