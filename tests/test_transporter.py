@@ -109,6 +109,11 @@ def test_evaluate_and_report_accept_the_pick_model(pick_run, single_dataset, tmp
     res = invoke("evaluate", "--model", pick_run, "--data", single_dataset.path, "--preset", "smoke",
                  "--views", "1", "--scenes", "0", "--out", tmp_path / "e1")  # fmt: skip
     assert res.exit_code == 2 and "fuses 3 cameras" in res.stderr
+    assert not (tmp_path / "e1").exists()  # refused before the run folder was made
+    # a search method has no Θ to search here: refused, not run as its own ranking under another name
+    res = invoke("evaluate", "--model", pick_run, "--data", single_dataset.path, "--preset", "smoke",
+                 "--method", "cem", "--scenes", "0", "--out", tmp_path / "cem")  # fmt: skip
+    assert res.exit_code == 2 and "no Θ to search" in res.stderr and not (tmp_path / "cem").exists()
 
 
 def test_resume_reaches_the_same_weights(single_dataset, tmp_path):
@@ -164,6 +169,9 @@ def test_declutter_runs_the_pick_model_on_rendered_depth(pick_run, tmp_path):
     assert doc["model"]["head"] == "Transporter (RGB-D)"
     attempts = read_attempts(out)
     assert 1 <= len(attempts) <= 2 and doc["summary"]["attempts"] == len(attempts)
+    res = invoke("declutter", "--model", pick_run, "--set", "single", "--episodes", 1, "--image-size", "64x80",
+                 "--method", "random", "--preset", "smoke", "--out", tmp_path / "random")  # fmt: skip
+    assert res.exit_code == 2 and "no Θ to search" in res.stderr and not (tmp_path / "random").exists()
     # The report names the method it ran, not the --method default the pick model ignores.
     from graspnerf_cli.reporting.declutter import rows, split_runs
 

@@ -231,7 +231,7 @@ def _chooser(model_dir, cfg, sim, device: str):
         return (lambda scene, rgb, seed: (oracle_grasp(scene), None)), "cpu"
     from ...common.torch_utils import pick_device
     from ...inference.load import load_grasp_model
-    from ..search.predict import check_views, optimize_observation
+    from ..search.predict import check_query, check_views, optimize_observation
 
     dev = pick_device(device)
     model, _ = load_grasp_model(Path(model_dir), dev)
@@ -246,6 +246,7 @@ def _chooser(model_dir, cfg, sim, device: str):
             hint=f"pass --image-size {h}x{w}",
         )
     check_views(cfg, len(sim_cfg.cameras), "the simulator")
+    check_query(model, cfg, workspace)
 
     def choose(scene, rgb, seed):
         depth = scene.render_depth() if model.needs_depth else None  # the Transporter's heightmap

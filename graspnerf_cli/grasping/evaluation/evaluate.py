@@ -30,7 +30,7 @@ from ...common.journal import Journal, read_journal
 from ...common.precision import resolve_precision
 from ...common.progress import TrainingProgress
 from ...common.runs import run_path, runs_root
-from ...common.stage import StageResult, StageRun, manifest_doc, run_stage
+from ...common.stage import StageResult, StageRun, holds_finished_run, manifest_doc, run_stage
 from ...data.store import check_name
 from ..lineage import DatasetInfo, read_lineage
 from ..search.config import OptimizeConfig
@@ -117,6 +117,8 @@ def _evaluate(req: EvaluateRequest, dev, info) -> StageResult:
         job = _EvalJob(
             ds, info_ds, chosen, model_dir, lineage, cfg, precision, dev, info, req.preset, log, req.progress
         )
+        if req.force or not holds_finished_run(out, fp):
+            job.prepare()
         return run_stage(
             out,
             fp,
@@ -151,21 +153,34 @@ class _EvalJob:
     log: Callable[[str], None]
     progress: bool
     _state: Any = field(default=None, init=False)  # the journal a resumed run continues (`_kept`)
+    _ready: tuple | None = field(default=None, init=False)  # (ground truth, model) once `prepare` ran
 
-    def run(self, sr: StageRun) -> EvalManifest:
+    def prepare(self) -> None:
+        """The ground truth and the model, and every check that they fit the dataset and the config: called
+        before the run folder is touched, so that a refusal leaves nothing behind (imports torch)."""
         import torch
 
-        from ...common import ddp
         from ...inference.load import load_grasp_model
-        from ..search.predict import check_views
+        from ..search.predict import check_query, check_views
 
         self.dev = torch.device(self.dev)
-        ds, info_ds, chosen, cfg, dev, info, log = (
-            self.ds, self.info_ds, self.chosen, self.cfg, self.dev, self.info, self.log
-        )  # fmt: skip
         quads = self._ground_truth()
-        model, _ = load_grasp_model(Path(self.model_dir), dev)
-        check_views(cfg, ds[chosen[0]].rgb.shape[0], f"dataset {info_ds.ref}")
+        model, _ = load_grasp_model(Path(self.model_dir), self.dev)
+        check_views(self.cfg, self.ds[self.chosen[0]].rgb.shape[0], f"dataset {self.info_ds.ref}")
+        check_query(model, self.cfg, self.ds.workspace)
+        self._ready = (quads, model)
+
+    def run(self, sr: StageRun) -> EvalManifest:
+        from ...common import ddp
+
+        if self._ready is None:  # the folder changed since it was found finished
+            self.prepare()
+        quads, model = self._ready
+        chosen, info, log = self.chosen, self.info, self.log
+        if self.info_ds.split != "test" and info.is_main:
+            log(
+                f"evaluate: note: {self.info_ds.ref} is a '{self.info_ds.split}' split; the paper evaluates on test splits"
+            )
         # One process keeps every finished scene in the journal and continues after the last one on a re-run;
         # under torchrun every scene is evaluated again and nothing is journaled.
         kept = self._kept(sr) if not info.enabled else {}
@@ -203,11 +218,6 @@ class _EvalJob:
                     hint="evaluate needs a labelled test dataset written by gen-scenes",
                 )
             quads[i] = q
-        if self.info_ds.split != "test" and self.info.is_main:
-            self.log(
-                f"evaluate: note: {self.info_ds.ref} is a '{self.info_ds.split}' split; "
-                "the paper evaluates on test splits"
-            )
         return quads
 
     def _optimise(

@@ -26,6 +26,29 @@ def check_views(cfg: OptimizeConfig, available: int, where: str) -> None:
         )
 
 
+def check_query(model: Any, cfg: OptimizeConfig, workspace: Any) -> None:
+    """What a model that ranks its own cells (the Transporter) can answer, checked before any work: no
+    search method (it has no Θ), the views it fuses, grasps from above, the workspace it was trained on.
+    Θ models answer any of these."""
+    if model.has_theta:
+        return
+    if cfg.method != "gradient":  # the default: what a ranking model's runs have always recorded
+        raise UsageError(
+            f"--method {cfg.method}: the Transporter pick model ranks its own heightmap cells, it has no Θ to search",
+            hint="leave --method out for a pick model",
+        )
+    if cfg.views != model.cfg.views:
+        raise UsageError(
+            f"--views {cfg.views}: this pick model fuses {model.cfg.views} cameras into its heightmap",
+            hint=f"pass --views {model.cfg.views}",
+        )
+    if tuple(cfg.direction) != (0.0, 0.0, -1.0):
+        raise UsageError("the pick model grasps from above only: d = (0, 0, -1)", hint="leave --direction out")
+    box = Box.of(workspace)
+    if not (np.allclose(box.low.numpy(), model.grid.low) and np.allclose(box.high.numpy(), model.grid.high)):
+        raise UsageError("the observation's workspace differs from the one the pick model was trained on")
+
+
 def optimize_observation(
     model: Any,
     rgb: np.ndarray,
@@ -84,16 +107,8 @@ class GraspQuery:
                 "the Transporter pick model needs depth images, and this observation has none",
                 hint="evaluate or optimize it on a dataset (--data), which stores depth",
             )
-        if cfg.views != model.cfg.views:
-            raise UsageError(
-                f"--views {cfg.views}: this pick model fuses {model.cfg.views} cameras into its heightmap",
-                hint=f"pass --views {model.cfg.views}",
-            )
-        if tuple(cfg.direction) != (0.0, 0.0, -1.0):
-            raise UsageError("the pick model grasps from above only: d = (0, 0, -1)", hint="leave --direction out")
+        check_query(model, cfg, self.workspace)
         box = Box.of(self.workspace)
-        if not (np.allclose(box.low.numpy(), model.grid.low) and np.allclose(box.high.numpy(), model.grid.high)):
-            raise UsageError("the observation's workspace differs from the one the pick model was trained on")
         hm = model.heightmap(self.rgb, self.depth, self.intrinsics, self.extrinsics)
         pos, sc = model.predict(hm, cfg.top_k)
         top = TopK(positions=pos, scores=sc)
