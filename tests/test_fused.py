@@ -143,8 +143,8 @@ def test_fused_joint_transfer_trains_reloads_and_evaluates(multi_dataset, single
 
 def test_three_views_of_a_two_image_observation_names_the_missing_view():
     from graspnerf_cli.common.errors import UsageError
+    from graspnerf_cli.grasping.search.checks import check_views
     from graspnerf_cli.grasping.search.config import OptimizeConfig
-    from graspnerf_cli.grasping.search.predict import check_views
 
     with pytest.raises(UsageError, match=r"gives 2 \(missing: view 3\)"):
         check_views(OptimizeConfig(views=3), 2, "the observation")

@@ -75,6 +75,15 @@ def test_declutter_skips_without_torch_or_pybullet(tmp_path: Path, smoke_grasp_m
     _assert_skips_light(*args)
 
 
+def test_optimize_skips_without_torch(tmp_path: Path, smoke_grasp_model: Path, single_dataset) -> None:
+    args = [
+        "optimize", "--model", smoke_grasp_model, "--data", single_dataset.path, "--scenes", "0", "--views", "1",
+        "--preset", "smoke", "--out", tmp_path / "grasps.json", "--device", "cpu",
+    ]  # fmt: skip
+    assert invoke(*args).exit_code == 0
+    _assert_skips_light(*args)
+
+
 def _assert_skips_light(*args) -> None:
     """``graspnerf ARGS`` in a fresh process finds its run done and imports no heavy module."""
     code, loaded, output = _fresh_process(*args)

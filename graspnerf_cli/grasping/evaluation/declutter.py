@@ -231,7 +231,8 @@ def _chooser(model_dir, cfg, sim, device: str):
         return (lambda scene, rgb, seed: (oracle_grasp(scene), None)), "cpu"
     from ...common.torch_utils import pick_device
     from ...inference.load import load_grasp_model
-    from ..search.predict import check_query, check_views, optimize_observation
+    from ..search.checks import check_query, check_views
+    from ..search.predict import optimize_observation
 
     dev = pick_device(device)
     model, _ = load_grasp_model(Path(model_dir), dev)

@@ -161,7 +161,7 @@ class _EvalJob:
         import torch
 
         from ...inference.load import load_grasp_model
-        from ..search.predict import check_query, check_views
+        from ..search.checks import check_query, check_views
 
         self.dev = torch.device(self.dev)
         quads = self._ground_truth()

@@ -10,10 +10,10 @@ from ...common.atomic import fingerprint
 from ...common.errors import UsageError
 from ...common.outputs import check_output_file
 from ..lineage import read_lineage
+from .checks import check_views
 from .config import OptimizeConfig
 from .observation import load_observation
 from .output import GraspsOutput, existing_fingerprint, scene_grasps, write_output
-from .predict import check_views, optimize_observation
 
 
 def optimize_grasps(
@@ -35,9 +35,7 @@ def optimize_grasps(
     """Returns (output, 'skip' | 'fresh'); writes ``out`` (JSON, or HDF5 for *.h5) if given, and with
     ``png`` the top five of an observation (or of one dataset scene) drawn on its images.
     ``assume_order`` and ``rescale_k``: as `load_observation` takes them."""
-    from ...common.torch_utils import pick_device
     from ...data import open_dataset
-    from ...inference.load import load_grasp_model
 
     if (data_ref is None) == (not observation):
         raise UsageError("give either --data or --observation", hint="see `graspnerf optimize --help`")
@@ -70,6 +68,9 @@ def optimize_grasps(
             output = _read(out)
             _overlay(png, obs, ds, chosen if ds is not None else None, output)
             return output, "skip"
+        from ...common.torch_utils import pick_device
+        from ...inference.load import load_grasp_model  # torch: only once there is work
+
         model, _ = load_grasp_model(Path(model_dir), pick_device(device))
         results = _optimise(model, obs, ds, chosen if ds is not None else [], cfg, log)
         output = GraspsOutput(fingerprint=fp, model=model_link, source=source, config=cfg, scenes=results)
@@ -101,6 +102,8 @@ def _observation_key(obs, cfg: OptimizeConfig) -> tuple[dict, dict]:
 
 def _optimise(model, obs, ds, chosen: list[int], cfg: OptimizeConfig, log: Callable[[str], None]) -> list:
     """The grasps of the observation, or of each chosen dataset scene (seed + scene index)."""
+    from .predict import optimize_observation  # torch: only once there is work
+
     if obs is not None:
         res = optimize_observation(model, obs.rgb, obs.intrinsics, obs.extrinsics, obs.workspace, cfg, seed=cfg.seed)
         return [scene_grasps(None, res, cfg)]

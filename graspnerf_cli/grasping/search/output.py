@@ -10,14 +10,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from ...common.outputs import output_path
 from .config import OptimizeConfig
-from .result import OptimizationResult
+
+if TYPE_CHECKING:  # torch: a skipped optimize never needs it
+    from .result import OptimizationResult
 
 
 class Grasp(BaseModel):
