@@ -103,9 +103,14 @@ def test_vit_weights_that_are_not_weights_only_or_truncated(multi_dataset, singl
         )
         _one_line_error(res, 2, f"--vit-weights {f}")
         assert "\x1b" not in res.stderr, name
+        assert not (tmp_path / "bb").exists(), name  # refused before the run folder was made
     res = invoke("transfer", "--backbone", "none", "--data", single_dataset.path, "--preset", "smoke",
                  "--out", tmp_path / "g", "--vit-weights", _vit_files(tmp_path)["trunc_pth"])  # fmt: skip
     _one_line_error(res, 2, "not a readable weights-only checkpoint")
+    assert not (tmp_path / "g").exists()
+    res = invoke("transfer", "--backbone", "none", "--data", single_dataset.path, "--preset", "smoke",
+                 "--out", tmp_path / "g", "--set", "train_episodes=99")  # fmt: skip
+    assert res.exit_code == 2 and not (tmp_path / "g").exists(), res.output
 
 
 def test_set_seed_negative_and_group_then_field(smoke_backbone, single_dataset, tmp_path):

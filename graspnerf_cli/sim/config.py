@@ -50,7 +50,7 @@ class Workspace(BaseModel):
 class WorkspaceArrays(NamedTuple):
     """A `Workspace` as arrays: low (3,), high (3,) float64, world frame, metres; unpacks as (low, high).
 
-    `Dataset.workspace` returns it; `grasping.search_space.Box` holds it as tensors on a device.
+    `Dataset.workspace` returns it; `grasping.search.search_space.Box` holds it as tensors on a device.
     """
 
     low: np.ndarray

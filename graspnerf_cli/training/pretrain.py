@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..common import ddp
 from ..common.runs import run_path, runs_root
-from ..common.stage import StageResult, StageRun
+from ..common.stage import StageResult, StageRun, holds_finished_run
 from ..common.torch_utils import stage_device
 from ..common.trainer import run_training
 from ..data.store import check_name
@@ -53,6 +53,8 @@ def pretrain(req: PretrainRequest) -> StageResult:
 def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) -> StageResult:
     plan = plan_pretrain(req, device, info)
     out = req.out or default_out([d.ref for d in plan.datasets], req.preset_name or plan.cfg.preset)
+    if req.force or not holds_finished_run(out, plan.fp):
+        plan = _with_model(plan)  # a ViT file that does not load is refused before the run folder is touched
     result = run_training(
         out,
         plan.fp,
@@ -67,6 +69,12 @@ def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) ->
     if not result.skipped:
         ddp.barrier(info)  # the main process has written the weights and manifest
     return result
+
+
+def _with_model(plan: PretrainPlan) -> PretrainPlan:
+    from .pretrain_body import with_model
+
+    return with_model(plan)
 
 
 def _body(sr: StageRun, plan: PretrainPlan):

@@ -137,7 +137,7 @@ class _Window:
     rays_per_s: float = 0.0
 
 
-def _with_model(s: PretrainPlan) -> PretrainPlan:
+def with_model(s: PretrainPlan) -> PretrainPlan:
     """``s`` with Ω and Φ built from the run's seed and the ViT's planned initial weights loaded."""
     seed_everything(s.cfg.seed)
     model = VisionNeRF(s.cfg.model)
@@ -166,7 +166,7 @@ class PretrainBody:
     """The pretrain stage as a `TrainerBody` (common/trainer.py): Ω, Φ, Adam and the scenes of a run."""
 
     def __init__(self, sr: StageRun, s: PretrainPlan):
-        s = _with_model(s)
+        s = s if s.model is not None else with_model(s)  # built by the stage, or here if the folder changed
         self.sr, self.s, cfg = sr, s, s.cfg
         self.data = _data(s)
         s.model.to(s.device).train()
