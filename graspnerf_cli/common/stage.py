@@ -19,6 +19,7 @@ other process the same decision. Run kinds: backbone (pretrain), grasp_model (tr
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import AbstractContextManager, ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,7 @@ class StageRun:
     action: str
     fingerprint: str
     main: bool = True
+    setup: Any = None  # what `run_stage`'s ``setup`` built for this run (None without one)
 
     @property
     def resume(self) -> bool:
@@ -96,8 +98,8 @@ def manifest_doc(status: str, run: Path, manifest: BaseModel) -> dict[str, Any]:
 
 
 def holds_finished_run(out: Path, fingerprint: str) -> bool:
-    """Whether ``out`` holds the finished run of ``fingerprint``, read without the lock: a stage may then leave
-    its expensive setup out, since `run_stage` will skip (it decides again under the lock)."""
+    """Whether ``out`` holds the finished run of ``fingerprint``, read without the lock: `run_stage` then
+    leaves the stage's setup out, since it will skip (it decides again under the lock)."""
     run = RunDir(Path(out))
     if not run.is_complete():
         return False
@@ -121,14 +123,22 @@ def run_stage(
     main: bool = True,
     share: Callable[[Any], Any] | None = None,
     on_skip: Callable[[Path], None] | None = None,
+    setup: Callable[[], Any] | None = None,
 ) -> StageResult:
     """Run one stage into run folder ``out`` (see the module doc): lock, skip | resume | fresh, release.
 
     ``body`` does the work of a fresh or resumed run and returns its manifest; ``describe(status, run,
     manifest)`` is the ``--json`` document; ``on_skip(run)`` (optional) says that a run was reused.
+    ``setup()`` (optional) builds what the work needs (the model, the data, the simulator) and refuses what
+    does not fit. It runs before the folder is touched, so a refusal leaves nothing behind, unless the folder
+    holds this finished run: a skip never pays for it. The body finds it as ``sr.setup``; a setup that is a
+    context manager is closed when the stage ends.
     """
-    run = RunDir(Path(out))
-    try:
+    with ExitStack() as stack:
+        built = setup is not None and (force or not holds_finished_run(out, fingerprint))
+        ready = _entered(stack, setup()) if built else None
+        run = RunDir(Path(out))
+        stack.callback(run.release)
         action = run.prepare(fingerprint, kind=kind, force=force, resume=resume) if main else None
         if share is not None:
             action = share(action)
@@ -137,8 +147,12 @@ def run_stage(
                 on_skip(run.path)
             found = run.load_manifest(manifest)
             return StageResult(SKIPPED, run.path, found, describe(SKIPPED, run.path, found), main)
-        result = body(StageRun(run, str(action), fingerprint, main))
+        if setup is not None and not built:  # the folder changed since it was read
+            ready = _entered(stack, setup())
+        result = body(StageRun(run, str(action), fingerprint, main, ready))
         status = RESUMED if action == "resume" else done
         return StageResult(status, run.path, result, describe(status, run.path, result), main)
-    finally:
-        run.release()
+
+
+def _entered(stack: ExitStack, ready: Any) -> Any:
+    return stack.enter_context(ready) if isinstance(ready, AbstractContextManager) else ready

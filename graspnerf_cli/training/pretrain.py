@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..common import ddp
 from ..common.runs import run_path, runs_root
-from ..common.stage import StageResult, StageRun, holds_finished_run
+from ..common.stage import StageResult, StageRun
 from ..common.torch_utils import stage_device
 from ..common.trainer import run_training
 from ..data.store import check_name
@@ -53,13 +53,12 @@ def pretrain(req: PretrainRequest) -> StageResult:
 def _pretrain(req: PretrainRequest, device: torch.device, info: ddp.DistInfo) -> StageResult:
     plan = plan_pretrain(req, device, info)
     out = req.out or default_out([d.ref for d in plan.datasets], req.preset_name or plan.cfg.preset)
-    if req.force or not holds_finished_run(out, plan.fp):
-        plan = _with_model(plan)  # a ViT file that does not load is refused before the run folder is touched
     result = run_training(
         out,
         plan.fp,
         req,
-        body=lambda sr: _body(sr, plan),
+        setup=lambda: _with_model(plan),  # a ViT file that does not load is refused before the folder is touched
+        body=_body,
         kind="backbone",
         manifest=BackboneManifest,
         describe=summary,
@@ -77,8 +76,8 @@ def _with_model(plan: PretrainPlan) -> PretrainPlan:
     return with_model(plan)
 
 
-def _body(sr: StageRun, plan: PretrainPlan):
-    """The training body of a run with work to do (the only place torch is imported)."""
+def _body(sr: StageRun):
+    """The training body of a run with work to do, on the plan with its model (``sr.setup``)."""
     from .pretrain_body import PretrainBody
 
-    return PretrainBody(sr, plan)
+    return PretrainBody(sr, sr.setup)

@@ -166,7 +166,7 @@ class PretrainBody:
     """The pretrain stage as a `TrainerBody` (common/trainer.py): Ω, Φ, Adam and the scenes of a run."""
 
     def __init__(self, sr: StageRun, s: PretrainPlan):
-        s = s if s.model is not None else with_model(s)  # built by the stage, or here if the folder changed
+        """``s``: the plan with its model built (`with_model`)."""
         self.sr, self.s, cfg = sr, s, s.cfg
         self.data = _data(s)
         s.model.to(s.device).train()

@@ -24,7 +24,7 @@ import numpy as np
 from .. import __version__
 from ..common.run_manifest import DatasetLink
 from ..common.runs import run_path, runs_root
-from ..common.stage import SKIPPED, StageResult, StageRun, holds_finished_run
+from ..common.stage import SKIPPED, StageResult, StageRun
 from ..common.trainer import Check, Evaluation, Finished, LoopSpec, run_training
 from ..data.store import check_name
 from .grasp_manifest import BackboneLink, GraspModelManifest, HeldoutMetrics
@@ -63,14 +63,12 @@ def _trainer(req: TransferRequest, plan: TransferPlan) -> TransferTrainer:
 
 def _run(req: TransferRequest, data_ref: str, fp: str, trainer: Callable[[], TransferTrainer]) -> StageResult:
     out = Path(req.out) if req.out is not None else default_out(req, data_ref)
-    # Θ is built and the scenes loaded (and a misfit backbone, ViT file or dataset refused) before the run
-    # folder is touched, unless the folder holds this finished run: then the stage only skips.
-    ready = None if not req.force and holds_finished_run(out, fp) else trainer()
     return run_training(
         out,
         fp,
         req,
-        body=lambda sr: _TransferBody(ready or trainer(), sr),
+        setup=trainer,  # Θ and the scenes: a misfit backbone, ViT file or dataset is refused before the folder
+        body=lambda sr: _TransferBody(sr.setup, sr),
         kind="grasp_model",
         manifest=GraspModelManifest,
         describe=summary,

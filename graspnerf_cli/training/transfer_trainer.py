@@ -39,8 +39,8 @@ class TransferTrainer:
         self.req = req
         self.plan = plan = plan if plan is not None else plan_transfer(req)
         self.device = pick_device(req.device)
-        self.precision = resolve_precision(req.config.precision, self.device)
-        self.cfg = req.config.model_copy(update={"precision": self.precision.name})  # what ran, in the manifest
+        self.precision = resolve_precision(req.config.precision, self.device)  # its reason, for the log
+        self.cfg = plan.cfg  # with the precision that runs, as the fingerprint has it
         seed_everything(self.cfg.seed)
         self.ds, self.datasets, self.val_ds = plan.ds, plan.datasets, plan.val_ds
         self._build_model()

@@ -14,7 +14,6 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable
-from contextlib import closing
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -26,7 +25,7 @@ from ... import __version__
 from ...common.atomic import fingerprint, write_text_atomic
 from ...common.errors import UsageError
 from ...common.runs import run_path, runs_root
-from ...common.stage import StageResult, StageRun, holds_finished_run, manifest_doc, run_stage
+from ...common.stage import StageResult, StageRun, manifest_doc, run_stage
 from ...sim.config import SimConfig
 from ...sim.gripper import GripperConfig
 from ..lineage import TASK_LABELS, ModelLineage, read_lineage
@@ -88,27 +87,16 @@ class DeclutterRequest:
 def declutter(req: DeclutterRequest) -> StageResult:
     """Run ``req.episodes`` clutter-removal episodes; returns a `StageResult` ("done" or "skipped"; common/stage.py)."""
     plan = _plan(req)
-    # The simulator and the model (pybullet, torch) are set up, and a model that does not fit refused, before
-    # the run folder is touched, unless the folder already holds this run: then the stage only skips.
-    ready = None if not req.force and holds_finished_run(plan.out, plan.fp) else _Episodes(plan, req.device)
-
-    def body(sr: StageRun) -> DeclutterManifest:
-        if ready is not None:
-            return ready.run(sr, req.log)
-        with closing(_Episodes(plan, req.device)) as late:  # the folder changed since it was read
-            return late.run(sr, req.log)
 
     def skipped(run) -> None:
         req.log(f"declutter: {run} is up to date (same model, method, config and seeds); skipped (--force redoes it)")
 
-    try:
-        return run_stage(
-            plan.out, plan.fp, kind="declutter", manifest=DeclutterManifest, done="done", body=body,
-            describe=manifest_doc, force=req.force, on_skip=skipped,
-        )  # fmt: skip
-    finally:
-        if ready is not None:
-            ready.close()
+    # setup: the simulator and the model (pybullet, torch), a model that does not fit refused before the folder
+    return run_stage(
+        plan.out, plan.fp, kind="declutter", manifest=DeclutterManifest, done="done",
+        setup=lambda: _Episodes(plan, req.device), body=lambda sr: sr.setup.run(sr, req.log),
+        describe=manifest_doc, force=req.force, on_skip=skipped,
+    )  # fmt: skip
 
 
 @dataclass
@@ -174,7 +162,10 @@ class _Episodes:
             self.sim.close()
             raise
 
-    def close(self) -> None:
+    def __enter__(self) -> _Episodes:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
         self.sim.close()
 
     def run(self, sr: StageRun, log: Callable[[str], None]) -> DeclutterManifest:

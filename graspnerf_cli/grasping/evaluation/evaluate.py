@@ -30,7 +30,7 @@ from ...common.journal import Journal, read_journal
 from ...common.precision import resolve_precision
 from ...common.progress import TrainingProgress
 from ...common.runs import run_path, runs_root
-from ...common.stage import StageResult, StageRun, holds_finished_run, manifest_doc, run_stage
+from ...common.stage import StageResult, StageRun, manifest_doc, run_stage
 from ...data.store import check_name
 from ..lineage import DatasetInfo, read_lineage
 from ..search.config import OptimizeConfig
@@ -117,14 +117,13 @@ def _evaluate(req: EvaluateRequest, dev, info) -> StageResult:
         job = _EvalJob(
             ds, info_ds, chosen, model_dir, lineage, cfg, precision, dev, info, req.preset, log, req.progress
         )
-        if req.force or not holds_finished_run(out, fp):
-            job.prepare()
         return run_stage(
             out,
             fp,
             kind="eval",
             manifest=EvalManifest,
             done="evaluated",
+            setup=job.prepare,
             body=job.run,
             describe=manifest_doc,
             force=req.force,
@@ -153,11 +152,10 @@ class _EvalJob:
     log: Callable[[str], None]
     progress: bool
     _state: Any = field(default=None, init=False)  # the journal a resumed run continues (`_kept`)
-    _ready: tuple | None = field(default=None, init=False)  # (ground truth, model) once `prepare` ran
 
-    def prepare(self) -> None:
-        """The ground truth and the model, and every check that they fit the dataset and the config: called
-        before the run folder is touched, so that a refusal leaves nothing behind (imports torch)."""
+    def prepare(self) -> tuple[dict[int, Any], Any]:
+        """(ground truth, model), and every check that they fit the dataset and the config: `run_stage`'s
+        setup, so a refusal leaves no run folder (imports torch)."""
         import torch
 
         from ...inference.load import load_grasp_model
@@ -168,14 +166,12 @@ class _EvalJob:
         model, _ = load_grasp_model(Path(self.model_dir), self.dev)
         check_views(self.cfg, self.ds[self.chosen[0]].rgb.shape[0], f"dataset {self.info_ds.ref}")
         check_query(model, self.cfg, self.ds.workspace)
-        self._ready = (quads, model)
+        return quads, model
 
     def run(self, sr: StageRun) -> EvalManifest:
         from ...common import ddp
 
-        if self._ready is None:  # the folder changed since it was found finished
-            self.prepare()
-        quads, model = self._ready
+        quads, model = sr.setup
         chosen, info, log = self.chosen, self.info, self.log
         if self.info_ds.split != "test" and info.is_main:
             log(
